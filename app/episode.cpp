@@ -12,6 +12,7 @@
 #include "app/target_detection.hpp"
 #include "app/track_eval.hpp"
 #include "app/video.hpp"
+#include "grasp/grasp_controller.hpp"
 #include "physics/renderer.hpp"
 #include "physics/world.hpp"
 #include "physics/world_view.hpp"
@@ -81,6 +82,25 @@ cv::Size panel_size(const perception::CameraIntrinsics& tracking, const percepti
   return {tracking.width + overview_width, tracking.height};
 }
 
+// The table as the controllers know it (static workspace calibration): a cuboid.
+grasp::Cuboid table_cuboid(const physics::TableSpec& table) {
+  grasp::Cuboid box;
+  box.T_world_box.translation() = Eigen::Vector3d(table.center_xy_m.x(), table.center_xy_m.y(), table.top_z_m - 0.5 * table.size_m.z());
+  box.half_extents_m = 0.5 * table.size_m;
+  return box;
+}
+
+Eigen::VectorXd to_vector(const std::vector<double>& v) {
+  return Eigen::Map<const Eigen::VectorXd>(v.data(), static_cast<Eigen::Index>(v.size()));
+}
+
+// One robot driven by the grasp controller, and its last output.
+struct ControlledRobot {
+  std::size_t robot = 0;
+  std::unique_ptr<grasp::GraspController> controller;
+  grasp::GraspOutput last;
+};
+
 }  // namespace
 
 json run_episode(const physics::Scene& scene, const EpisodeOptions& options) {
@@ -104,21 +124,54 @@ json run_episode(const physics::Scene& scene, const EpisodeOptions& options) {
   std::ofstream log;
   if (options.log) log = open_output(*options.log, "log");
 
-  // The tracker of the first object, started from the top-down detection.
+  // The target: the object of the first grasp task, else the first object.
+  std::size_t target = 0;
+  for (const physics::RobotSpec& robot : scene.robots) {
+    if (robot.grasp) {
+      target = *scene.find_object(robot.grasp->object);
+      break;
+    }
+  }
+
+  // The grasp controllers of the robots that have a grasp task; every robot's collision model and
+  // kinematics, for keeping the others away.
+  std::vector<ControlledRobot> controlled;
+  std::vector<grasp::CollisionModel> robot_collision;
+  std::vector<grasp::Kinematics> robot_kinematics;
+  for (std::size_t r = 0; r < world.robot_count(); ++r) {
+    robot_collision.emplace_back(world.robot_model(r));
+    robot_kinematics.emplace_back(world.robot_model(r), scene.robots[r].T_world_base);
+  }
+  for (std::size_t r = 0; r < world.robot_count(); ++r) {
+    if (!scene.robots[r].grasp) continue;
+    grasp::GraspConfig config = scene.grasp;
+    config.observer.seed = scene.seed * 0x9E3779B97F4A7C15ull + 101 + r;
+    controlled.push_back({r, std::make_unique<grasp::GraspController>(world.robot_model(r), scene.robots[r].T_world_base,
+                                                                       to_vector(scene.robots[r].q_home_rad), config),
+                          {}});
+  }
+  const grasp::Cuboid table = table_cuboid(scene.table);
+  std::vector<double> control_ms;
+  const double z_start = scene.objects[target].T_world_object.translation().z();
+
+  // The tracker of the target, started from the top-down detection.
   std::unique_ptr<perception::ObjectTracker> tracker;
   std::optional<TargetDetection> start;
   if (options.tracker != "none" && !scene.objects.empty()) {
     tracker = make_tracker(options.tracker);
     std::mt19937_64 detection_rng(scene.seed * 0x9E3779B97F4A7C15ull + 29);
-    start = detect_target(scene, world, view, 0, detection_rng);
+    start = detect_target(scene, world, view, target, detection_rng);
   }
   std::vector<double> position_errors, rotation_errors, tracker_ms;
   int lost_frames = 0;
+  std::optional<grasp::TrackedCuboid> tracked_cuboid;  // what the controllers see; nullopt while lost
 
   // The loop: physics at dt; the tracking camera (and everything fed by it) at its rate.
   const double dt = world.dt_s();
   const auto total_steps = static_cast<std::uint64_t>(std::llround(duration_s / dt));
   const double frame_period_s = 1.0 / tracking->rate_hz;
+  const auto steps_per_control = static_cast<std::uint64_t>(std::max(1L, std::lround(1.0 / (scene.grasp.control_rate_hz * dt))));
+  const double control_dt = static_cast<double>(steps_per_control) * dt;
   std::uint64_t frame = 0;
   std::vector<double> render_ms, physics_us;
   double last_progress_s = 0.0;
@@ -131,7 +184,8 @@ json run_episode(const physics::Scene& scene, const EpisodeOptions& options) {
       const physics::RenderOutput camera_out = view.render(*tracking, world, camera_rng);
       render_ms.push_back(1e3 * seconds_since(render_start));
 
-      // Perception: the tracker follows the first object (no kinematic-map guess until grasping).
+      // Perception: the tracker follows the target; while a robot holds it, the kinematic map
+      // T_world_tcp(q) * T_tcp_object is the initial guess.
       perception::TrackResult tracked;
       if (tracker) {
         const auto track_start = Clock::now();
@@ -139,13 +193,22 @@ json run_episode(const physics::Scene& scene, const EpisodeOptions& options) {
           tracker->initialize(camera_out.frame, start->object);
           tracked.T_world_object = start->object.T_world_box;
         } else {
-          tracked = tracker->track(camera_out.frame, std::nullopt);
+          std::optional<perception::Pose> guess;
+          for (ControlledRobot& c : controlled) {
+            if (!guess) guess = c.controller->kinematic_map(world.robot_state(c.robot).q_rad);
+          }
+          tracked = tracker->track(camera_out.frame, guess);
           tracker_ms.push_back(1e3 * seconds_since(track_start));
-          const PoseError e = pose_error(tracked.T_world_object * start->T_detected_true, world.object_pose(0),
-                                         scene.objects[0].symmetry);
+          const PoseError e = pose_error(tracked.T_world_object * start->T_detected_true, world.object_pose(target),
+                                         scene.objects[target].symmetry);
           position_errors.push_back(e.position_m);
           rotation_errors.push_back(e.rotation_rad);
           lost_frames += tracked.lost ? 1 : 0;
+        }
+        if (tracked.lost) {
+          tracked_cuboid.reset();
+        } else {
+          tracked_cuboid = grasp::TrackedCuboid{tracked.T_world_object, start->object.size_m};
         }
       }
 
@@ -160,6 +223,14 @@ json run_episode(const physics::Scene& scene, const EpisodeOptions& options) {
                                     {"gripper_width_m", state.gripper_width_m},
                                     {"tcp", pose_json(state.T_world_tcp)},
                                     {"held_object", held ? json(scene.objects[*held].name) : json(nullptr)}});
+        }
+        for (const ControlledRobot& c : controlled) {
+          json& robot = line["robots"][c.robot];
+          robot["phase"] = grasp::phase_name(c.last.phase);
+          robot["backstep"] = c.last.backstep;
+          robot["retries"] = c.controller->retries();
+          const auto chosen = c.controller->chosen();
+          robot["candidate"] = chosen ? json(*chosen) : json(nullptr);
         }
         for (std::size_t o = 0; o < scene.objects.size(); ++o) {
           json pose = pose_json(world.object_pose(o));
@@ -180,23 +251,65 @@ json run_episode(const physics::Scene& scene, const EpisodeOptions& options) {
         Hud hud{t, {}};
         hud.lines.push_back(active.empty() ? "no perturbation" : "perturbation: " + active.front());
         for (std::size_t i = 1; i < active.size(); ++i) hud.lines.push_back("              " + active[i]);
-        hud.lines.push_back("controller: scripted joint targets");
+        if (controlled.empty()) hud.lines.push_back("controller: scripted joint targets");
         cv::Mat tracking_view = camera_out.frame.rgb.clone();
+        cv::Mat overview_view = overview_out.frame.rgb.clone();
+        for (const ControlledRobot& c : controlled) {
+          const grasp::GraspController& g = *c.controller;
+          std::vector<CandidateMarker> markers;
+          for (const grasp::GraspCandidate& candidate : g.observer().candidates()) {
+            markers.push_back({candidate.T_world_tcp, candidate.feasible && candidate.inside});
+          }
+          const bool approaching = c.last.phase == grasp::GraspPhase::Approach || c.last.phase == grasp::GraspPhase::PreGrasp;
+          if (approaching) {
+            const int chosen = g.chosen().value_or(-1);
+            draw_candidates(tracking_view, tracking->model, markers, chosen, 0.04);
+            draw_candidates(overview_view, overview, markers, chosen, 0.04);
+          }
+          char text[160];
+          std::snprintf(text, sizeof text, "%s: %s%s  retries %d  backsteps %d", scene.robots[c.robot].name.c_str(),
+                        grasp::phase_name(c.last.phase), c.last.backstep ? " (BACKSTEP)" : "", g.retries(),
+                        g.backsteps());
+          hud.lines.push_back(text);
+        }
         if (tracker) {
           draw_tracking(tracking_view, tracked, tracking->model, tracked.T_world_object * start->T_detected_true,
-                        world.object_pose(0), 0.06);
+                        world.object_pose(target), 0.06);
           char text[128];
           std::snprintf(text, sizeof text, "%s: %s  score %.2f  rmse %.1f mm", tracker->name().c_str(),
                         tracked.lost ? "LOST" : "tracking", tracked.score_2d, 1e3 * tracked.fitness_rmse_m);
           hud.lines.push_back(text);
         }
-        video->write(compose_panel(tracking_view, overview_out.frame.rgb, hud, video->size()));
+        video->write(compose_panel(tracking_view, overview_view, hud, video->size()));
       }
       ++frame;
     }
 
-    // Controller hook: the scripted joint targets until the grasp controller drives the robots.
-    for (std::size_t r = 0; r < world.robot_count(); ++r) world.command(r, scripted_command(scene.robots[r], t));
+    // Control: scripted robots follow their keyframes; the others their grasp controller, at the
+    // control rate, from joint angles, the gripper width and the tracked cuboid.
+    for (std::size_t r = 0; r < world.robot_count(); ++r) {
+      if (!scene.robots[r].grasp) world.command(r, scripted_command(scene.robots[r], t));
+    }
+    if (!controlled.empty() && step % steps_per_control == 0) {
+      for (std::size_t r = 0; r < world.robot_count(); ++r) robot_kinematics[r].update(world.robot_state(r).q_rad);
+      for (ControlledRobot& c : controlled) {
+        const physics::RobotState state = world.robot_state(c.robot);
+        grasp::GraspInput input;
+        input.t_s = t;
+        input.q = state.q_rad;
+        input.gripper_width_m = state.gripper_width_m;
+        input.object = tracked_cuboid;
+        input.environment.table = table;
+        for (std::size_t r = 0; r < world.robot_count(); ++r) {
+          if (r != c.robot) input.environment.robots.push_back({&robot_collision[r], &robot_kinematics[r]});
+        }
+        const auto control_start = Clock::now();
+        c.last = c.controller->step(input, control_dt);
+        control_ms.push_back(1e3 * seconds_since(control_start));
+        world.command(c.robot, {c.last.q_target, c.last.gripper_width_m});
+        world.set_phase(c.robot, grasp::phase_name(c.last.phase));
+      }
+    }
 
     const auto physics_start = Clock::now();
     world.step();
@@ -245,12 +358,48 @@ json run_episode(const physics::Scene& scene, const EpisodeOptions& options) {
   if (tracker) {
     const Stats ms = stats(tracker_ms);
     summary["tracking"] = {{"tracker", tracker->name()},
-                           {"object", scene.objects[0].name},
+                           {"object", scene.objects[target].name},
                            {"detection_error", start->error},
                            {"position_error_m", to_json(stats(position_errors))},
                            {"rotation_error_rad", to_json(stats(rotation_errors))},
                            {"lost_frames", lost_frames},
                            {"ms_per_frame", {{"median", ms.median}, {"p95", ms.p95}}}};
+  }
+  // The grasp: success from ground truth (the target held and lifted), the rest from the controllers.
+  if (!controlled.empty()) {
+    const ControlledRobot& main = controlled.front();
+    const grasp::GraspController& g = *main.controller;
+    const auto held = world.held_object(main.robot);
+    const double lift_m = world.object_pose(target).translation().z() - z_start;
+    const bool success = held && *held == target && lift_m >= scene.success.lift_m &&
+                         g.phase() == grasp::GraspPhase::Hold;
+    grasp::GraspFailure failure = grasp::GraspFailure::None;
+    if (!success) {
+      if (g.failure() != grasp::GraspFailure::None) {
+        failure = g.failure();
+      } else if (g.phase() == grasp::GraspPhase::Hold || g.phase() == grasp::GraspPhase::Lift) {
+        failure = grasp::GraspFailure::Dropped;
+      } else {
+        failure = grasp::GraspFailure::Timeout;
+      }
+    }
+    summary["success"] = success;
+    summary["time_to_grasp_s"] = success && g.time_lifted_s() ? json(*g.time_lifted_s()) : json(nullptr);
+    summary["retries"] = g.retries();
+    summary["backsteps"] = g.backsteps();
+    summary["failure"] = success ? json(nullptr) : json(grasp::failure_name(failure));
+    summary["target_lift_m"] = lift_m;
+    const Stats ms = stats(control_ms);
+    summary["control_ms_per_tick"] = {{"median", ms.median}, {"p95", ms.p95}};
+    summary["control_rate_hz"] = 1.0 / control_dt;
+    summary["robots"] = json::array();
+    for (const ControlledRobot& c : controlled) {
+      summary["robots"].push_back({{"name", scene.robots[c.robot].name},
+                                   {"phase", grasp::phase_name(c.controller->phase())},
+                                   {"retries", c.controller->retries()},
+                                   {"backsteps", c.controller->backsteps()},
+                                   {"last_retry_reason", grasp::failure_name(c.controller->last_retry_reason())}});
+    }
   }
   if (video) {
     summary["video"] = {{"file", options.video->string()}, {"codec", video->codec()}, {"frames", video->frames()}};

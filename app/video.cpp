@@ -87,4 +87,32 @@ void draw_tracking(cv::Mat& bgr, const perception::TrackResult& result, const pe
   draw_axes(bgr, camera, T_world_estimate, axis_m, 3);
 }
 
+void draw_candidates(cv::Mat& bgr, const perception::CameraModel& camera, const std::vector<CandidateMarker>& candidates,
+                     int chosen, double axis_m) {
+  // Ghosts: feasible candidates in colour, the others grey, drawn on a copy blended at half strength.
+  cv::Mat ghosts = bgr.clone();
+  for (std::size_t i = 0; i < candidates.size(); ++i) {
+    if (static_cast<int>(i) == chosen) continue;
+    if (candidates[i].feasible) {
+      draw_axes(ghosts, camera, candidates[i].T_world_tcp, axis_m, 1);
+      continue;
+    }
+    const Eigen::Vector3d p = camera.T_world_cam.inverse() * candidates[i].T_world_tcp.translation();
+    if (p.z() <= 0.01) continue;
+    const Eigen::Vector2d uv = camera.project(p);
+    cv::circle(ghosts, cv::Point2d(uv.x(), uv.y()), 3, cv::Scalar(150, 150, 150), 1, cv::LINE_AA);
+  }
+  cv::addWeighted(bgr, 0.4, ghosts, 0.6, 0.0, bgr);
+  // The followed candidate.
+  if (chosen >= 0 && chosen < static_cast<int>(candidates.size())) {
+    const Eigen::Isometry3d& T = candidates[static_cast<std::size_t>(chosen)].T_world_tcp;
+    draw_axes(bgr, camera, T, 1.5 * axis_m, 3);
+    const Eigen::Vector3d p = camera.T_world_cam.inverse() * T.translation();
+    if (p.z() > 0.01) {
+      const Eigen::Vector2d uv = camera.project(p);
+      cv::circle(bgr, cv::Point2d(uv.x(), uv.y()), 7, cv::Scalar(0, 220, 255), 2, cv::LINE_AA);
+    }
+  }
+}
+
 }  // namespace thorgrasp::app

@@ -43,4 +43,13 @@ cv::Mat compose_panel(const cv::Mat& tracking_bgr, const cv::Mat& overview_bgr, 
 void draw_tracking(cv::Mat& bgr, const perception::TrackResult& result, const perception::CameraModel& camera,
                    const Eigen::Isometry3d& T_world_estimate, const Eigen::Isometry3d& T_world_true, double axis_m);
 
+/// Draws grasp candidates as ghost TCP frames (thin axes, greyed when infeasible) and the followed
+/// one as thick axes with a ring; `chosen` < 0 when none is followed.
+struct CandidateMarker {
+  Eigen::Isometry3d T_world_tcp = Eigen::Isometry3d::Identity();
+  bool feasible = false;
+};
+void draw_candidates(cv::Mat& bgr, const perception::CameraModel& camera, const std::vector<CandidateMarker>& candidates,
+                     int chosen, double axis_m);
+
 }  // namespace thorgrasp::app

@@ -1,6 +1,12 @@
-# Robot kinematics and (later) the grasp observer and controller. Public interface: Eigen only.
+# Robot kinematics, the collision model, the grasp observer, backstepping and the grasp phases. Public interface: Eigen only.
 # urdfdom is a private dependency of the one file that reads robot descriptions.
 add_library(thorgrasp_grasp
+  backstepping.cpp
+  collision_model.cpp
+  grasp_controller.cpp
+  ik.cpp
+  kinematics.cpp
+  observer.cpp
   robot_model.cpp
 )
 target_include_directories(thorgrasp_grasp PUBLIC "${PROJECT_SOURCE_DIR}")

@@ -12,6 +12,7 @@
 #include <variant>
 #include <vector>
 
+#include "grasp/grasp_controller.hpp"
 #include "perception/camera_model.hpp"
 #include "physics/camera_noise.hpp"
 #include "physics/renderer.hpp"
@@ -97,6 +98,11 @@ struct JointKeyframe {
   double gripper_width_m = 0.08;
 };
 
+/// The grasp controller's task for a robot: grasp this object and lift it.
+struct GraspTask {
+  std::string object;  ///< the target (tracked by the tracking camera)
+};
+
 /// One robot: a URDF, where it stands, and how it starts.
 struct RobotSpec {
   std::string name;
@@ -107,6 +113,12 @@ struct RobotSpec {
   std::vector<double> motor_max_torque_nm;  ///< per arm joint (Nm): above this the arm yields; empty = URDF effort limits
   double grip_force_n = 30.0;            ///< gripper force limit
   std::vector<JointKeyframe> script;     ///< joint targets over time (interpolated); empty = hold home
+  std::optional<GraspTask> grasp;        ///< set: the grasp controller drives the robot (no script then)
+};
+
+/// When an episode counts as a success.
+struct SuccessSpec {
+  double lift_m = 0.10;   ///< the target must end at least this far above where it started, held by the robot
 };
 
 /// A pinhole RGB-D camera in the scene.
@@ -225,6 +237,8 @@ struct Scene {
   std::vector<RobotSpec> robots;
   std::vector<CameraSpec> cameras;
   std::vector<PerturbationSpec> perturbations;
+  grasp::GraspConfig grasp;  ///< settings of every robot's grasp controller
+  SuccessSpec success;
 
   /// Index of the named object, or nullopt.
   std::optional<std::size_t> find_object(const std::string& name) const;

@@ -759,7 +759,7 @@ void expect_joint_count(const Node& node, std::size_t count, std::size_t dof) {
 
 RobotSpec read_robot(const Node& node) {
   node.expect_keys({"name", "urdf", "base", "q_home_rad", "gripper_width_m", "motor_max_torque_nm", "grip_force_n",
-                    "script"});
+                    "script", "grasp"});
   RobotSpec robot;
   robot.name = node.at("name").name();
   robot.urdf_file = node.at("urdf").existing_file();
@@ -794,6 +794,115 @@ RobotSpec read_robot(const Node& node) {
     }
   }
   return robot;
+}
+
+// ---- The grasp controller's settings ----
+
+/// A numeric setting: its key, the member it fills and the accepted range.
+template <typename Config>
+struct NumberSetting {
+  std::string_view key;
+  double Config::*member;
+  Range range;
+};
+template <typename Config>
+struct IntSetting {
+  std::string_view key;
+  int Config::*member;
+  int lo, hi;
+};
+
+/// Reads an object made only of the listed settings (plus `extra` keys the caller reads itself).
+template <typename Config>
+void read_settings(const Node& node, Config& config, const std::vector<NumberSetting<Config>>& numbers,
+                   const std::vector<IntSetting<Config>>& integers, std::vector<std::string_view> extra = {}) {
+  std::vector<std::string_view> keys = std::move(extra);
+  for (const auto& s : numbers) keys.push_back(s.key);
+  for (const auto& s : integers) keys.push_back(s.key);
+  node.expect_keys(keys);
+  for (const auto& s : numbers) node.read(s.key, config.*(s.member), s.range);
+  for (const auto& s : integers) node.read(s.key, config.*(s.member), s.lo, s.hi);
+}
+
+void read_grasp_settings(const Node& node, grasp::GraspConfig& config) {
+  using G = grasp::GraspConfig;
+  using O = grasp::ObserverConfig;
+  using M = grasp::BacksteppingConfig;
+  using I = grasp::PoseIkConfig;
+  const Range positive = Range::positive(), non_negative = Range::non_negative(), any = Range::any();
+  read_settings<G>(node, config,
+                   {{"control_rate_hz", &G::control_rate_hz, Range::interval(0.0, true, 1000.0, false)},
+                    {"pregrasp_distance_m", &G::pregrasp_distance_m, non_negative},
+                    {"pregrasp_speed_fraction", &G::pregrasp_speed_fraction, Range::interval(0.0, true, 1.0, false)},
+                    {"grasp_position_tolerance_m", &G::grasp_position_tolerance_m, positive},
+                    {"switch_improvement_m", &G::switch_improvement_m, non_negative},
+                    {"gripper_open_m", &G::gripper_open_m, non_negative},
+                    {"gripper_closed_m", &G::gripper_closed_m, non_negative},
+                    {"close_settle_s", &G::close_settle_s, non_negative},
+                    {"finger_stopped_mps", &G::finger_stopped_mps, positive},
+                    {"min_grip_width_m", &G::min_grip_width_m, non_negative},
+                    {"grip_width_slack_m", &G::grip_width_slack_m, non_negative},
+                    {"verify_lift_m", &G::verify_lift_m, non_negative},
+                    {"verify_follow_fraction", &G::verify_follow_fraction, Range::unit()},
+                    {"lift_m", &G::lift_m, non_negative},
+                    {"lift_speed_mps", &G::lift_speed_mps, positive},
+                    {"slip_width_m", &G::slip_width_m, positive},
+                    {"drop_distance_m", &G::drop_distance_m, positive},
+                    {"disturbance_rad", &G::disturbance_rad, positive},
+                    {"lost_timeout_s", &G::lost_timeout_s, positive},
+                    {"no_grasp_timeout_s", &G::no_grasp_timeout_s, positive}},
+                   {{"max_retries", &G::max_retries, 0, 1000}}, {"observer", "motion", "ik"});
+  if (config.gripper_closed_m > config.gripper_open_m) {
+    node.fail("expected gripper_closed_m <= gripper_open_m, got " + format_number(config.gripper_closed_m) + " > " +
+              format_number(config.gripper_open_m));
+  }
+  if (const auto observer = node.find("observer")) {
+    read_settings<O>(*observer, config.observer,
+                     {{"alpha_ticks", &O::alpha_ticks, positive},
+                      {"step_regularization", &O::step_regularization, positive},
+                      {"lambda_position", &O::lambda_position, non_negative},
+                      {"lambda_alignment", &O::lambda_alignment, non_negative},
+                      {"lambda_collision", &O::lambda_collision, non_negative},
+                      {"lambda_limits", &O::lambda_limits, non_negative},
+                      {"lambda_home", &O::lambda_home, non_negative},
+                      {"lambda_random", &O::lambda_random, non_negative},
+                      {"margin_arm_m", &O::margin_arm_m, any},
+                      {"margin_hand_m", &O::margin_hand_m, any},
+                      {"margin_table_m", &O::margin_table_m, any},
+                      {"margin_robot_m", &O::margin_robot_m, any},
+                      {"limit_margin_rad", &O::limit_margin_rad, non_negative},
+                      {"max_step_rad", &O::max_step_rad, positive},
+                      {"max_opening_m", &O::max_opening_m, positive},
+                      {"opening_tolerance_m", &O::opening_tolerance_m, non_negative},
+                      {"max_penetration_m", &O::max_penetration_m, non_negative},
+                      {"min_approach_down", &O::min_approach_down, Range::interval(-1.0, false, 1.0, true)}},
+                     {{"candidates", &O::candidates, 1, 1000}, {"reseed_age_ticks", &O::reseed_age_ticks, 1, 1000000}});
+  }
+  if (const auto motion = node.find("motion")) {
+    read_settings<M>(*motion, config.motion,
+                     {{"tau_rad", &M::tau_rad, positive},
+                      {"speed_radps", &M::speed_radps, positive},
+                      {"velocity_fraction", &M::velocity_fraction, Range::interval(0.0, true, 1.0, false)},
+                      {"margin_arm_m", &M::margin_arm_m, any},
+                      {"margin_hand_m", &M::margin_hand_m, any},
+                      {"margin_table_m", &M::margin_table_m, any},
+                      {"margin_robot_m", &M::margin_robot_m, any},
+                      {"arrived_rad", &M::arrived_rad, positive}},
+                     {});
+  }
+  if (const auto ik = node.find("ik")) {
+    read_settings<I>(*ik, config.ik,
+                     {{"damping", &I::damping, positive},
+                      {"orientation_weight_m", &I::orientation_weight_m, positive},
+                      {"max_step_rad", &I::max_step_rad, positive},
+                      {"tolerance_m", &I::tolerance_m, positive}},
+                     {{"iterations", &I::iterations, 1, 1000}});
+  }
+}
+
+void read_success(const Node& node, SuccessSpec& success) {
+  node.expect_keys({"lift_m"});
+  node.read("lift_m", success.lift_m, Range::non_negative());
 }
 
 perception::CameraIntrinsics read_intrinsics(const Node& node) {
@@ -1093,7 +1202,7 @@ void resolve_after(const Context& context, const std::vector<PerturbationSpec>& 
 
 Scene read_scene(const Node& root, const std::filesystem::path& file) {
   root.expect_keys({"name", "description", "duration_s", "seed", "physics", "table", "light", "objects", "robots",
-                    "cameras", "perturbations", "random"});
+                    "cameras", "perturbations", "random", "grasp", "success"});
   const Context& context = root.context();
   Scene scene;
   scene.file = file;
@@ -1122,8 +1231,16 @@ Scene read_scene(const Node& root, const std::filesystem::path& file) {
     for (const Node& entry : robots->elements()) {
       scene.robots.push_back(read_robot(entry));
       robot_names.add(scene.robots.back().name, entry.at("name"));
+      // The grasp task names an object of the scene; a robot is scripted or grasps, not both.
+      if (const auto task = entry.find("grasp")) {
+        task->expect_keys({"object"});
+        if (entry.has("script")) task->fail("expected either \"script\" or \"grasp\" for a robot, got both");
+        scene.robots.back().grasp = GraspTask{reference(task->at("object"), object_names.names(), "an object")};
+      }
     }
   }
+  if (const auto settings = root.find("grasp")) read_grasp_settings(*settings, scene.grasp);
+  if (const auto success = root.find("success")) read_success(*success, scene.success);
 
   // Cameras: unique names and at least one tracking camera.
   UniqueNames camera_names;

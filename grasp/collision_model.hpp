@@ -1,0 +1,80 @@
+#pragma once
+// The controller's collision model: the robot as convex primitives (spheres, capsules, boxes) on its
+// links, with signed distances to obstacle boxes and to another robot, and their gradients in q.
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <vector>
+
+#include "grasp/kinematics.hpp"
+#include "grasp/robot_model.hpp"
+
+namespace thorgrasp::grasp {
+
+/// A convex primitive of the controller's collision model.
+struct Shape {
+  enum class Kind { Sphere, Capsule, Box };
+  Kind kind = Kind::Sphere;
+  int link = -1;  ///< robot link it is attached to (-1: not a robot shape)
+  Eigen::Isometry3d T_link_shape = Eigen::Isometry3d::Identity();  ///< capsule axis = shape z
+  double radius_m = 0.0;                                            ///< sphere, capsule
+  double half_length_m = 0.0;  ///< capsule: half distance between the cap centres
+  Eigen::Vector3d half_extents_m = Eigen::Vector3d::Zero();  ///< box
+};
+
+/// An obstacle box in the world (the tracked object's cuboid, the table).
+struct Cuboid {
+  Eigen::Isometry3d T_world_box = Eigen::Isometry3d::Identity();
+  Eigen::Vector3d half_extents_m = Eigen::Vector3d::Zero();
+};
+
+/// Signed distance between a robot shape and something else (negative: penetration depth).
+struct Distance {
+  double distance_m = 0.0;
+  int shape = -1;        ///< index into CollisionModel::shapes()
+  int link = -1;         ///< its robot link
+  int other_shape = -1;  ///< robot-robot: the other robot's shape index; else -1
+  Eigen::Vector3d point_robot_world = Eigen::Vector3d::Zero();  ///< witness point on the robot shape
+  Eigen::Vector3d point_other_world = Eigen::Vector3d::Zero();  ///< witness point on the other shape
+  Eigen::Vector3d normal_world = Eigen::Vector3d::UnitZ();  ///< unit; moving the robot point along it increases the distance
+};
+
+/// Signed distance between two convex shapes given their world poses (closed forms for sphere and
+/// capsule pairs and sphere-box, GJK for separated capsule-box and box-box, the separating-axis
+/// theorem for their penetration). point_robot_world is on `a`, point_other_world on `b`, and
+/// point_robot_world - point_other_world = distance_m * normal_world. Allocates nothing.
+Distance shape_distance(const Shape& a, const Eigen::Isometry3d& T_world_a, const Shape& b,
+                        const Eigen::Isometry3d& T_world_b);
+
+/// The robot's convex primitives, built once from its RobotModel.
+class CollisionModel {
+ public:
+  /// From the URDF collision geometry: spheres stay spheres, cylinders become capsules of the same
+  /// radius and length (conservative caps), boxes stay boxes; meshes are left out. `inflate_m` grows
+  /// every shape (radii and box half extents).
+  explicit CollisionModel(const RobotModel& model, double inflate_m = 0.0);
+
+  const std::vector<Shape>& shapes() const { return shapes_; }
+  Eigen::Isometry3d shape_pose(const Kinematics& kin, int shape) const;  ///< world
+
+  /// Distances of every robot shape whose link is not in `skip_links` to a cuboid.
+  std::vector<Distance> distances(const Kinematics& kin, const Cuboid& obstacle,
+                                  const std::vector<int>& skip_links = {}) const;
+  /// The same, written into `out` (cleared first) so that a caller can reuse its storage.
+  void distances(const Kinematics& kin, const Cuboid& obstacle, const std::vector<int>& skip_links,
+                 std::vector<Distance>& out) const;
+
+  /// All shape pairs between two robots (this model on `a`, `other` on `b`), in no particular order.
+  std::vector<Distance> distances(const Kinematics& a, const CollisionModel& other, const Kinematics& b) const;
+
+  /// d distance / d q (1 x dof) = normal^T * J_linear(point_robot_world) of the shape's link.
+  Eigen::RowVectorXd gradient(const Kinematics& kin, const Distance& d) const;
+
+ private:
+  std::vector<Shape> shapes_;
+};
+
+/// Shape of a cuboid as a Box Shape (link -1).
+Shape box_shape(const Eigen::Vector3d& half_extents_m);
+
+}  // namespace thorgrasp::grasp

@@ -1,0 +1,250 @@
+#include "grasp/grasp_controller.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace thorgrasp::grasp {
+
+const char* phase_name(GraspPhase phase) {
+  switch (phase) {
+    case GraspPhase::Approach: return "approach";
+    case GraspPhase::PreGrasp: return "pre-grasp";
+    case GraspPhase::Close: return "close";
+    case GraspPhase::Verify: return "verify";
+    case GraspPhase::Lift: return "lift";
+    case GraspPhase::Hold: return "hold";
+    case GraspPhase::Failed: return "failed";
+  }
+  return "?";
+}
+
+const char* failure_name(GraspFailure failure) {
+  switch (failure) {
+    case GraspFailure::None: return "none";
+    case GraspFailure::TrackingLost: return "tracking_lost";
+    case GraspFailure::NoFeasibleGrasp: return "no_feasible_grasp";
+    case GraspFailure::Collision: return "collision";
+    case GraspFailure::Missed: return "missed";
+    case GraspFailure::Dropped: return "dropped";
+    case GraspFailure::Disturbed: return "disturbed";
+    case GraspFailure::Timeout: return "timeout";
+  }
+  return "?";
+}
+
+GraspController::GraspController(const RobotModel& model, const Eigen::Isometry3d& T_world_base,
+                                 const Eigen::VectorXd& q_home, GraspConfig config)
+    : model_(&model),
+      config_(config),
+      observer_(model, T_world_base, q_home, config.observer),
+      motion_(model, T_world_base, q_home, config.motion),
+      kin_(model, T_world_base),
+      q_home_(q_home),
+      q_cmd_(q_home),
+      gripper_cmd_m_(config.gripper_open_m),
+      q_star_(q_home),
+      q_pre_(q_home) {}
+
+void GraspController::enter(GraspPhase phase, double t_s) {
+  phase_ = phase;
+  phase_start_s_ = t_s;
+}
+
+void GraspController::retry(GraspFailure reason, double t_s) {
+  ++retries_;
+  last_retry_reason_ = reason;
+  T_tcp_object_.reset();
+  chosen_.reset();
+  gripper_cmd_m_ = config_.gripper_open_m;
+  stopped_since_s_ = -1.0;
+  if (retries_ > config_.max_retries) {
+    failure_ = reason;
+    enter(GraspPhase::Failed, t_s);
+    return;
+  }
+  enter(GraspPhase::Approach, t_s);
+}
+
+void GraspController::choose_candidate() {
+  const std::vector<GraspCandidate>& c = observer_.candidates();
+  const auto usable = [&](int i) { return c[static_cast<std::size_t>(i)].feasible && c[static_cast<std::size_t>(i)].inside; };
+  if (chosen_ && !usable(*chosen_)) chosen_.reset();
+  const std::optional<int> best = observer_.best();
+  if (!best) return;
+  // Hysteresis: another candidate takes over only when clearly nearer the centre.
+  if (!chosen_ || c[static_cast<std::size_t>(*best)].centre_distance_m <
+                      c[static_cast<std::size_t>(*chosen_)].centre_distance_m - config_.switch_improvement_m) {
+    chosen_ = best;
+  }
+}
+
+Eigen::VectorXd GraspController::pregrasp(const GraspCandidate& candidate) {
+  Eigen::Isometry3d T = candidate.T_world_tcp;
+  T.translation() -= config_.pregrasp_distance_m * candidate.T_world_tcp.linear().col(2);
+  return solve_tcp_pose(kin_, candidate.q, T, config_.ik).q;
+}
+
+Eigen::VectorXd GraspController::lift_target(double height_m) {
+  Eigen::Isometry3d T = T_world_tcp_grasp_;
+  T.translation().z() += height_m;
+  return solve_tcp_pose(kin_, q_cmd_, T, config_.ik).q;
+}
+
+std::optional<Eigen::Isometry3d> GraspController::kinematic_map(const Eigen::VectorXd& q) {
+  if (!T_tcp_object_) return std::nullopt;
+  kin_.update(q);
+  return kin_.tcp_pose() * *T_tcp_object_;
+}
+
+GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
+  GraspOutput out;
+  const double t = in.t_s;
+  if (!started_) {
+    q_cmd_ = in.q;
+    last_width_m_ = in.gripper_width_m;
+    started_ = true;
+  }
+
+  // The arm is being moved by someone: comply (take the measured configuration as the command).
+  const bool disturbed = (in.q - q_cmd_).cwiseAbs().maxCoeff() > config_.disturbance_rad;
+  if (disturbed) q_cmd_ = in.q;
+  if (disturbed && (phase_ == GraspPhase::Close || phase_ == GraspPhase::Verify || phase_ == GraspPhase::Lift)) {
+    retry(GraspFailure::Disturbed, t);
+  }
+
+  // Tracking: how long the object has been lost.
+  if (in.object) {
+    last_object_ = in.object;
+    lost_since_s_ = -1.0;
+  } else if (lost_since_s_ < 0.0) {
+    lost_since_s_ = t;
+  }
+  const double finger_speed_mps = std::abs(in.gripper_width_m - last_width_m_) / dt_s;
+  last_width_m_ = in.gripper_width_m;
+
+  switch (phase_) {
+    case GraspPhase::Approach:
+    case GraspPhase::PreGrasp: {
+      gripper_cmd_m_ = config_.gripper_open_m;
+      if (!in.object) {
+        if (t - lost_since_s_ > config_.lost_timeout_s) {
+          failure_ = GraspFailure::TrackingLost;
+          enter(GraspPhase::Failed, t);
+        }
+        break;  // hold still until the tracker has the object again
+      }
+      // Observe: one step of every candidate, re-cost, rank; follow the chosen one.
+      observer_.update(q_cmd_, *in.object, in.environment);
+      choose_candidate();
+      if (!chosen_) {
+        if (no_grasp_since_s_ < 0.0) no_grasp_since_s_ = t;
+        if (t - no_grasp_since_s_ > config_.no_grasp_timeout_s) {
+          failure_ = GraspFailure::NoFeasibleGrasp;
+          enter(GraspPhase::Failed, t);
+        }
+        break;
+      }
+      no_grasp_since_s_ = -1.0;
+      const GraspCandidate& candidate = observer_.candidates()[static_cast<std::size_t>(*chosen_)];
+      q_star_ = candidate.q;
+      q_pre_ = pregrasp(candidate);
+
+      // Move along T = q0 -> q_pre -> q*, slower on the last segment (pre-grasp).
+      const PolylinePoint at = closest_on_polyline({q_home_, q_pre_, q_star_}, q_cmd_);
+      const double s_pre = (q_pre_ - q_home_).norm();
+      const bool final_segment = at.s >= s_pre - motion_.config().tau_rad;
+      const double speed = final_segment ? config_.pregrasp_speed_fraction : 1.0;
+      const MotionStep m = motion_.step(q_cmd_, q_star_, {q_pre_}, &*in.object, in.environment, speed * dt_s);
+      q_cmd_ = m.q_next;
+      out.backstep = m.backstep;
+      const GraspPhase now = final_segment && !m.backstep ? GraspPhase::PreGrasp : GraspPhase::Approach;
+      if (now != phase_) enter(now, t);
+
+      // At the grasp configuration, with the measured TCP there too: close.
+      kin_.update(in.q);
+      const double tcp_error_m = (kin_.tcp_pose().translation() - candidate.T_world_tcp.translation()).norm();
+      if (phase_ == GraspPhase::PreGrasp && m.arrived && tcp_error_m < config_.grasp_position_tolerance_m) {
+        extent_m_ = candidate.closing_extent_m;
+        gripper_cmd_m_ = config_.gripper_closed_m;
+        stopped_since_s_ = -1.0;
+        enter(GraspPhase::Close, t);
+      }
+      break;
+    }
+    case GraspPhase::Close: {
+      // Close force-limited until the fingers stop, then judge the width.
+      gripper_cmd_m_ = config_.gripper_closed_m;
+      if (finger_speed_mps > config_.finger_stopped_mps || t - phase_start_s_ < 0.1) {
+        stopped_since_s_ = -1.0;
+        break;
+      }
+      if (stopped_since_s_ < 0.0) stopped_since_s_ = t;
+      if (t - stopped_since_s_ < config_.close_settle_s) break;
+      if (in.gripper_width_m < config_.min_grip_width_m ||
+          in.gripper_width_m < extent_m_ - config_.grip_width_slack_m) {
+        retry(GraspFailure::Missed, t);
+        break;
+      }
+      grasp_width_m_ = in.gripper_width_m;
+      kin_.update(q_cmd_);
+      T_world_tcp_grasp_ = kin_.tcp_pose();
+      kin_.update(in.q);
+      tcp_z_grasp_m_ = kin_.tcp_pose().translation().z();
+      object_z_grasp_m_ = last_object_ ? last_object_->T_world_box.translation().z() : 0.0;
+      if (last_object_) T_tcp_grasp_object_ = kin_.tcp_pose().inverse() * last_object_->T_world_box;
+      lift_height_m_ = 0.0;
+      enter(GraspPhase::Verify, t);
+      break;
+    }
+    case GraspPhase::Verify:
+    case GraspPhase::Lift:
+    case GraspPhase::Hold: {
+      gripper_cmd_m_ = config_.gripper_closed_m;
+      // Slip: the fingers close further than at the grasp.
+      if (in.gripper_width_m < grasp_width_m_ - config_.slip_width_m) {
+        retry(GraspFailure::Dropped, t);
+        break;
+      }
+      // Drop: the tracked object left the hand (compared with the kinematic map while lifted).
+      if (phase_ != GraspPhase::Verify && in.object) {
+        const std::optional<Eigen::Isometry3d> expected = kinematic_map(in.q);
+        if (expected && (expected->translation() - in.object->T_world_box.translation()).norm() >
+                            config_.drop_distance_m) {
+          retry(GraspFailure::Dropped, t);
+          break;
+        }
+      }
+      const double goal_m = phase_ == GraspPhase::Verify ? config_.verify_lift_m : config_.lift_m;
+      if (phase_ != GraspPhase::Hold) {
+        lift_height_m_ = std::min(goal_m, lift_height_m_ + config_.lift_speed_mps * dt_s);
+        q_cmd_ = lift_target(lift_height_m_);
+      }
+      kin_.update(in.q);
+      const double tcp_rise_m = kin_.tcp_pose().translation().z() - tcp_z_grasp_m_;
+      if (lift_height_m_ < goal_m || tcp_rise_m < 0.8 * goal_m) break;
+      if (phase_ == GraspPhase::Verify) {
+        // The object must have come along.
+        const double object_rise_m = last_object_ ? last_object_->T_world_box.translation().z() - object_z_grasp_m_ : 0.0;
+        if (!in.object || object_rise_m < config_.verify_follow_fraction * tcp_rise_m) {
+          retry(GraspFailure::Missed, t);
+          break;
+        }
+        T_tcp_object_ = T_tcp_grasp_object_;
+        enter(GraspPhase::Lift, t);
+      } else if (phase_ == GraspPhase::Lift) {
+        if (!time_lifted_s_) time_lifted_s_ = t;
+        enter(GraspPhase::Hold, t);
+      }
+      break;
+    }
+    case GraspPhase::Failed:
+      break;
+  }
+
+  out.q_target = q_cmd_;
+  out.gripper_width_m = gripper_cmd_m_;
+  out.phase = phase_;
+  return out;
+}
+
+}  // namespace thorgrasp::grasp

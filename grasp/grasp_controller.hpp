@@ -1,0 +1,130 @@
+#pragma once
+// The reactive grasp of one robot: the observer's best candidate, the backstepping motion and the
+// gripper logic in phases approach -> pre-grasp -> close -> verify -> lift -> hold. A slip, a drop
+// or a disturbance during close or lift sends it back to approach. Inputs are what a real robot
+// has: joint angles, the gripper width and the tracked cuboid (nullopt while the tracker is lost).
+
+#include <Eigen/Geometry>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "grasp/backstepping.hpp"
+#include "grasp/ik.hpp"
+#include "grasp/observer.hpp"
+
+namespace thorgrasp::grasp {
+
+enum class GraspPhase { Approach, PreGrasp, Close, Verify, Lift, Hold, Failed };
+const char* phase_name(GraspPhase phase);
+
+/// Why a grasp did not succeed (the summary's fixed set of reasons).
+enum class GraspFailure { None, TrackingLost, NoFeasibleGrasp, Collision, Missed, Dropped, Disturbed, Timeout };
+const char* failure_name(GraspFailure failure);
+
+/// Every setting of the grasp (defaults used in the experiments; docs/grasping.md explains them).
+struct GraspConfig {
+  ObserverConfig observer;
+  BacksteppingConfig motion;
+  PoseIkConfig ik;
+  double control_rate_hz = 120.0;          ///< ticks of observer + controller per second
+  double pregrasp_distance_m = 0.08;       ///< pre-grasp stand-off of the TCP back along the approach axis
+  double pregrasp_speed_fraction = 0.35;   ///< share of the motion speed for pre-grasp -> grasp
+  double grasp_position_tolerance_m = 0.01;   ///< TCP this near the candidate's TCP: close
+  double switch_improvement_m = 0.01;      ///< another candidate must be this much nearer the centre to take over
+  double replan_rad = 0.25;                ///< q* moving farther than this in pre-grasp: back to approach
+  double gripper_open_m = 0.08;            ///< width while approaching
+  double gripper_closed_m = 0.0;           ///< commanded width when closing (the motor is force-limited)
+  double close_settle_s = 0.3;             ///< fingers stopped this long: closed
+  double finger_stopped_mps = 0.01;        ///< finger speed below this counts as stopped
+  double min_grip_width_m = 0.008;         ///< closed narrower than this: nothing in the hand
+  double grip_width_slack_m = 0.015;       ///< closed this much narrower than the tracked extent: missed it
+  double verify_lift_m = 0.03;             ///< lifted this far to check that the object follows
+  double verify_follow_fraction = 0.6;     ///< the tracked object must rise by this share of the hand's rise
+  double lift_m = 0.12;                    ///< final lift above the grasp pose
+  double lift_speed_mps = 0.08;            ///< TCP speed while lifting
+  double slip_width_m = 0.01;              ///< fingers closing this much further after the grasp: slipped
+  double drop_distance_m = 0.04;           ///< tracked object this far from the kinematic-map pose: dropped
+  double disturbance_rad = 0.25;           ///< measured q this far from the command: the arm is being moved
+  double lost_timeout_s = 4.0;             ///< tracking lost this long: failure tracking_lost
+  double no_grasp_timeout_s = 8.0;         ///< no feasible candidate this long: failure no_feasible_grasp
+  int max_retries = 8;                     ///< more retries: failure (the last reason)
+};
+
+/// One tick's input.
+struct GraspInput {
+  double t_s = 0.0;
+  Eigen::VectorXd q;                        ///< measured arm configuration
+  double gripper_width_m = 0.0;             ///< measured opening
+  std::optional<TrackedCuboid> object;      ///< the tracked cuboid, nullopt while lost
+  Environment environment;                  ///< table and other robots
+};
+
+/// One tick's output: what the motors are told, and what happened.
+struct GraspOutput {
+  Eigen::VectorXd q_target;
+  double gripper_width_m = 0.08;
+  GraspPhase phase = GraspPhase::Approach;
+  bool backstep = false;
+};
+
+class GraspController {
+ public:
+  GraspController(const RobotModel& model, const Eigen::Isometry3d& T_world_base, const Eigen::VectorXd& q_home,
+                  GraspConfig config = {});
+
+  /// One control tick of dt_s.
+  GraspOutput step(const GraspInput& input, double dt_s);
+
+  GraspPhase phase() const { return phase_; }
+  GraspFailure failure() const { return failure_; }           ///< latched failure (Failed phase)
+  GraspFailure last_retry_reason() const { return last_retry_reason_; }
+  int retries() const { return retries_; }
+  int backsteps() const { return motion_.backsteps(); }
+  std::optional<double> time_lifted_s() const { return time_lifted_s_; }   ///< first time the lift completed
+  const GraspObserver& observer() const { return observer_; }
+  std::optional<int> chosen() const { return chosen_; }       ///< the candidate being followed
+  const Kinematics& kinematics() const { return kin_; }
+  const GraspConfig& config() const { return config_; }
+  /// The kinematic map while the robot holds the object: T_world_tcp(q) * T_tcp_object (captured
+  /// at the grasp); nullopt when not holding.
+  std::optional<Eigen::Isometry3d> kinematic_map(const Eigen::VectorXd& q);
+
+ private:
+  void enter(GraspPhase phase, double t_s);
+  void retry(GraspFailure reason, double t_s);
+  void choose_candidate();
+  Eigen::VectorXd pregrasp(const GraspCandidate& candidate);
+  Eigen::VectorXd lift_target(double height_m);
+
+  const RobotModel* model_;
+  GraspConfig config_;
+  GraspObserver observer_;
+  BacksteppingController motion_;
+  Kinematics kin_;
+  Eigen::VectorXd q_home_, q_cmd_;
+  double gripper_cmd_m_;
+  GraspPhase phase_ = GraspPhase::Approach;
+  GraspFailure failure_ = GraspFailure::None;
+  GraspFailure last_retry_reason_ = GraspFailure::None;
+  std::optional<int> chosen_;
+  Eigen::VectorXd q_star_, q_pre_;
+  std::optional<TrackedCuboid> last_object_;
+  double phase_start_s_ = 0.0;
+  double lost_since_s_ = -1.0;
+  double no_grasp_since_s_ = -1.0;
+  double last_width_m_ = 0.0;
+  double stopped_since_s_ = -1.0;
+  double grasp_width_m_ = 0.0;
+  double extent_m_ = 0.0;
+  Eigen::Isometry3d T_world_tcp_grasp_ = Eigen::Isometry3d::Identity();
+  double tcp_z_grasp_m_ = 0.0, object_z_grasp_m_ = 0.0;
+  Eigen::Isometry3d T_tcp_grasp_object_ = Eigen::Isometry3d::Identity();
+  std::optional<Eigen::Isometry3d> T_tcp_object_;
+  bool started_ = false;
+  double lift_height_m_ = 0.0;
+  int retries_ = 0;
+  std::optional<double> time_lifted_s_;
+};
+
+}  // namespace thorgrasp::grasp

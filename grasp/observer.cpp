@@ -1,0 +1,296 @@
+#include "grasp/observer.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace thorgrasp::grasp {
+
+namespace {
+
+// The end-effector axes the task maps use: the closing direction (TCP y), the third axis and the
+// approach direction (TCP z). The paper's "x-axis of the end-effector" is our closing direction.
+Eigen::Vector3d closing_axis(const Eigen::Isometry3d& T_world_tcp) { return T_world_tcp.linear().col(1); }
+Eigen::Vector3d approach_axis(const Eigen::Isometry3d& T_world_tcp) { return T_world_tcp.linear().col(2); }
+Eigen::Vector3d third_axis(const Eigen::Isometry3d& T_world_tcp) { return -T_world_tcp.linear().col(0); }
+
+Eigen::Matrix3d skew(const Eigen::Vector3d& v) {
+  Eigen::Matrix3d S;
+  S << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
+  return S;
+}
+
+// d axis / dq for an axis fixed to the TCP frame: d e = omega x e = -[e]x omega.
+Eigen::Matrix<double, 3, Eigen::Dynamic> axis_jacobian(const Eigen::Vector3d& e,
+                                                       const Eigen::Matrix<double, 6, Eigen::Dynamic>& J) {
+  return -skew(e) * J.bottomRows<3>();
+}
+
+// Graspable axes of the cuboid: those whose extent the gripper can open to.
+std::vector<int> graspable_axes(const TrackedCuboid& object, const ObserverConfig& config) {
+  std::vector<int> axes;
+  for (int k = 0; k < 3; ++k) {
+    if (object.size_m[k] <= config.max_opening_m + config.opening_tolerance_m) axes.push_back(k);
+  }
+  return axes;
+}
+
+}  // namespace
+
+// Accumulates lambda * (J^T J, J^T phi, phi^2) of one residual block.
+struct GraspObserver::NormalEquations {
+  Eigen::MatrixXd H;
+  Eigen::VectorXd g;
+  double cost = 0.0;
+  explicit NormalEquations(int n) : H(Eigen::MatrixXd::Zero(n, n)), g(Eigen::VectorXd::Zero(n)) {}
+  template <typename Phi, typename Jac>
+  void add(double lambda, const Phi& phi, const Jac& J) {
+    if (lambda <= 0.0) return;
+    H.noalias() += lambda * J.transpose() * J;
+    g.noalias() += lambda * J.transpose() * phi;
+    cost += lambda * phi.squaredNorm();
+  }
+};
+
+std::vector<bool> hand_links(const Kinematics& kin) {
+  const RobotModel& model = kin.model();
+  const int last_arm_link = model.joints[static_cast<std::size_t>(model.arm_joints.back())].child_link;
+  std::vector<bool> hand(model.links.size(), false);
+  for (int l = 1; l < static_cast<int>(model.links.size()); ++l) {
+    bool moved_by_all = true;
+    for (int i = 0; i < model.dof(); ++i) moved_by_all = moved_by_all && kin.moves(i, l);
+    hand[static_cast<std::size_t>(l)] = moved_by_all && l != last_arm_link;
+  }
+  return hand;
+}
+
+double f_inc(double age, double alpha) { return 1.0 / (1.0 + std::exp(0.5 * alpha - age)); }
+double f_dec(double age, double alpha) { return 1.0 / (1.0 + std::exp(age - 0.5 * alpha)); }
+
+bool ranks_before(const GraspCandidate& a, const GraspCandidate& b, double tie_m) {
+  const bool a_ok = a.feasible && a.inside;
+  const bool b_ok = b.feasible && b.inside;
+  if (a_ok != b_ok) return a_ok;
+  if (std::abs(a.centre_distance_m - b.centre_distance_m) > tie_m) return a.centre_distance_m < b.centre_distance_m;
+  return a.home_cost < b.home_cost;
+}
+
+GraspObserver::GraspObserver(const RobotModel& model, const Eigen::Isometry3d& T_world_base,
+                             const Eigen::VectorXd& q_home, ObserverConfig config)
+    : model_(&model),
+      config_(config),
+      kin_(model, T_world_base),
+      collision_(model),
+      q_home_(q_home),
+      q_lower_(model.lower_limits()),
+      q_upper_(model.upper_limits()),
+      rng_(config.seed) {
+  hand_link_ = hand_links(kin_);
+  candidates_.resize(static_cast<std::size_t>(std::max(config.candidates, 1)));
+  reset(q_home);
+}
+
+void GraspObserver::reset(const Eigen::VectorXd& q) {
+  for (GraspCandidate& c : candidates_) seed(c, q);
+  best_.reset();
+}
+
+void GraspObserver::seed(GraspCandidate& c, const Eigen::VectorXd& q) {
+  // A random orthonormal basis: approach v3 not from below the table, closing v1 perpendicular to it.
+  std::normal_distribution<double> normal(0.0, 1.0);
+  Eigen::Vector3d v3;
+  do {
+    v3 = Eigen::Vector3d(normal(rng_), normal(rng_), normal(rng_));
+  } while (v3.norm() < 1e-6 || -v3.normalized().z() < config_.min_approach_down);
+  v3.normalize();
+  Eigen::Vector3d v1;
+  do {
+    v1 = Eigen::Vector3d(normal(rng_), normal(rng_), normal(rng_));
+    v1 -= v1.dot(v3) * v3;
+  } while (v1.norm() < 1e-6);
+  v1.normalize();
+  c.R_random.col(0) = v1;
+  c.R_random.col(1) = v3.cross(v1);
+  c.R_random.col(2) = v3;
+  c.q = q.cwiseMax(q_lower_).cwiseMin(q_upper_);
+  c.age = 0;
+  c.damping = 1e-2;
+  c.cost = 0.0;
+  c.feasible = false;
+  c.inside = false;
+}
+
+double GraspObserver::objective(const Eigen::VectorXd& q, int age, const Eigen::Matrix3d& R_random,
+                                const TrackedCuboid& object, const Environment& env, NormalEquations* ne) {
+  const int n = model_->dof();
+  kin_.update(q);
+  const Eigen::Isometry3d& T_tcp = kin_.tcp_pose();
+  Eigen::Matrix<double, 6, Eigen::Dynamic> J;
+  if (ne) J = kin_.tcp_jacobian();
+  const double w_inc = f_inc(age, config_.alpha_ticks);
+  const double w_dec = f_dec(age, config_.alpha_ticks);
+  double cost = 0.0;
+  // Adds lambda ||phi||^2 to the cost and, when assembling, lambda J^T J and lambda J^T phi.
+  const auto add = [&](double lambda, const auto& phi, const auto& jacobian) {
+    if (lambda <= 0.0) return;
+    cost += lambda * phi.squaredNorm();
+    if (ne) ne->add(lambda, phi, jacobian());
+  };
+  const auto scalar = [](double x) { return Eigen::Matrix<double, 1, 1>(x); };
+
+  // Position: phi_pos = p_o - p_e.
+  const Eigen::Vector3d phi_pos = object.T_world_box.translation() - T_tcp.translation();
+  add(config_.lambda_position * w_inc, phi_pos, [&] { return Eigen::MatrixXd(-J.topRows<3>()); });
+
+  // Alignment, the paper's product form over the cuboid axes the gripper can open to.
+  const Eigen::Vector3d e_close = closing_axis(T_tcp);
+  const std::vector<int> axes = graspable_axes(object, config_);
+  if (!axes.empty()) {
+    std::vector<double> factors;
+    double phi_align = 1.0;
+    for (int k : axes) {
+      factors.push_back(1.0 - std::pow(object.T_world_box.linear().col(k).dot(e_close), 2));
+      phi_align *= factors.back();
+    }
+    add(config_.lambda_alignment * w_inc, scalar(phi_align), [&] {
+      Eigen::RowVector3d dphi_de = Eigen::RowVector3d::Zero();
+      for (std::size_t i = 0; i < axes.size(); ++i) {
+        double others = 1.0;
+        for (std::size_t j = 0; j < axes.size(); ++j) others *= j == i ? 1.0 : factors[j];
+        const Eigen::Vector3d v = object.T_world_box.linear().col(axes[i]);
+        dphi_de += -2.0 * v.dot(e_close) * others * v.transpose();
+      }
+      return Eigen::MatrixXd(dphi_de * axis_jacobian(e_close, J));
+    });
+  }
+
+  // Random alignment: each end-effector axis along its column of the candidate's basis.
+  const Eigen::Vector3d axes_e[3] = {e_close, third_axis(T_tcp), approach_axis(T_tcp)};
+  for (int k = 0; k < 3; ++k) {
+    const Eigen::Vector3d v = R_random.col(k);
+    const double dot = v.dot(axes_e[k]);
+    add(config_.lambda_random * w_dec, scalar(1.0 - dot * dot),
+        [&] { return Eigen::MatrixXd(-2.0 * dot * v.transpose() * axis_jacobian(axes_e[k], J)); });
+  }
+
+  // Collision: hinge (d - m)[d < m] against the object, the table and other robots.
+  const auto hinges = [&](const std::vector<Distance>& distances, auto margin_of, double weight) {
+    for (const Distance& d : distances) {
+      const double m = margin_of(d);
+      if (d.distance_m >= m) continue;
+      add(config_.lambda_collision * weight, scalar(d.distance_m - m),
+          [&] { return Eigen::MatrixXd(collision_.gradient(kin_, d)); });
+    }
+  };
+  const Cuboid object_box{object.T_world_box, 0.5 * object.size_m};
+  hinges(collision_.distances(kin_, object_box),
+         [&](const Distance& d) { return is_hand_link(d.link) ? config_.margin_hand_m : config_.margin_arm_m; }, w_inc);
+  if (env.table) {
+    hinges(collision_.distances(kin_, *env.table, {0}), [&](const Distance&) { return config_.margin_table_m; }, 1.0);
+  }
+  for (const OtherRobot& other : env.robots) {
+    hinges(collision_.distances(kin_, *other.collision, *other.kinematics),
+           [&](const Distance&) { return config_.margin_robot_m; }, 1.0);
+  }
+
+  // Joint limits (hinge inside the limits) and homing.
+  for (int j = 0; j < n; ++j) {
+    const double lo = q_lower_[j] + config_.limit_margin_rad, hi = q_upper_[j] - config_.limit_margin_rad;
+    const double phi = q[j] < lo ? q[j] - lo : (q[j] > hi ? q[j] - hi : 0.0);
+    if (phi == 0.0) continue;
+    add(config_.lambda_limits, scalar(phi), [&] { return Eigen::MatrixXd(Eigen::RowVectorXd::Unit(n, j)); });
+  }
+  add(config_.lambda_home, Eigen::VectorXd(q - q_home_), [&] { return Eigen::MatrixXd::Identity(n, n); });
+  return cost;
+}
+
+void GraspObserver::gauss_newton_step(GraspCandidate& c, const TrackedCuboid& object, const Environment& env) {
+  // The damped step: (W + mu I + sum lambda J^T J) dq = -sum lambda J^T phi, capped per joint.
+  NormalEquations ne(model_->dof());
+  const double cost_before = objective(c.q, c.age, c.R_random, object, env, &ne);
+  ne.H.diagonal().array() += config_.step_regularization + c.damping;
+  Eigen::VectorXd dq = -ne.H.ldlt().solve(ne.g);
+  const double largest = dq.cwiseAbs().maxCoeff();
+  if (largest > config_.max_step_rad) dq *= config_.max_step_rad / largest;
+  if (!dq.allFinite()) return;
+  // Levenberg-Marquardt: keep the step if it lowered the cost, else raise the damping.
+  const Eigen::VectorXd q_new = (c.q + dq).cwiseMax(q_lower_).cwiseMin(q_upper_);
+  const double cost_after = objective(q_new, c.age, c.R_random, object, env, nullptr);
+  if (cost_after <= cost_before) {
+    c.q = q_new;
+    c.damping = std::max(config_.min_damping, c.damping * 0.5);
+  } else {
+    c.damping = std::min(config_.max_damping, c.damping * 4.0);
+  }
+}
+
+void GraspObserver::evaluate(GraspCandidate& c, const TrackedCuboid& object, const Environment& env) {
+  kin_.update(c.q);
+  const Eigen::Isometry3d& T_tcp = kin_.tcp_pose();
+  c.T_world_tcp = T_tcp;
+
+  // Where the TCP is in the cuboid.
+  const Eigen::Vector3d p_box = object.T_world_box.inverse() * T_tcp.translation();
+  c.inside = (p_box.cwiseAbs().array() <= 0.5 * object.size_m.array()).all();
+  c.centre_distance_m = p_box.norm();
+  c.home_cost = (c.q - q_home_).squaredNorm();
+
+  // The cuboid axis the closing direction is aligned with, and whether the gripper spans it.
+  const Eigen::Vector3d e_close = closing_axis(T_tcp);
+  c.closing_axis = -1;
+  double best_dot = std::cos(15.0 * M_PI / 180.0);
+  for (int k = 0; k < 3; ++k) {
+    const double dot = std::abs(object.T_world_box.linear().col(k).dot(e_close));
+    if (dot > best_dot) {
+      best_dot = dot;
+      c.closing_axis = k;
+    }
+  }
+  c.closing_extent_m = c.closing_axis >= 0 ? object.size_m[c.closing_axis] : 0.0;
+  const bool spans = c.closing_axis >= 0 && c.closing_extent_m <= config_.max_opening_m + config_.opening_tolerance_m;
+
+  // Collision distances.
+  double min_d = std::numeric_limits<double>::infinity();
+  const Cuboid object_box{object.T_world_box, 0.5 * object.size_m};
+  for (const Distance& d : collision_.distances(kin_, object_box)) {
+    min_d = std::min(min_d, d.distance_m);
+  }
+  if (env.table) {
+    for (const Distance& d : collision_.distances(kin_, *env.table, {0})) {
+      min_d = std::min(min_d, d.distance_m);
+    }
+  }
+  for (const OtherRobot& other : env.robots) {
+    for (const Distance& d : collision_.distances(kin_, *other.collision, *other.kinematics)) {
+      min_d = std::min(min_d, d.distance_m);
+    }
+  }
+  c.min_distance_m = min_d;
+
+  // The cost of the paper's objective at q (without the step regularization).
+  c.cost = objective(c.q, c.age, c.R_random, object, env, nullptr);
+
+  const bool within_limits = ((c.q - q_lower_).array() >= -1e-9).all() && ((q_upper_ - c.q).array() >= -1e-9).all();
+  c.feasible = c.inside && spans && min_d >= -config_.max_penetration_m && within_limits && std::isfinite(c.cost);
+}
+
+void GraspObserver::update(const Eigen::VectorXd& q_t, const TrackedCuboid& object, const Environment& env) {
+  for (GraspCandidate& c : candidates_) {
+    // Re-seed what diverged or stayed infeasible too long.
+    if (!c.q.allFinite() || (!c.feasible && c.age >= config_.reseed_age_ticks)) {
+      seed(c, q_t);
+      ++reseeds_;
+    }
+    gauss_newton_step(c, object, env);
+    ++c.age;
+    evaluate(c, object, env);
+  }
+  // Rank.
+  best_.reset();
+  for (int i = 0; i < static_cast<int>(candidates_.size()); ++i) {
+    const GraspCandidate& c = candidates_[static_cast<std::size_t>(i)];
+    if (!(c.feasible && c.inside)) continue;
+    if (!best_ || ranks_before(c, candidates_[static_cast<std::size_t>(*best_)])) best_ = i;
+  }
+}
+
+}  // namespace thorgrasp::grasp

@@ -1,0 +1,140 @@
+#pragma once
+// The grasp configuration observer (paper, "Grasp Configuration Observer"): N grasp candidates
+// g = (q, cost, age). Every control tick each candidate takes one damped Gauss-Newton step on
+//   ||dq||_W^2 + sum_i lambda_i ||phi_i(q)||^2
+// with the task maps position, alignment, collision, joint limits, homing and the random
+// alignment phi_rand (one random orthonormal basis per candidate), then is re-costed, aged and
+// ranked. It sees only joint angles and the tracked cuboid, as on a real robot.
+
+#include <Eigen/Geometry>
+#include <cstdint>
+#include <optional>
+#include <random>
+#include <vector>
+
+#include "grasp/collision_model.hpp"
+#include "grasp/kinematics.hpp"
+
+namespace thorgrasp::grasp {
+
+/// The object as the controller sees it: the tracked cuboid (pose of its centre, axes along its edges).
+struct TrackedCuboid {
+  Eigen::Isometry3d T_world_box = Eigen::Isometry3d::Identity();
+  Eigen::Vector3d size_m = Eigen::Vector3d::Zero();  ///< edge lengths along the box axes
+};
+
+/// Another robot the candidates must keep away from (its model and its measured configuration).
+struct OtherRobot {
+  const CollisionModel* collision = nullptr;
+  const Kinematics* kinematics = nullptr;
+};
+
+/// What the robot must not touch besides the target: the table and other robots.
+struct Environment {
+  std::optional<Cuboid> table;
+  std::vector<OtherRobot> robots;
+};
+
+/// Every setting of the observer (defaults used in the experiments; docs/grasping.md explains them).
+struct ObserverConfig {
+  int candidates = 10;                 ///< N
+  double alpha_ticks = 40.0;           ///< threshold alpha of f_inc / f_dec (candidate age in ticks)
+  double step_regularization = 0.05;   ///< W = w I: the ||dq||_W^2 term of each Gauss-Newton step
+  double lambda_position = 1000.0;      ///< phi_pos: TCP to the cuboid centre (m)
+  double lambda_alignment = 2000.0;     ///< phi_align: closing axis along one of the cuboid's axes
+  double lambda_collision = 1000.0;    ///< phi_coll: hinge (d - m)[d < m] (m)
+  double lambda_limits = 1000.0;       ///< phi_limit: hinge beyond the joint limits (rad)
+  double lambda_home = 0.02;           ///< phi_home: q - q_home (rad)
+  double lambda_random = 10.0;         ///< phi_rand: end-effector axes along the candidate's random basis
+  double margin_arm_m = 0.03;          ///< m of the arm links (link0..link7) against the object
+  double margin_hand_m = 0.004;        ///< m of the hand and fingers against the object
+  double margin_table_m = 0.01;        ///< m of every link against the table
+  double margin_robot_m = 0.05;        ///< m between robots
+  double limit_margin_rad = 0.05;      ///< phi_limit starts this far inside the limits
+  double max_step_rad = 0.2;           ///< cap of one Gauss-Newton step per joint
+  double min_damping = 1e-4;           ///< Levenberg-Marquardt damping mu added to W: its range
+  double max_damping = 1e3;
+  double max_opening_m = 0.08;         ///< the gripper's largest opening
+  double opening_tolerance_m = 0.006;  ///< tracked extents this much above the opening still fit (measurement noise)
+  double max_penetration_m = 0.002;    ///< deeper collisions make a candidate infeasible
+  int reseed_age_ticks = 240;          ///< an infeasible candidate this old is re-seeded
+  double min_approach_down = 0.0;      ///< random bases: approach axis . (-z_world) >= this (no approach from below)
+  std::uint64_t seed = 1;
+};
+
+/// Paper's weighting functions of the candidate age a: f_inc(a) = 1 / (1 + exp(alpha/2 - a)).
+double f_inc(double age, double alpha);
+/// f_dec(a) = 1 / (1 + exp(a - alpha/2)).
+double f_dec(double age, double alpha);
+
+/// One grasp candidate g = (q, cost, age) with its random basis and what the ranking needs.
+struct GraspCandidate {
+  Eigen::VectorXd q;                 ///< arm configuration
+  double cost = 0.0;                 ///< weighted sum of squared task maps at q
+  int age = 0;                       ///< ticks since it was seeded
+  double damping = 1e-2;             ///< its Levenberg-Marquardt damping mu
+  Eigen::Matrix3d R_random = Eigen::Matrix3d::Identity();  ///< columns v1 (closing), v2, v3 (approach)
+  // Evaluated at q against the newest tracked cuboid:
+  Eigen::Isometry3d T_world_tcp = Eigen::Isometry3d::Identity();
+  bool inside = false;               ///< TCP inside the cuboid (the ranking's hard requirement)
+  double centre_distance_m = 0.0;    ///< TCP to the cuboid centre
+  double home_cost = 0.0;            ///< ||q - q_home||^2
+  int closing_axis = -1;             ///< cuboid axis the closing direction is aligned with (-1: none)
+  double closing_extent_m = 0.0;     ///< the cuboid's extent along that axis
+  double min_distance_m = 0.0;       ///< nearest robot shape to the object, table or other robots
+  bool feasible = false;             ///< inside, graspable extent, collision free, within limits
+};
+
+/// Which links belong to the hand (moved by every arm joint, but not the last arm link itself):
+/// the hand, its TCP frame and the fingers. Indexed like RobotModel::links.
+std::vector<bool> hand_links(const Kinematics& kin);
+
+/// The ranking of the paper: feasible and inside first, then the smaller distance to the centre
+/// (ties within `tie_m`), then the lower homing cost. Returns whether a ranks before b.
+bool ranks_before(const GraspCandidate& a, const GraspCandidate& b, double tie_m = 1e-3);
+
+/// The observer: owns the candidate set (the per-tick state) for one robot.
+class GraspObserver {
+ public:
+  GraspObserver(const RobotModel& model, const Eigen::Isometry3d& T_world_base, const Eigen::VectorXd& q_home,
+                ObserverConfig config = {});
+
+  /// Re-seeds every candidate at q (new random bases, age 0).
+  void reset(const Eigen::VectorXd& q);
+  /// One tick: one Gauss-Newton step per candidate towards the cuboid, age + 1, re-cost, rank.
+  /// Candidates that diverged or stayed infeasible too long are re-seeded at q_t.
+  void update(const Eigen::VectorXd& q_t, const TrackedCuboid& object, const Environment& environment);
+
+  const std::vector<GraspCandidate>& candidates() const { return candidates_; }
+  /// Index of the best feasible candidate, nullopt when none is feasible.
+  std::optional<int> best() const { return best_; }
+  const ObserverConfig& config() const { return config_; }
+  const Kinematics& kinematics() const { return kin_; }
+  const CollisionModel& collision_model() const { return collision_; }
+  int reseeds() const { return reseeds_; }
+
+  /// Evaluates a configuration against a cuboid (what update() stores in each candidate).
+  void evaluate(GraspCandidate& candidate, const TrackedCuboid& object, const Environment& environment);
+
+ private:
+  void seed(GraspCandidate& candidate, const Eigen::VectorXd& q);
+  struct NormalEquations;
+  /// The objective at q; when `ne` is given, also its Gauss-Newton normal equations.
+  double objective(const Eigen::VectorXd& q, int age, const Eigen::Matrix3d& R_random, const TrackedCuboid& object,
+                   const Environment& environment, NormalEquations* ne);
+  void gauss_newton_step(GraspCandidate& candidate, const TrackedCuboid& object, const Environment& environment);
+  bool is_hand_link(int link) const { return hand_link_[static_cast<std::size_t>(link)]; }
+
+  const RobotModel* model_;
+  ObserverConfig config_;
+  Kinematics kin_;
+  CollisionModel collision_;
+  Eigen::VectorXd q_home_, q_lower_, q_upper_;
+  std::vector<bool> hand_link_;
+  std::vector<GraspCandidate> candidates_;
+  std::optional<int> best_;
+  std::mt19937_64 rng_;
+  int reseeds_ = 0;
+};
+
+}  // namespace thorgrasp::grasp

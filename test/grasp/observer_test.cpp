@@ -1,0 +1,220 @@
+#include "grasp/observer.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "grasp/backstepping.hpp"
+#include "grasp/grasp_controller.hpp"
+#include "grasp/ik.hpp"
+
+namespace thorgrasp::grasp {
+namespace {
+
+const std::filesystem::path kPandaUrdf = std::filesystem::path(THORGRASP_SOURCE_DIR) / "assets/panda/panda.urdf";
+
+Eigen::VectorXd home() {
+  Eigen::VectorXd q(7);
+  q << 0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785;
+  return q;
+}
+
+// The table of the shipped scenes: top face at z = 0.
+Environment table_environment() {
+  Environment env;
+  Cuboid table;
+  table.T_world_box.translation() = Eigen::Vector3d(0.45, 0.0, -0.025);
+  table.half_extents_m = Eigen::Vector3d(0.6, 0.8, 0.025);
+  env.table = table;
+  return env;
+}
+
+// A box standing on the table at (x, y) turned by yaw about z.
+TrackedCuboid standing_box(double x, double y, double yaw_rad, const Eigen::Vector3d& size_m) {
+  TrackedCuboid box;
+  box.T_world_box.translation() = Eigen::Vector3d(x, y, 0.5 * size_m.z());
+  box.T_world_box.linear() = Eigen::AngleAxisd(yaw_rad, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  box.size_m = size_m;
+  return box;
+}
+
+TEST(Observer, WeightingFunctionsFollowThePaper) {
+  const double alpha = 40.0;
+  EXPECT_NEAR(f_inc(20.0, alpha), 0.5, 1e-15);
+  EXPECT_NEAR(f_dec(20.0, alpha), 0.5, 1e-15);
+  EXPECT_NEAR(f_inc(0.0, alpha), 1.0 / (1.0 + std::exp(20.0)), 1e-15);
+  EXPECT_NEAR(f_dec(0.0, alpha), 1.0 / (1.0 + std::exp(-20.0)), 1e-15);
+  for (double a : {0.0, 5.0, 19.0, 21.0, 60.0}) EXPECT_NEAR(f_inc(a, alpha) + f_dec(a, alpha), 1.0, 1e-12) << a;
+  EXPECT_LT(f_inc(10.0, alpha), f_inc(11.0, alpha));
+  EXPECT_GT(f_dec(10.0, alpha), f_dec(11.0, alpha));
+}
+
+TEST(Observer, RankingPutsInsideFirstThenCentreDistanceThenHoming) {
+  GraspCandidate outside, far, near, near_low_home, near_high_home;
+  outside.feasible = true, outside.inside = false, outside.centre_distance_m = 0.001;
+  far.feasible = true, far.inside = true, far.centre_distance_m = 0.03;
+  near.feasible = true, near.inside = true, near.centre_distance_m = 0.01, near.home_cost = 1.0;
+  near_low_home = near, near_low_home.centre_distance_m = 0.0104, near_low_home.home_cost = 0.5;
+  near_high_home = near, near_high_home.home_cost = 2.0;
+  EXPECT_TRUE(ranks_before(far, outside));
+  EXPECT_FALSE(ranks_before(outside, far));
+  EXPECT_TRUE(ranks_before(near, far));
+  // Within the 1 mm tie the homing cost decides, beyond it the distance.
+  EXPECT_TRUE(ranks_before(near_low_home, near));
+  EXPECT_TRUE(ranks_before(near, near_high_home));
+  near_low_home.centre_distance_m = 0.0115;
+  EXPECT_TRUE(ranks_before(near, near_low_home));
+}
+
+TEST(Observer, CandidatesConvergeToFeasibleGraspsOfAStandingBox) {
+  const RobotModel model = load_urdf(kPandaUrdf);
+  ObserverConfig config;
+  GraspObserver observer(model, Eigen::Isometry3d::Identity(), home(), config);
+  const TrackedCuboid box = standing_box(0.5, 0.05, 20.0 * M_PI / 180.0, {0.05, 0.05, 0.15});
+  const Environment env = table_environment();
+  for (int tick = 0; tick < 300; ++tick) observer.update(home(), box, env);
+
+  ASSERT_TRUE(observer.best().has_value());
+  const GraspCandidate& best = observer.candidates()[static_cast<std::size_t>(*observer.best())];
+  EXPECT_TRUE(best.feasible);
+  EXPECT_TRUE(best.inside);
+  EXPECT_LT(best.centre_distance_m, 0.03);
+  // The closing direction lies along one of the box's 5 cm edges.
+  const Eigen::Vector3d e_close = best.T_world_tcp.linear().col(1);
+  const double along_x = std::abs(e_close.dot(box.T_world_box.linear().col(0)));
+  const double along_y = std::abs(e_close.dot(box.T_world_box.linear().col(1)));
+  EXPECT_GT(std::max(along_x, along_y), std::cos(3.0 * M_PI / 180.0));
+  EXPECT_LE(best.closing_extent_m, 0.08);
+  EXPECT_GE(best.min_distance_m, -config.max_penetration_m);
+  int feasible = 0;
+  for (const GraspCandidate& c : observer.candidates()) feasible += c.feasible ? 1 : 0;
+  EXPECT_GE(feasible, 3);
+}
+
+TEST(Observer, DifferentRandomBasesEndAtDifferentApproachAxes) {
+  const RobotModel model = load_urdf(kPandaUrdf);
+  GraspObserver observer(model, Eigen::Isometry3d::Identity(), home());
+  const TrackedCuboid box = standing_box(0.5, 0.0, 0.0, {0.06, 0.06, 0.06});
+  const Environment env = table_environment();
+  for (int tick = 0; tick < 300; ++tick) observer.update(home(), box, env);
+  std::vector<Eigen::Vector3d> approaches;
+  for (const GraspCandidate& c : observer.candidates()) {
+    if (c.feasible) approaches.push_back(c.T_world_tcp.linear().col(2));
+  }
+  ASSERT_GE(approaches.size(), 2u);
+  double widest_rad = 0.0;
+  for (std::size_t i = 0; i < approaches.size(); ++i) {
+    for (std::size_t j = i + 1; j < approaches.size(); ++j) {
+      widest_rad = std::max(widest_rad, std::acos(std::clamp(approaches[i].dot(approaches[j]), -1.0, 1.0)));
+    }
+  }
+  EXPECT_GT(widest_rad, 30.0 * M_PI / 180.0);
+}
+
+TEST(Observer, PositionAndAlignmentMapsReachASmallCube) {
+  // A 4 cm cube floating in free space (no table, no collision with the palm possible at the centre):
+  // the TCP reaches its centre and the closing axis one of its axes.
+  const RobotModel model = load_urdf(kPandaUrdf);
+  std::mt19937_64 rng(7);
+  std::uniform_real_distribution<double> x(0.35, 0.6), y(-0.25, 0.25), z(0.15, 0.45), yaw(-M_PI, M_PI);
+  int converged = 0;
+  for (int trial = 0; trial < 10; ++trial) {
+    ObserverConfig config;
+    config.seed = 100 + trial;
+    GraspObserver observer(model, Eigen::Isometry3d::Identity(), home(), config);
+    TrackedCuboid cube = standing_box(x(rng), y(rng), yaw(rng), {0.04, 0.04, 0.04});
+    cube.T_world_box.translation().z() = z(rng);
+    for (int tick = 0; tick < 300; ++tick) observer.update(home(), cube, Environment{});
+    ASSERT_TRUE(observer.best().has_value()) << trial;
+    const GraspCandidate& best = observer.candidates()[static_cast<std::size_t>(*observer.best())];
+    const Eigen::Vector3d e_close = best.T_world_tcp.linear().col(1);
+    double aligned = 0.0;
+    for (int k = 0; k < 3; ++k) aligned = std::max(aligned, std::abs(e_close.dot(cube.T_world_box.linear().col(k))));
+    if (best.centre_distance_m < 0.005 && aligned > std::cos(2.0 * M_PI / 180.0)) ++converged;
+  }
+  EXPECT_GE(converged, 9);
+}
+
+TEST(Observer, AWideObjectHasNoFeasibleGrasp) {
+  // 0.12 m along every axis: no closing direction spans it.
+  const RobotModel model = load_urdf(kPandaUrdf);
+  GraspObserver observer(model, Eigen::Isometry3d::Identity(), home());
+  const TrackedCuboid box = standing_box(0.5, 0.0, 0.0, {0.12, 0.12, 0.12});
+  for (int tick = 0; tick < 200; ++tick) observer.update(home(), box, table_environment());
+  EXPECT_FALSE(observer.best().has_value());
+  for (const GraspCandidate& c : observer.candidates()) EXPECT_FALSE(c.feasible);
+}
+
+TEST(PoseIk, ReachesPosesOfNearbyConfigurations) {
+  const RobotModel model = load_urdf(kPandaUrdf);
+  Kinematics kin(model);
+  std::mt19937_64 rng(3);
+  std::uniform_real_distribution<double> u(-0.4, 0.4);
+  int reached = 0;
+  for (int trial = 0; trial < 50; ++trial) {
+    Eigen::VectorXd q_goal = home();
+    for (int j = 0; j < 7; ++j) q_goal[j] += u(rng);
+    q_goal = q_goal.cwiseMax(model.lower_limits()).cwiseMin(model.upper_limits());
+    kin.update(q_goal);
+    const Eigen::Isometry3d T_goal = kin.tcp_pose();
+    PoseIkConfig config;
+    config.iterations = 50;
+    const PoseIkResult r = solve_tcp_pose(kin, home(), T_goal, config);
+    if (r.position_error_m < 1e-4 && r.rotation_error_rad < 1e-3) ++reached;
+  }
+  EXPECT_GE(reached, 48);
+}
+
+TEST(Backstepping, PolylineClosestPointAndArcLength) {
+  std::vector<Eigen::VectorXd> T = {Eigen::Vector2d(0, 0), Eigen::Vector2d(1, 0), Eigen::Vector2d(1, 1)};
+  const PolylinePoint p = closest_on_polyline(T, Eigen::Vector2d(0.4, -0.3));
+  EXPECT_NEAR(p.s, 0.4, 1e-12);
+  EXPECT_NEAR(p.length, 2.0, 1e-12);
+  EXPECT_NEAR(closest_on_polyline(T, Eigen::Vector2d(1.5, 0.7)).s, 1.7, 1e-12);
+  EXPECT_TRUE(polyline_at(T, 1.25).isApprox(Eigen::Vector2d(1, 0.25)));
+  EXPECT_TRUE(polyline_at(T, 5.0).isApprox(Eigen::Vector2d(1, 1)));
+}
+
+TEST(Backstepping, StepsBackFromAnObstacleOnTheStraightLineThenReachesTheGoal) {
+  // The arm was dragged aside (q_start); the straight step from there towards the target
+  // trajectory T = q0 -> q* passes through a box (the paper's figure): it must back off towards
+  // q0, then reach q* along T without ever ending a tick in collision.
+  const RobotModel model = load_urdf(kPandaUrdf);
+  const Eigen::VectorXd q0 = home();
+  Kinematics kin(model);
+  Eigen::VectorXd q_star(7), q_start(7);
+  q_star << 0.3, 0.3, 0.0, -2.0, 0.0, 2.3, 1.1;
+  q_start << -0.9, 0.45, 0.0, -1.8, 0.0, 2.25, 1.1;
+  const std::vector<Eigen::VectorXd> T = {q0, q_star};
+  const Eigen::VectorXd q_towards = polyline_at(T, closest_on_polyline(T, q_start).s + 0.05);
+  // The obstacle: a box at the TCP of a configuration a third of the way from q_start towards T.
+  kin.update(q_start + 0.35 * (q_towards - q_start));
+  TrackedCuboid obstacle;
+  obstacle.T_world_box.translation() = kin.tcp_pose().translation();
+  obstacle.size_m = Eigen::Vector3d(0.06, 0.06, 0.06);
+
+  BacksteppingController controller(model, Eigen::Isometry3d::Identity(), q0);
+  ASSERT_FALSE(controller.collides(q_start, &obstacle, Environment{}));
+  ASSERT_TRUE(controller.collides(q_start + 0.35 * (q_towards - q_start), &obstacle, Environment{}));
+  for (int i = 0; i <= 50; ++i) ASSERT_FALSE(controller.collides(q0 + i / 50.0 * (q_star - q0), &obstacle, Environment{})) << i;
+
+  Eigen::VectorXd q = q_start;
+  const double dt = 1.0 / 120.0;
+  bool arrived = false;
+  int collisions = 0;
+  for (int tick = 0; tick < 4000 && !arrived; ++tick) {
+    const MotionStep m = controller.step(q, q_star, {}, &obstacle, Environment{}, dt);
+    // Never faster than the joint velocity limits allow.
+    ASSERT_TRUE(((m.q_next - q).cwiseAbs().array() <= model.velocity_limits().array() * dt + 1e-12).all());
+    q = m.q_next;
+    arrived = m.arrived;
+    collisions += controller.collides(q, &obstacle, Environment{}) ? 1 : 0;
+  }
+  EXPECT_TRUE(arrived);
+  EXPECT_GT(controller.backsteps(), 0);
+  EXPECT_EQ(collisions, 0);
+}
+
+}  // namespace
+}  // namespace thorgrasp::grasp
