@@ -152,13 +152,13 @@ json run_episode(const physics::Scene& scene, const EpisodeOptions& options) {
   }
   const grasp::Cuboid table = table_cuboid(scene.table);
   std::vector<double> control_ms;
-  const double z_start = scene.objects[target].T_world_object.translation().z();
+  double z_at_close = scene.objects[target].T_world_object.translation().z();  // where the last grasp closed
 
   // The tracker of the target, started from the top-down detection.
   std::unique_ptr<perception::ObjectTracker> tracker;
   std::optional<TargetDetection> start;
   if (options.tracker != "none" && !scene.objects.empty()) {
-    tracker = make_tracker(options.tracker);
+    tracker = make_tracker(options.tracker, scene.tracker);
     std::mt19937_64 detection_rng(scene.seed * 0x9E3779B97F4A7C15ull + 29);
     start = detect_target(scene, world, view, target, detection_rng);
   }
@@ -228,6 +228,7 @@ json run_episode(const physics::Scene& scene, const EpisodeOptions& options) {
           json& robot = line["robots"][c.robot];
           robot["phase"] = grasp::phase_name(c.last.phase);
           robot["backstep"] = c.last.backstep;
+          if (c.last.backstep) robot["blocking"] = c.last.blocking;
           robot["retries"] = c.controller->retries();
           const auto chosen = c.controller->chosen();
           robot["candidate"] = chosen ? json(*chosen) : json(nullptr);
@@ -268,7 +269,7 @@ json run_episode(const physics::Scene& scene, const EpisodeOptions& options) {
           }
           char text[160];
           std::snprintf(text, sizeof text, "%s: %s%s  retries %d  backsteps %d", scene.robots[c.robot].name.c_str(),
-                        grasp::phase_name(c.last.phase), c.last.backstep ? " (BACKSTEP)" : "", g.retries(),
+                        grasp::phase_name(c.last.phase), c.last.backstep ? (" BACKSTEP: " + c.last.blocking).c_str() : "", g.retries(),
                         g.backsteps());
           hud.lines.push_back(text);
         }
@@ -305,6 +306,9 @@ json run_episode(const physics::Scene& scene, const EpisodeOptions& options) {
         }
         const auto control_start = Clock::now();
         c.last = c.controller->step(input, control_dt);
+        if (c.last.phase == grasp::GraspPhase::Close && c.robot == controlled.front().robot) {
+          z_at_close = world.object_pose(target).translation().z();
+        }
         control_ms.push_back(1e3 * seconds_since(control_start));
         world.command(c.robot, {c.last.q_target, c.last.gripper_width_m});
         world.set_phase(c.robot, grasp::phase_name(c.last.phase));
@@ -370,7 +374,7 @@ json run_episode(const physics::Scene& scene, const EpisodeOptions& options) {
     const ControlledRobot& main = controlled.front();
     const grasp::GraspController& g = *main.controller;
     const auto held = world.held_object(main.robot);
-    const double lift_m = world.object_pose(target).translation().z() - z_start;
+    const double lift_m = world.object_pose(target).translation().z() - z_at_close;
     const bool success = held && *held == target && lift_m >= scene.success.lift_m &&
                          g.phase() == grasp::GraspPhase::Hold;
     grasp::GraspFailure failure = grasp::GraspFailure::None;

@@ -44,7 +44,15 @@ BacksteppingController::BacksteppingController(const RobotModel& model, const Ei
       collision_(model),
       q_home_(q_home),
       dq_max_(model.velocity_limits()),
-      hand_link_(hand_links(kin_)) {}
+      hand_link_(hand_links(kin_)),
+      finger_link_(model.links.size(), false) {
+  for (int l : finger_links(model)) finger_link_[static_cast<std::size_t>(l)] = true;
+}
+
+double BacksteppingController::object_margin(int link) const {
+  const auto l = static_cast<std::size_t>(link);
+  return finger_link_[l] ? config_.margin_finger_m : (hand_link_[l] ? config_.margin_hand_m : config_.margin_arm_m);
+}
 
 Eigen::VectorXd BacksteppingController::limited_step(const Eigen::VectorXd& q_t, const Eigen::VectorXd& q_goal,
                                                      double dt_s) const {
@@ -63,21 +71,24 @@ Eigen::VectorXd BacksteppingController::limited_step(const Eigen::VectorXd& q_t,
 
 bool BacksteppingController::collides(const Eigen::VectorXd& q, const TrackedCuboid* object, const Environment& env) {
   kin_.update(q);
+  const auto block = [&](const Distance& d, const char* what) {
+    blocking_ = model_->links[static_cast<std::size_t>(d.link)].name + " - " + what;
+    return true;
+  };
   if (object) {
     const Cuboid box{object->T_world_box, 0.5 * object->size_m};
     for (const Distance& d : collision_.distances(kin_, box)) {
-      const double m = hand_link_[static_cast<std::size_t>(d.link)] ? config_.margin_hand_m : config_.margin_arm_m;
-      if (d.distance_m < m) return true;
+      if (d.distance_m < object_margin(d.link)) return block(d, "object");
     }
   }
   if (env.table) {
     for (const Distance& d : collision_.distances(kin_, *env.table, {0})) {
-      if (d.distance_m < config_.margin_table_m) return true;
+      if (d.distance_m < config_.margin_table_m) return block(d, "table");
     }
   }
   for (const OtherRobot& other : env.robots) {
     for (const Distance& d : collision_.distances(kin_, *other.collision, *other.kinematics)) {
-      if (d.distance_m < config_.margin_robot_m) return true;
+      if (d.distance_m < config_.margin_robot_m) return block(d, "robot");
     }
   }
   return false;
@@ -93,9 +104,8 @@ Eigen::VectorXd BacksteppingController::clearance_gradient(const Eigen::VectorXd
     }
   };
   if (object) {
-    add(collision_.distances(kin_, Cuboid{object->T_world_box, 0.5 * object->size_m}), [&](const Distance& d) {
-      return hand_link_[static_cast<std::size_t>(d.link)] ? config_.margin_hand_m : config_.margin_arm_m;
-    });
+    add(collision_.distances(kin_, Cuboid{object->T_world_box, 0.5 * object->size_m}),
+        [&](const Distance& d) { return object_margin(d.link); });
   }
   if (env.table) add(collision_.distances(kin_, *env.table, {0}), [&](const Distance&) { return config_.margin_table_m; });
   for (const OtherRobot& other : env.robots) {
@@ -130,6 +140,7 @@ MotionStep BacksteppingController::step(const Eigen::VectorXd& q_t, const Eigen:
   const Eigen::VectorXd q_forward = limited_step(q_t, q_goal, dt_s);
   if (!out.arrived && (collides(q_forward, object, env) || collides(q_check, object, env))) {
     out.backstep = true;
+    out.blocking = blocking_;
     ++backsteps_;
     const Eigen::VectorXd back = q_home_ - q_t;
     const double back_norm = back.norm();

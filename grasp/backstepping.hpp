@@ -5,6 +5,7 @@
 // it towards q*) would end in collision, step towards q0 instead. T changes whenever q* does.
 
 #include <Eigen/Core>
+#include <string>
 #include <vector>
 
 #include "grasp/observer.hpp"
@@ -17,7 +18,8 @@ struct BacksteppingConfig {
   double speed_radps = 0.7;         ///< largest joint-space speed (norm of dq)
   double velocity_fraction = 0.5;   ///< per-joint cap: this share of each joint's velocity limit
   double margin_arm_m = 0.01;       ///< a step ending nearer than this (arm links to the object) collides
-  double margin_hand_m = -0.002;    ///< hand and fingers to the object (negative: tolerated overlap with the tracked box)
+  double margin_hand_m = -0.002;    ///< hand (palm) to the object (negative: tolerated overlap with the tracked box)
+  double margin_finger_m = -0.006;  ///< fingers to the object: the box of a round object is wider than the object
   double margin_table_m = -0.002;   ///< any link to the table
   double margin_robot_m = 0.02;     ///< between robots
   double arrived_rad = 0.01;        ///< |q_t - q*| below this: arrived
@@ -29,6 +31,7 @@ struct MotionStep {
   bool backstep = false;       ///< stepped towards q0 because the forward step would collide
   double progress = 0.0;       ///< arc-length position of q_s on T, 0 at q0 .. 1 at q*
   bool arrived = false;        ///< q_t is at q*
+  std::string blocking;        ///< when backstepping: "<link> - object|table|robot", what the forward step hit
 };
 
 /// The controller for one robot. State between ticks: none besides the counters (T is rebuilt
@@ -60,8 +63,10 @@ class BacksteppingController {
   Kinematics kin_;
   CollisionModel collision_;
   Eigen::VectorXd q_home_, dq_max_;
-  std::vector<bool> hand_link_;
+  std::vector<bool> hand_link_, finger_link_;
+  double object_margin(int link) const;
   int backsteps_ = 0;
+  std::string blocking_;
 };
 
 /// The point of the polyline `points` nearest to q: its arc-length parameter (m of joint space,

@@ -8,7 +8,7 @@ namespace thorgrasp::grasp {
 const char* phase_name(GraspPhase phase) {
   switch (phase) {
     case GraspPhase::Approach: return "approach";
-    case GraspPhase::PreGrasp: return "pre-grasp";
+    case GraspPhase::PreGrasp: return "pregrasp";
     case GraspPhase::Close: return "close";
     case GraspPhase::Verify: return "verify";
     case GraspPhase::Lift: return "lift";
@@ -67,14 +67,22 @@ void GraspController::retry(GraspFailure reason, double t_s) {
 
 void GraspController::choose_candidate() {
   const std::vector<GraspCandidate>& c = observer_.candidates();
-  const auto usable = [&](int i) { return c[static_cast<std::size_t>(i)].feasible && c[static_cast<std::size_t>(i)].inside; };
-  if (chosen_ && !usable(*chosen_)) chosen_.reset();
+  const auto at = [&](int i) -> const GraspCandidate& { return c[static_cast<std::size_t>(i)]; };
+  const auto usable = [&](int i) { return at(i).feasible && at(i).inside; };
+  // The followed candidate survives short lapses (tracking noise flickers feasibility).
+  if (chosen_) {
+    unusable_ticks_ = usable(*chosen_) ? 0 : unusable_ticks_ + 1;
+    if (unusable_ticks_ > config_.chosen_patience_ticks) chosen_.reset();
+  }
   const std::optional<int> best = observer_.best();
   if (!best) return;
-  // Hysteresis: another candidate takes over only when clearly nearer the centre.
-  if (!chosen_ || c[static_cast<std::size_t>(*best)].centre_distance_m <
-                      c[static_cast<std::size_t>(*chosen_)].centre_distance_m - config_.switch_improvement_m) {
+  // Hysteresis: a settled candidate takes over only when clearly nearer the centre.
+  const bool settled = at(*best).age >= config_.observer.alpha_ticks;
+  if (!chosen_ || (settled && usable(*chosen_) &&
+                   at(*best).centre_distance_m < at(*chosen_).centre_distance_m - config_.switch_improvement_m) ||
+      (!usable(*chosen_) && unusable_ticks_ > config_.chosen_patience_ticks / 2)) {
     chosen_ = best;
+    unusable_ticks_ = 0;
   }
 }
 
@@ -157,6 +165,7 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
       const MotionStep m = motion_.step(q_cmd_, q_star_, {q_pre_}, &*in.object, in.environment, speed * dt_s);
       q_cmd_ = m.q_next;
       out.backstep = m.backstep;
+      out.blocking = m.blocking;
       const GraspPhase now = final_segment && !m.backstep ? GraspPhase::PreGrasp : GraspPhase::Approach;
       if (now != phase_) enter(now, t);
 

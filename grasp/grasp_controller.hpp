@@ -31,7 +31,8 @@ struct GraspConfig {
   double pregrasp_distance_m = 0.08;       ///< pre-grasp stand-off of the TCP back along the approach axis
   double pregrasp_speed_fraction = 0.35;   ///< share of the motion speed for pre-grasp -> grasp
   double grasp_position_tolerance_m = 0.01;   ///< TCP this near the candidate's TCP: close
-  double switch_improvement_m = 0.01;      ///< another candidate must be this much nearer the centre to take over
+  double switch_improvement_m = 0.02;      ///< another candidate must be this much nearer the centre to take over
+  int chosen_patience_ticks = 30;          ///< the followed candidate may be unusable this long before it is dropped
   double replan_rad = 0.25;                ///< q* moving farther than this in pre-grasp: back to approach
   double gripper_open_m = 0.08;            ///< width while approaching
   double gripper_closed_m = 0.0;           ///< commanded width when closing (the motor is force-limited)
@@ -45,7 +46,7 @@ struct GraspConfig {
   double lift_speed_mps = 0.08;            ///< TCP speed while lifting
   double slip_width_m = 0.01;              ///< fingers closing this much further after the grasp: slipped
   double drop_distance_m = 0.04;           ///< tracked object this far from the kinematic-map pose: dropped
-  double disturbance_rad = 0.25;           ///< measured q this far from the command: the arm is being moved
+  double disturbance_rad = 0.08;           ///< measured q this far from the command (any joint): the arm is being moved
   double lost_timeout_s = 4.0;             ///< tracking lost this long: failure tracking_lost
   double no_grasp_timeout_s = 8.0;         ///< no feasible candidate this long: failure no_feasible_grasp
   int max_retries = 8;                     ///< more retries: failure (the last reason)
@@ -66,6 +67,7 @@ struct GraspOutput {
   double gripper_width_m = 0.08;
   GraspPhase phase = GraspPhase::Approach;
   bool backstep = false;
+  std::string blocking;   ///< what a backstep avoided ("<link> - object|table|robot")
 };
 
 class GraspController {
@@ -108,6 +110,7 @@ class GraspController {
   GraspFailure failure_ = GraspFailure::None;
   GraspFailure last_retry_reason_ = GraspFailure::None;
   std::optional<int> chosen_;
+  int unusable_ticks_ = 0;
   Eigen::VectorXd q_star_, q_pre_;
   std::optional<TrackedCuboid> last_object_;
   double phase_start_s_ = 0.0;

@@ -63,6 +63,12 @@ std::vector<bool> hand_links(const Kinematics& kin) {
   return hand;
 }
 
+std::vector<int> finger_links(const RobotModel& model) {
+  std::vector<int> links;
+  for (int j : model.finger_joints) links.push_back(model.joints[static_cast<std::size_t>(j)].child_link);
+  return links;
+}
+
 double f_inc(double age, double alpha) { return 1.0 / (1.0 + std::exp(0.5 * alpha - age)); }
 double f_dec(double age, double alpha) { return 1.0 / (1.0 + std::exp(age - 0.5 * alpha)); }
 
@@ -85,6 +91,7 @@ GraspObserver::GraspObserver(const RobotModel& model, const Eigen::Isometry3d& T
       q_upper_(model.upper_limits()),
       rng_(config.seed) {
   hand_link_ = hand_links(kin_);
+  finger_links_ = finger_links(model);
   candidates_.resize(static_cast<std::size_t>(std::max(config.candidates, 1)));
   reset(q_home);
 }
@@ -182,7 +189,7 @@ double GraspObserver::objective(const Eigen::VectorXd& q, int age, const Eigen::
     }
   };
   const Cuboid object_box{object.T_world_box, 0.5 * object.size_m};
-  hinges(collision_.distances(kin_, object_box),
+  hinges(collision_.distances(kin_, object_box, finger_links_),
          [&](const Distance& d) { return is_hand_link(d.link) ? config_.margin_hand_m : config_.margin_arm_m; }, w_inc);
   if (env.table) {
     hinges(collision_.distances(kin_, *env.table, {0}), [&](const Distance&) { return config_.margin_table_m; }, 1.0);
@@ -251,7 +258,7 @@ void GraspObserver::evaluate(GraspCandidate& c, const TrackedCuboid& object, con
   // Collision distances.
   double min_d = std::numeric_limits<double>::infinity();
   const Cuboid object_box{object.T_world_box, 0.5 * object.size_m};
-  for (const Distance& d : collision_.distances(kin_, object_box)) {
+  for (const Distance& d : collision_.distances(kin_, object_box, finger_links_)) {
     min_d = std::min(min_d, d.distance_m);
   }
   if (env.table) {

@@ -42,12 +42,13 @@ struct ObserverConfig {
   double step_regularization = 0.05;   ///< W = w I: the ||dq||_W^2 term of each Gauss-Newton step
   double lambda_position = 1000.0;      ///< phi_pos: TCP to the cuboid centre (m)
   double lambda_alignment = 2000.0;     ///< phi_align: closing axis along one of the cuboid's axes
-  double lambda_collision = 1000.0;    ///< phi_coll: hinge (d - m)[d < m] (m)
+  double lambda_collision = 1.0e5;     ///< phi_coll: hinge (d - m)[d < m] (m)
   double lambda_limits = 1000.0;       ///< phi_limit: hinge beyond the joint limits (rad)
   double lambda_home = 0.02;           ///< phi_home: q - q_home (rad)
   double lambda_random = 10.0;         ///< phi_rand: end-effector axes along the candidate's random basis
   double margin_arm_m = 0.03;          ///< m of the arm links (link0..link7) against the object
-  double margin_hand_m = 0.004;        ///< m of the hand and fingers against the object
+  double margin_hand_m = 0.004;        ///< m of the hand (palm) against the object; the fingers are left out:
+                                       ///< a TCP inside the cuboid with a closing extent that fits puts them beside it
   double margin_table_m = 0.01;        ///< m of every link against the table
   double margin_robot_m = 0.05;        ///< m between robots
   double limit_margin_rad = 0.05;      ///< phi_limit starts this far inside the limits
@@ -88,6 +89,8 @@ struct GraspCandidate {
 /// Which links belong to the hand (moved by every arm joint, but not the last arm link itself):
 /// the hand, its TCP frame and the fingers. Indexed like RobotModel::links.
 std::vector<bool> hand_links(const Kinematics& kin);
+/// The finger links (children of the finger joints).
+std::vector<int> finger_links(const RobotModel& model);
 
 /// The ranking of the paper: feasible and inside first, then the smaller distance to the centre
 /// (ties within `tie_m`), then the lower homing cost. Returns whether a ranks before b.
@@ -131,6 +134,7 @@ class GraspObserver {
   CollisionModel collision_;
   Eigen::VectorXd q_home_, q_lower_, q_upper_;
   std::vector<bool> hand_link_;
+  std::vector<int> finger_links_;
   std::vector<GraspCandidate> candidates_;
   std::optional<int> best_;
   std::mt19937_64 rng_;

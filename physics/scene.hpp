@@ -14,6 +14,7 @@
 
 #include "grasp/grasp_controller.hpp"
 #include "perception/camera_model.hpp"
+#include "perception/tracker_config.hpp"
 #include "physics/camera_noise.hpp"
 #include "physics/renderer.hpp"
 
@@ -118,7 +119,7 @@ struct RobotSpec {
 
 /// When an episode counts as a success.
 struct SuccessSpec {
-  double lift_m = 0.10;   ///< the target must end at least this far above where it started, held by the robot
+  double lift_m = 0.10;   ///< the target must end held by the robot, at least this far above where it was when the grasp closed
 };
 
 /// A pinhole RGB-D camera in the scene.
@@ -237,6 +238,7 @@ struct Scene {
   std::vector<RobotSpec> robots;
   std::vector<CameraSpec> cameras;
   std::vector<PerturbationSpec> perturbations;
+  perception::TrackerConfig tracker;  ///< settings of the trackers and the detection ("tracker" section)
   grasp::GraspConfig grasp;  ///< settings of every robot's grasp controller
   SuccessSpec success;
 

@@ -851,7 +851,8 @@ void read_grasp_settings(const Node& node, grasp::GraspConfig& config) {
                     {"disturbance_rad", &G::disturbance_rad, positive},
                     {"lost_timeout_s", &G::lost_timeout_s, positive},
                     {"no_grasp_timeout_s", &G::no_grasp_timeout_s, positive}},
-                   {{"max_retries", &G::max_retries, 0, 1000}}, {"observer", "motion", "ik"});
+                   {{"max_retries", &G::max_retries, 0, 1000}, {"chosen_patience_ticks", &G::chosen_patience_ticks, 0, 100000}},
+                   {"observer", "motion", "ik"});
   if (config.gripper_closed_m > config.gripper_open_m) {
     node.fail("expected gripper_closed_m <= gripper_open_m, got " + format_number(config.gripper_closed_m) + " > " +
               format_number(config.gripper_open_m));
@@ -885,6 +886,7 @@ void read_grasp_settings(const Node& node, grasp::GraspConfig& config) {
                       {"velocity_fraction", &M::velocity_fraction, Range::interval(0.0, true, 1.0, false)},
                       {"margin_arm_m", &M::margin_arm_m, any},
                       {"margin_hand_m", &M::margin_hand_m, any},
+                      {"margin_finger_m", &M::margin_finger_m, any},
                       {"margin_table_m", &M::margin_table_m, any},
                       {"margin_robot_m", &M::margin_robot_m, any},
                       {"arrived_rad", &M::arrived_rad, positive}},
@@ -1200,9 +1202,258 @@ void resolve_after(const Context& context, const std::vector<PerturbationSpec>& 
   }
 }
 
+// ---- The trackers' settings (the "tracker" section) ----
+//
+// Every key is the name of the member it sets in perception/tracker_config.hpp; an absent key keeps
+// the struct's default.
+
+/// The settings of one struct that the tracker section reads: numbers, integers and flags.
+template <typename Config>
+struct TrackerSettings {
+  struct Real {
+    std::string_view key;
+    double Config::*member;
+    Range range;
+  };
+  struct Whole {
+    std::string_view key;
+    int Config::*member;
+    int lo, hi;
+  };
+  struct Flag {
+    std::string_view key;
+    bool Config::*member;
+  };
+  std::vector<Real> reals;
+  std::vector<Whole> wholes;
+  std::vector<Flag> flags;
+  std::vector<std::string_view> other_keys;  ///< read by the caller (strings, arrays, objects)
+
+  /// Checks the keys of `node`, then reads every listed member that is present.
+  void read(const Node& node, Config& config) const {
+    std::vector<std::string_view> keys;
+    for (const Real& s : reals) keys.push_back(s.key);
+    for (const Whole& s : wholes) keys.push_back(s.key);
+    for (const Flag& s : flags) keys.push_back(s.key);
+    keys.insert(keys.end(), other_keys.begin(), other_keys.end());
+    node.expect_keys(keys);
+    for (const Real& s : reals) node.read(s.key, config.*(s.member), s.range);
+    for (const Whole& s : wholes) node.read(s.key, config.*(s.member), s.lo, s.hi);
+    for (const Flag& s : flags) node.read(s.key, config.*(s.member));
+  }
+};
+
+/// Fails at `node` unless small <= large ("expected a <= b, got 3 > 2").
+void expect_ordered(const Node& node, std::string_view small_key, double small, std::string_view large_key,
+                    double large) {
+  if (small > large) {
+    node.fail("expected " + std::string(small_key) + " <= " + std::string(large_key) + ", got " +
+              format_number(small) + " > " + format_number(large));
+  }
+}
+
+void read_thor_settings(const Node& node, perception::ThorConfig& config) {
+  using C = perception::ThorConfig;
+  TrackerSettings<C>{.reals = {{"lower_bound_l", &C::lower_bound_l, Range::unit()},
+                               {"min_lower_bound", &C::min_lower_bound, Range::interval(-1.0, false, 1.0, false)},
+                               {"min_fill_residual", &C::min_fill_residual, Range::unit()},
+                               {"min_relative_det_gain", &C::min_relative_det_gain, Range::non_negative()}},
+                     .wholes = {{"lt_capacity", &C::lt_capacity, 1, 64},
+                                {"st_capacity", &C::st_capacity, 1, 64},
+                                {"st_update_interval_frames", &C::st_update_interval_frames, 1, 1000000}},
+                     .flags = {{"dynamic_lower_bound", &C::dynamic_lower_bound}},
+                     .other_keys = {}}
+      .read(node, config);
+}
+
+void read_siamese_settings(const Node& node, perception::SiameseConfig& config) {
+  using C = perception::SiameseConfig;
+  const Range unit = Range::unit();
+  TrackerSettings<C>{.reals = {{"context_amount", &C::context_amount, Range::non_negative()},
+                               {"context_weight", &C::context_weight, unit},
+                               {"mask_inset_cells", &C::mask_inset_cells, Range::non_negative()},
+                               {"scale_penalty", &C::scale_penalty, Range::interval(0.0, true, 1.0, false)},
+                               {"scale_learning_rate", &C::scale_learning_rate, unit},
+                               {"window_influence", &C::window_influence, unit},
+                               {"score_threshold", &C::score_threshold, unit},
+                               {"update_score_threshold", &C::update_score_threshold, unit},
+                               {"min_box_side_px", &C::min_box_side_px, Range::positive()},
+                               {"redetect_image_padding", &C::redetect_image_padding, Range::non_negative()}},
+                     .wholes = {{"template_size_px", &C::template_size_px, 8, 1024},
+                                {"search_size_px", &C::search_size_px, 8, 4096}},
+                     .flags = {},
+                     .other_keys = {"scales"}}
+      .read(node, config);
+  // Search scales: positive and increasing.
+  if (const auto scales = node.find("scales")) {
+    std::vector<double> values;
+    for (const Node& scale : scales->elements()) {
+      values.push_back(scale.number(values.empty() ? Range::positive() : Range::above(values.back(), "the previous scale")));
+    }
+    if (values.empty()) scales->fail("expected a non-empty array of numbers, got an empty array");
+    config.scales = std::move(values);
+  }
+  expect_ordered(node, "template_size_px", config.template_size_px, "search_size_px", config.search_size_px);
+}
+
+void read_feature_settings(const Node& node, perception::GradientColourConfig& config) {
+  using C = perception::GradientColourConfig;
+  TrackerSettings<C>{.reals = {{"gradient_noise_floor", &C::gradient_noise_floor, Range::non_negative()},
+                               {"gradient_clip", &C::gradient_clip, Range::positive()},
+                               {"colour_weight", &C::colour_weight, Range::non_negative()}},
+                     .wholes = {{"cell_size_px", &C::cell_size_px, 1, 64}, {"orientation_bins", &C::orientation_bins, 1, 64}},
+                     .flags = {{"smooth_cells", &C::smooth_cells}},
+                     .other_keys = {}}
+      .read(node, config);
+}
+
+void read_mask_settings(const Node& node, perception::MaskConfig& config) {
+  using C = perception::MaskConfig;
+  TrackerSettings<C>{.reals = {{"depth_band_m", &C::depth_band_m, Range::positive()},
+                               {"occluder_margin_m", &C::occluder_margin_m, Range::positive()},
+                               {"table_margin_m", &C::table_margin_m, Range::non_negative()},
+                               {"colour_min_ratio", &C::colour_min_ratio, Range::non_negative()},
+                               {"colour_neighbour_weight", &C::colour_neighbour_weight, Range::unit()}},
+                     .wholes = {{"splat_radius_px", &C::splat_radius_px, 0, 50},
+                                {"hole_fill_px", &C::hole_fill_px, 0, 101},
+                                {"colour_bins", &C::colour_bins, 2, 64}},
+                     .flags = {{"use_colour", &C::use_colour}},
+                     .other_keys = {}}
+      .read(node, config);
+}
+
+void read_registration_settings(const Node& node, perception::RegistrationSetting& config) {
+  using C = perception::RegistrationSetting;
+  TrackerSettings<C>{.reals = {{"max_correspondence_distance_m", &C::max_correspondence_distance_m, Range::positive()},
+                               {"translation_eps_m", &C::translation_eps_m, Range::positive()},
+                               {"rotation_eps_rad", &C::rotation_eps_rad, Range::positive()},
+                               {"plane_epsilon", &C::plane_epsilon, Range::interval(0.0, true, 1.0, false)}},
+                     .wholes = {{"max_iterations", &C::max_iterations, 1, 1000},
+                                {"covariance_neighbors", &C::covariance_neighbors, 3, 100}},
+                     .flags = {},
+                     .other_keys = {}}
+      .read(node, config);
+}
+
+void read_thor_gicp_settings(const Node& node, perception::ThorGicpConfig& config) {
+  using C = perception::ThorGicpConfig;
+  const Range positive = Range::positive(), non_negative = Range::non_negative(), unit = Range::unit();
+  const Range half_turn = Range::interval(0.0, false, std::numbers::pi, false);
+  TrackerSettings<C>{.reals = {{"voxel_leaf_m", &C::voxel_leaf_m, positive},
+                               {"template_margin_m", &C::template_margin_m, non_negative},
+                               {"relaxed_mask_fraction", &C::relaxed_mask_fraction, unit},
+                               {"relaxed_depth_band_m", &C::relaxed_depth_band_m, positive},
+                               {"max_jump_m", &C::max_jump_m, positive},
+                               {"max_turn_rad", &C::max_turn_rad, half_turn},
+                               {"fast_motion_m", &C::fast_motion_m, non_negative},
+                               {"fast_turn_rad", &C::fast_turn_rad, half_turn},
+                               {"min_score_2d", &C::min_score_2d, unit},
+                               {"max_rmse_m", &C::max_rmse_m, positive},
+                               {"min_inlier_ratio", &C::min_inlier_ratio, unit},
+                               {"see_through_band_m", &C::see_through_band_m, positive},
+                               {"max_see_through_fraction", &C::max_see_through_fraction, Range::interval(0.0, true, 1.0, false)},
+                               {"max_table_penetration_m", &C::max_table_penetration_m, non_negative},
+                               {"free_direction_eigenvalue", &C::free_direction_eigenvalue, unit},
+                               {"max_free_shift_m", &C::max_free_shift_m, non_negative},
+                               {"max_hidden_for_free_hold", &C::max_hidden_for_free_hold, unit},
+                               {"recovery_region_inflation", &C::recovery_region_inflation,
+                                Range::interval(1.0, false, std::numeric_limits<double>::infinity(), false)},
+                               {"recovery_tie_cost", &C::recovery_tie_cost, non_negative}},
+                     .wholes = {{"pixel_stride", &C::pixel_stride, 1, 64},
+                                {"min_points", &C::min_points, 1, 1000000},
+                                {"see_through_window_px", &C::see_through_window_px, 0, 50},
+                                {"bad_frames_to_lost", &C::bad_frames_to_lost, 1, 1000000}},
+                     .flags = {{"complete_back_half_turn", &C::complete_back_half_turn},
+                               {"recover_with_hypotheses", &C::recover_with_hypotheses}},
+                     .other_keys = {"registration_backend", "siamese", "thor", "features", "mask", "registration"}}
+      .read(node, config);
+  if (const auto backend = node.find("registration_backend")) {
+    config.registration_backend = backend->one_of(std::array{"fast", "pcl"});
+  }
+  if (const auto siamese = node.find("siamese")) read_siamese_settings(*siamese, config.siamese);
+  if (const auto thor = node.find("thor")) read_thor_settings(*thor, config.thor);
+  if (const auto features = node.find("features")) read_feature_settings(*features, config.features);
+  if (const auto mask = node.find("mask")) read_mask_settings(*mask, config.mask);
+  if (const auto registration = node.find("registration")) read_registration_settings(*registration, config.registration);
+}
+
+void read_particle_settings(const Node& node, perception::ParticleFilterConfig& config) {
+  using C = perception::ParticleFilterConfig;
+  const Range positive = Range::positive(), non_negative = Range::non_negative(), unit = Range::unit();
+  TrackerSettings<C>{.reals = {{"kld_delta", &C::kld_delta, Range::interval(0.0, true, 1.0, true)},
+                               {"kld_epsilon", &C::kld_epsilon, positive},
+                               {"bin_size_m", &C::bin_size_m, positive},
+                               {"bin_size_rad", &C::bin_size_rad, positive},
+                               {"step_sigma_m", &C::step_sigma_m, non_negative},
+                               {"step_rotation_variance_factor", &C::step_rotation_variance_factor, non_negative},
+                               {"initial_noise_variance", &C::initial_noise_variance, non_negative},
+                               {"resample_likelihood_threshold", &C::resample_likelihood_threshold, unit},
+                               {"motion_ratio", &C::motion_ratio, unit},
+                               {"alpha", &C::alpha, non_negative},
+                               {"coherence_max_distance_m", &C::coherence_max_distance_m, positive},
+                               {"distance_coherence_weight_per_m2", &C::distance_coherence_weight_per_m2, positive},
+                               {"reference_voxel_leaf_m", &C::reference_voxel_leaf_m, positive},
+                               {"observation_voxel_leaf_m", &C::observation_voxel_leaf_m, positive},
+                               {"table_margin_m", &C::table_margin_m, non_negative},
+                               {"crop_half_size_m", &C::crop_half_size_m, positive},
+                               {"reference_box_margin_m", &C::reference_box_margin_m, non_negative},
+                               {"min_fit_ratio", &C::min_fit_ratio, unit}},
+                     .wholes = {{"max_particles", &C::max_particles, 1, 100000},
+                                {"initial_particles", &C::initial_particles, 1, 100000},
+                                {"min_particles", &C::min_particles, 0, 100000},
+                                {"iterations", &C::iterations, 1, 100},
+                                {"threads", &C::threads, 1, 256},
+                                {"pixel_stride", &C::pixel_stride, 1, 64},
+                                {"min_observed_points", &C::min_observed_points, 0, 1000000}},
+                     .flags = {{"reseed_at_guess_when_lost", &C::reseed_at_guess_when_lost}},
+                     .other_keys = {}}
+      .read(node, config);
+  expect_ordered(node, "initial_particles", config.initial_particles, "max_particles", config.max_particles);
+  expect_ordered(node, "min_particles", config.min_particles, "max_particles", config.max_particles);
+}
+
+void read_detection_settings(const Node& node, perception::DetectionConfig& config) {
+  using C = perception::DetectionConfig;
+  const Range positive = Range::positive();
+  TrackerSettings<C>{.reals = {{"plane_inlier_distance_m", &C::plane_inlier_distance_m, positive},
+                               {"min_plane_inlier_ratio", &C::min_plane_inlier_ratio, Range::unit()},
+                               {"table_check_distance_m", &C::table_check_distance_m, positive},
+                               {"table_check_angle_rad", &C::table_check_angle_rad,
+                                Range::interval(0.0, true, std::numbers::pi, false)},
+                               {"min_height_m", &C::min_height_m, Range::non_negative()},
+                               {"cluster_distance_m", &C::cluster_distance_m, positive},
+                               {"max_object_size_m", &C::max_object_size_m, positive},
+                               {"top_percentile", &C::top_percentile, Range::unit()}},
+                     .wholes = {{"pixel_stride", &C::pixel_stride, 1, 64},
+                                {"ransac_iterations", &C::ransac_iterations, 1, 100000},
+                                {"ransac_pixel_stride", &C::ransac_pixel_stride, 1, 64},
+                                {"min_cluster_points", &C::min_cluster_points, 1, 1000000}},
+                     .flags = {},
+                     .other_keys = {"plane_source", "table_z_m", "ransac_seed"}}
+      .read(node, config);
+  if (const auto source = node.find("plane_source")) {
+    config.plane_source = source->one_of(std::array{"ransac", "known_height"}) == "ransac"
+                              ? perception::TablePlaneSource::Ransac
+                              : perception::TablePlaneSource::KnownHeight;
+  }
+  if (const auto z = node.find("table_z_m")) config.table_z_m = z->number();
+  if (const auto seed = node.find("ransac_seed")) config.ransac_seed = seed->unsigned_integer();
+  if (config.plane_source == perception::TablePlaneSource::KnownHeight && !config.table_z_m) {
+    node.fail("expected \"table_z_m\" with plane_source \"known_height\"");
+  }
+}
+
+/// The "tracker" section: {"thor_gicp": {...}, "particle": {...}, "detection": {...}}.
+void read_tracker_settings(const Node& node, perception::TrackerConfig& config) {
+  node.expect_keys({"thor_gicp", "particle", "detection"});
+  if (const auto thor_gicp = node.find("thor_gicp")) read_thor_gicp_settings(*thor_gicp, config.thor_gicp);
+  if (const auto particle = node.find("particle")) read_particle_settings(*particle, config.particle);
+  if (const auto detection = node.find("detection")) read_detection_settings(*detection, config.detection);
+}
+
 Scene read_scene(const Node& root, const std::filesystem::path& file) {
   root.expect_keys({"name", "description", "duration_s", "seed", "physics", "table", "light", "objects", "robots",
-                    "cameras", "perturbations", "random", "grasp", "success"});
+                    "cameras", "perturbations", "random", "grasp", "success", "tracker"});
   const Context& context = root.context();
   Scene scene;
   scene.file = file;
@@ -1241,6 +1492,7 @@ Scene read_scene(const Node& root, const std::filesystem::path& file) {
   }
   if (const auto settings = root.find("grasp")) read_grasp_settings(*settings, scene.grasp);
   if (const auto success = root.find("success")) read_success(*success, scene.success);
+  if (const auto tracker = root.find("tracker")) read_tracker_settings(*tracker, scene.tracker);
 
   // Cameras: unique names and at least one tracking camera.
   UniqueNames camera_names;

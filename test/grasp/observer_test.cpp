@@ -188,10 +188,10 @@ TEST(Backstepping, StepsBackFromAnObstacleOnTheStraightLineThenReachesTheGoal) {
   q_start << -0.9, 0.45, 0.0, -1.8, 0.0, 2.25, 1.1;
   const std::vector<Eigen::VectorXd> T = {q0, q_star};
   const Eigen::VectorXd q_towards = polyline_at(T, closest_on_polyline(T, q_start).s + 0.05);
-  // The obstacle: a box at the TCP of a configuration a third of the way from q_start towards T.
+  // The obstacle: a box at the hand of a configuration a third of the way from q_start towards T.
   kin.update(q_start + 0.35 * (q_towards - q_start));
   TrackedCuboid obstacle;
-  obstacle.T_world_box.translation() = kin.tcp_pose().translation();
+  obstacle.T_world_box.translation() = kin.link_pose(model.link_index("panda_hand")).translation();
   obstacle.size_m = Eigen::Vector3d(0.06, 0.06, 0.06);
 
   BacksteppingController controller(model, Eigen::Isometry3d::Identity(), q0);
