@@ -149,6 +149,20 @@ json run_episode(const physics::Scene& scene, const EpisodeOptions& options) {
     controlled.push_back({r, std::make_unique<grasp::GraspController>(world.robot_model(r), scene.robots[r].T_world_base,
                                                                        to_vector(scene.robots[r].q_home_rad), config),
                           {}});
+    const physics::GraspTask& task = *scene.robots[r].grasp;
+    controlled.back().controller->set_plan({task.carry_to, !task.give_to.empty(), !task.take_from.empty()});
+  }
+  // The controller of a robot by name (hand-over partners), and the one whose result counts: the
+  // taker of a hand-over, else the first.
+  const auto controller_of = [&](const std::string& name) -> grasp::GraspController* {
+    for (ControlledRobot& c : controlled) {
+      if (scene.robots[c.robot].name == name) return c.controller.get();
+    }
+    return nullptr;
+  };
+  std::size_t main_index = 0;
+  for (std::size_t i = 0; i < controlled.size(); ++i) {
+    if (!scene.robots[controlled[i].robot].grasp->take_from.empty()) main_index = i;
   }
   const grasp::Cuboid table = table_cuboid(scene.table);
   std::vector<double> control_ms;
@@ -304,9 +318,20 @@ json run_episode(const physics::Scene& scene, const EpisodeOptions& options) {
         for (std::size_t r = 0; r < world.robot_count(); ++r) {
           if (r != c.robot) input.environment.robots.push_back({&robot_collision[r], &robot_kinematics[r]});
         }
+        // Hand-over signals between the partners (what they would tell each other over the network).
+        const physics::GraspTask& task = *scene.robots[c.robot].grasp;
+        if (const grasp::GraspController* giver = task.take_from.empty() ? nullptr : controller_of(task.take_from)) {
+          input.partner_presenting = giver->phase() == grasp::GraspPhase::Present &&
+                                     t - giver->phase_start_s() > giver->config().present_settle_s;
+          input.partner_released =
+              giver->phase() == grasp::GraspPhase::Retreat || giver->phase() == grasp::GraspPhase::Done;
+        }
+        if (const grasp::GraspController* taker = task.give_to.empty() ? nullptr : controller_of(task.give_to)) {
+          input.partner_holding = taker->phase() == grasp::GraspPhase::TakeOver;
+        }
         const auto control_start = Clock::now();
         c.last = c.controller->step(input, control_dt);
-        if (c.last.phase == grasp::GraspPhase::Close && c.robot == controlled.front().robot) {
+        if (c.last.phase == grasp::GraspPhase::Close && c.robot == controlled[main_index].robot) {
           z_at_close = world.object_pose(target).translation().z();
         }
         control_ms.push_back(1e3 * seconds_since(control_start));
@@ -371,17 +396,20 @@ json run_episode(const physics::Scene& scene, const EpisodeOptions& options) {
   }
   // The grasp: success from ground truth (the target held and lifted), the rest from the controllers.
   if (!controlled.empty()) {
-    const ControlledRobot& main = controlled.front();
+    const ControlledRobot& main = controlled[main_index];
     const grasp::GraspController& g = *main.controller;
     const auto held = world.held_object(main.robot);
     const double lift_m = world.object_pose(target).translation().z() - z_at_close;
-    const bool success = held && *held == target && lift_m >= scene.success.lift_m &&
-                         g.phase() == grasp::GraspPhase::Hold;
+    const std::vector<Eigen::Isometry3d>& goals = scene.robots[main.robot].grasp->carry_to;
+    const double goal_error_m =
+        goals.empty() ? 0.0 : (world.object_pose(target).translation() - goals.back().translation()).norm();
+    const bool placed = goals.empty() ? lift_m >= scene.success.lift_m : goal_error_m <= scene.success.goal_tolerance_m;
+    const bool success = held && *held == target && placed && g.phase() == grasp::GraspPhase::Hold;
     grasp::GraspFailure failure = grasp::GraspFailure::None;
     if (!success) {
       if (g.failure() != grasp::GraspFailure::None) {
         failure = g.failure();
-      } else if (g.phase() == grasp::GraspPhase::Hold || g.phase() == grasp::GraspPhase::Lift) {
+      } else if (g.phase() == grasp::GraspPhase::Hold) {
         failure = grasp::GraspFailure::Dropped;
       } else {
         failure = grasp::GraspFailure::Timeout;
@@ -393,6 +421,7 @@ json run_episode(const physics::Scene& scene, const EpisodeOptions& options) {
     summary["backsteps"] = g.backsteps();
     summary["failure"] = success ? json(nullptr) : json(grasp::failure_name(failure));
     summary["target_lift_m"] = lift_m;
+    if (!goals.empty()) summary["goal_error_m"] = goal_error_m;
     const Stats ms = stats(control_ms);
     summary["control_ms_per_tick"] = {{"median", ms.median}, {"p95", ms.p95}};
     summary["control_rate_hz"] = 1.0 / control_dt;
@@ -400,6 +429,7 @@ json run_episode(const physics::Scene& scene, const EpisodeOptions& options) {
     for (const ControlledRobot& c : controlled) {
       summary["robots"].push_back({{"name", scene.robots[c.robot].name},
                                    {"phase", grasp::phase_name(c.controller->phase())},
+                                   {"time_to_grasp_s", c.controller->time_lifted_s() ? json(*c.controller->time_lifted_s()) : json(nullptr)},
                                    {"retries", c.controller->retries()},
                                    {"backsteps", c.controller->backsteps()},
                                    {"last_retry_reason", grasp::failure_name(c.controller->last_retry_reason())}});

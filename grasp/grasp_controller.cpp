@@ -7,12 +7,19 @@ namespace thorgrasp::grasp {
 
 const char* phase_name(GraspPhase phase) {
   switch (phase) {
+    case GraspPhase::Wait: return "wait";
     case GraspPhase::Approach: return "approach";
     case GraspPhase::PreGrasp: return "pregrasp";
     case GraspPhase::Close: return "close";
+    case GraspPhase::TakeOver: return "takeover";
     case GraspPhase::Verify: return "verify";
     case GraspPhase::Lift: return "lift";
+    case GraspPhase::Carry: return "carry";
+    case GraspPhase::Present: return "present";
     case GraspPhase::Hold: return "hold";
+    case GraspPhase::Release: return "release";
+    case GraspPhase::Retreat: return "retreat";
+    case GraspPhase::Done: return "done";
     case GraspPhase::Failed: return "failed";
   }
   return "?";
@@ -44,6 +51,52 @@ GraspController::GraspController(const RobotModel& model, const Eigen::Isometry3
       gripper_cmd_m_(config.gripper_open_m),
       q_star_(q_home),
       q_pre_(q_home) {}
+
+void GraspController::set_plan(GraspPlan plan) {
+  plan_ = std::move(plan);
+  if (plan_.take) phase_ = GraspPhase::Wait;
+}
+
+bool GraspController::holding() const {
+  switch (phase_) {
+    case GraspPhase::TakeOver:
+    case GraspPhase::Verify:
+    case GraspPhase::Lift:
+    case GraspPhase::Carry:
+    case GraspPhase::Present:
+    case GraspPhase::Hold: return true;
+    default: return false;
+  }
+}
+
+void GraspController::after_lift(double t_s) {
+  carry_index_ = 0;
+  kin_.update(q_cmd_);
+  T_world_tcp_carry_ = kin_.tcp_pose();
+  enter(plan_.carry_to.empty() ? GraspPhase::Hold : GraspPhase::Carry, t_s);
+}
+
+void GraspController::carry(const GraspInput& in, double dt_s) {
+  // The TCP pose that puts the object at the current carry pose; the command moves towards it at
+  // the carry speed (orientation interpolated along), IK from the last command.
+  const Eigen::Isometry3d T_goal = plan_.carry_to[carry_index_] * T_tcp_object_->inverse();
+  const Eigen::Vector3d d = T_goal.translation() - T_world_tcp_carry_.translation();
+  const double step = config_.carry_speed_mps * dt_s;
+  const double s = d.norm() > step ? step / d.norm() : 1.0;
+  T_world_tcp_carry_.translation() += s * d;
+  const Eigen::Quaterniond q_now(T_world_tcp_carry_.linear()), q_goal(T_goal.linear());
+  T_world_tcp_carry_.linear() = q_now.slerp(s, q_goal).toRotationMatrix();
+  q_cmd_ = solve_tcp_pose(kin_, q_cmd_, T_world_tcp_carry_, config_.ik).q;
+  // Reached when the commanded pose is there and the measured TCP too.
+  kin_.update(in.q);
+  const bool reached = s >= 1.0 && (kin_.tcp_pose().translation() - T_goal.translation()).norm() < config_.carry_tolerance_m;
+  if (!reached) return;
+  if (carry_index_ + 1 < plan_.carry_to.size()) {
+    ++carry_index_;
+    return;
+  }
+  enter(plan_.give ? GraspPhase::Present : GraspPhase::Hold, in.t_s);
+}
 
 void GraspController::enter(GraspPhase phase, double t_s) {
   phase_ = phase;
@@ -131,6 +184,11 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
   last_width_m_ = in.gripper_width_m;
 
   switch (phase_) {
+    case GraspPhase::Wait:
+      // Hand-over taker: stay home, open, until the partner presents the object.
+      gripper_cmd_m_ = config_.gripper_open_m;
+      if (in.partner_presenting) enter(GraspPhase::Approach, t);
+      break;
     case GraspPhase::Approach:
     case GraspPhase::PreGrasp: {
       gripper_cmd_m_ = config_.gripper_open_m;
@@ -202,11 +260,26 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
       object_z_grasp_m_ = last_object_ ? last_object_->T_world_box.translation().z() : 0.0;
       if (last_object_) T_tcp_grasp_object_ = kin_.tcp_pose().inverse() * last_object_->T_world_box;
       lift_height_m_ = 0.0;
-      enter(GraspPhase::Verify, t);
+      enter(plan_.take ? GraspPhase::TakeOver : GraspPhase::Verify, t);
+      break;
+    }
+    case GraspPhase::TakeOver: {
+      // Closed on the object in the partner's hand: hold still until the partner lets go, then carry.
+      gripper_cmd_m_ = config_.gripper_closed_m;
+      if (in.gripper_width_m < config_.min_grip_width_m) {
+        retry(GraspFailure::Missed, t);
+        break;
+      }
+      if (!in.partner_released) break;
+      T_tcp_object_ = T_tcp_grasp_object_;
+      if (!time_lifted_s_) time_lifted_s_ = t;
+      after_lift(t);
       break;
     }
     case GraspPhase::Verify:
     case GraspPhase::Lift:
+    case GraspPhase::Carry:
+    case GraspPhase::Present:
     case GraspPhase::Hold: {
       gripper_cmd_m_ = config_.gripper_closed_m;
       // Slip: the fingers close further than at the grasp.
@@ -223,6 +296,19 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
           break;
         }
       }
+      if (phase_ == GraspPhase::Carry) {
+        carry(in, dt_s);
+        break;
+      }
+      if (phase_ == GraspPhase::Present) {
+        // Held still at the hand-over pose; once the partner has closed on the object, let go.
+        if (in.partner_holding && t - phase_start_s_ > config_.present_settle_s) {
+          gripper_cmd_m_ = config_.gripper_open_m;
+          enter(GraspPhase::Release, t);
+        }
+        break;
+      }
+      if (phase_ == GraspPhase::Hold) break;
       const double goal_m = phase_ == GraspPhase::Verify ? config_.verify_lift_m : config_.lift_m;
       if (phase_ != GraspPhase::Hold) {
         lift_height_m_ = std::min(goal_m, lift_height_m_ + config_.lift_speed_mps * dt_s);
@@ -242,10 +328,36 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
         enter(GraspPhase::Lift, t);
       } else if (phase_ == GraspPhase::Lift) {
         if (!time_lifted_s_) time_lifted_s_ = t;
-        enter(GraspPhase::Hold, t);
+        after_lift(t);
       }
       break;
     }
+    case GraspPhase::Release: {
+      // Open, give the fingers time, then back off along the approach axis.
+      gripper_cmd_m_ = config_.gripper_open_m;
+      if (t - phase_start_s_ < config_.release_s) break;
+      T_tcp_object_.reset();
+      kin_.update(q_cmd_);
+      Eigen::Isometry3d T_back = kin_.tcp_pose();
+      T_back.translation() -= config_.pregrasp_distance_m * T_back.linear().col(2);
+      q_pre_ = solve_tcp_pose(kin_, q_cmd_, T_back, config_.ik).q;
+      enter(GraspPhase::Retreat, t);
+      break;
+    }
+    case GraspPhase::Retreat: {
+      // Back off to the stand-off, then home, at the motion's speed limits.
+      gripper_cmd_m_ = config_.gripper_open_m;
+      const Eigen::VectorXd& goal = backed_off_ ? q_home_ : q_pre_;
+      q_cmd_ = motion_.limited_step(q_cmd_, goal, (backed_off_ ? 1.0 : config_.pregrasp_speed_fraction) * dt_s);
+      if ((q_cmd_ - goal).norm() < motion_.config().arrived_rad) {
+        if (backed_off_) enter(GraspPhase::Done, t);
+        backed_off_ = true;
+      }
+      break;
+    }
+    case GraspPhase::Done:
+      gripper_cmd_m_ = config_.gripper_open_m;
+      break;
     case GraspPhase::Failed:
       break;
   }

@@ -15,7 +15,22 @@
 
 namespace thorgrasp::grasp {
 
-enum class GraspPhase { Approach, PreGrasp, Close, Verify, Lift, Hold, Failed };
+enum class GraspPhase {
+  Wait,       ///< hand-over taker: waiting for the partner to present the object
+  Approach,
+  PreGrasp,
+  Close,
+  TakeOver,   ///< hand-over taker: closed on the object, waiting for the partner to let go
+  Verify,
+  Lift,
+  Carry,      ///< moving the held object through the task's poses
+  Present,    ///< hand-over giver: holding still at the hand-over pose until the partner holds it
+  Hold,
+  Release,    ///< hand-over giver: opening the gripper
+  Retreat,    ///< hand-over giver: backing off and going home
+  Done,       ///< hand-over giver: home, task finished
+  Failed
+};
 const char* phase_name(GraspPhase phase);
 
 /// Why a grasp did not succeed (the summary's fixed set of reasons).
@@ -33,7 +48,6 @@ struct GraspConfig {
   double grasp_position_tolerance_m = 0.01;   ///< TCP this near the candidate's TCP: close
   double switch_improvement_m = 0.02;      ///< another candidate must be this much nearer the centre to take over
   int chosen_patience_ticks = 30;          ///< the followed candidate may be unusable this long before it is dropped
-  double replan_rad = 0.25;                ///< q* moving farther than this in pre-grasp: back to approach
   double gripper_open_m = 0.08;            ///< width while approaching
   double gripper_closed_m = 0.0;           ///< commanded width when closing (the motor is force-limited)
   double close_settle_s = 0.3;             ///< fingers stopped this long: closed
@@ -49,7 +63,18 @@ struct GraspConfig {
   double disturbance_rad = 0.08;           ///< measured q this far from the command (any joint): the arm is being moved
   double lost_timeout_s = 4.0;             ///< tracking lost this long: failure tracking_lost
   double no_grasp_timeout_s = 8.0;         ///< no feasible candidate this long: failure no_feasible_grasp
+  double carry_speed_mps = 0.1;            ///< TCP speed while carrying the object through the plan's poses
+  double carry_tolerance_m = 0.01;         ///< a carry pose counts as reached within this distance
+  double present_settle_s = 0.5;           ///< hand-over: held still this long before the partner may take it
+  double release_s = 0.8;                  ///< hand-over: time given to the opening fingers
   int max_retries = 8;                     ///< more retries: failure (the last reason)
+};
+
+/// What the robot does with the object after the lift, and with whom (a hand-over).
+struct GraspPlan {
+  std::vector<Eigen::Isometry3d> carry_to;  ///< object poses (world) to carry it through after the lift
+  bool give = false;  ///< at the last carry_to pose, present the object and let go once the partner holds it
+  bool take = false;  ///< wait until a partner presents the object; grasp it from the partner's hand
 };
 
 /// One tick's input.
@@ -59,6 +84,9 @@ struct GraspInput {
   double gripper_width_m = 0.0;             ///< measured opening
   std::optional<TrackedCuboid> object;      ///< the tracked cuboid, nullopt while lost
   Environment environment;                  ///< table and other robots
+  bool partner_presenting = false;          ///< hand-over: the giver holds the object still at the hand-over pose
+  bool partner_holding = false;             ///< hand-over: the taker has closed on the object
+  bool partner_released = false;            ///< hand-over: the giver has opened its gripper
 };
 
 /// One tick's output: what the motors are told, and what happened.
@@ -74,6 +102,13 @@ class GraspController {
  public:
   GraspController(const RobotModel& model, const Eigen::Isometry3d& T_world_base, const Eigen::VectorXd& q_home,
                   GraspConfig config = {});
+
+  /// Sets what to do after the lift (carrying, hand-over). Call before the first step.
+  void set_plan(GraspPlan plan);
+  const GraspPlan& plan() const { return plan_; }
+  /// Whether the gripper holds the object now (closed on it and not released).
+  bool holding() const;
+  double phase_start_s() const { return phase_start_s_; }
 
   /// One control tick of dt_s.
   GraspOutput step(const GraspInput& input, double dt_s);
@@ -98,6 +133,8 @@ class GraspController {
   void choose_candidate();
   Eigen::VectorXd pregrasp(const GraspCandidate& candidate);
   Eigen::VectorXd lift_target(double height_m);
+  void carry(const GraspInput& in, double dt_s);
+  void after_lift(double t_s);
 
   const RobotModel* model_;
   GraspConfig config_;
@@ -125,6 +162,10 @@ class GraspController {
   Eigen::Isometry3d T_tcp_grasp_object_ = Eigen::Isometry3d::Identity();
   std::optional<Eigen::Isometry3d> T_tcp_object_;
   bool started_ = false;
+  GraspPlan plan_;
+  std::size_t carry_index_ = 0;
+  bool backed_off_ = false;  // hand-over giver: at the stand-off after letting go
+  Eigen::Isometry3d T_world_tcp_carry_ = Eigen::Isometry3d::Identity();  // commanded TCP while carrying
   double lift_height_m_ = 0.0;
   int retries_ = 0;
   std::optional<double> time_lifted_s_;

@@ -99,9 +99,13 @@ struct JointKeyframe {
   double gripper_width_m = 0.08;
 };
 
-/// The grasp controller's task for a robot: grasp this object and lift it.
+/// The grasp controller's task for a robot: grasp this object and lift it, then optionally carry it
+/// through poses and hand it over to another robot.
 struct GraspTask {
-  std::string object;  ///< the target (tracked by the tracking camera)
+  std::string object;                          ///< the target (tracked by the tracking camera)
+  std::vector<Eigen::Isometry3d> carry_to;     ///< object poses (world) after the lift; the last one is the goal
+  std::string give_to;                         ///< robot that takes the object over at the last carry_to pose
+  std::string take_from;                       ///< robot that hands the object over to this one
 };
 
 /// One robot: a URDF, where it stands, and how it starts.
@@ -120,6 +124,7 @@ struct RobotSpec {
 /// When an episode counts as a success.
 struct SuccessSpec {
   double lift_m = 0.10;   ///< the target must end held by the robot, at least this far above where it was when the grasp closed
+  double goal_tolerance_m = 0.03;  ///< with carry_to poses: the target must end held this near the last one
 };
 
 /// A pinhole RGB-D camera in the scene.

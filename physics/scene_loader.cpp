@@ -850,7 +850,11 @@ void read_grasp_settings(const Node& node, grasp::GraspConfig& config) {
                     {"drop_distance_m", &G::drop_distance_m, positive},
                     {"disturbance_rad", &G::disturbance_rad, positive},
                     {"lost_timeout_s", &G::lost_timeout_s, positive},
-                    {"no_grasp_timeout_s", &G::no_grasp_timeout_s, positive}},
+                    {"no_grasp_timeout_s", &G::no_grasp_timeout_s, positive},
+                    {"carry_speed_mps", &G::carry_speed_mps, positive},
+                    {"carry_tolerance_m", &G::carry_tolerance_m, positive},
+                    {"present_settle_s", &G::present_settle_s, non_negative},
+                    {"release_s", &G::release_s, non_negative}},
                    {{"max_retries", &G::max_retries, 0, 1000}, {"chosen_patience_ticks", &G::chosen_patience_ticks, 0, 100000}},
                    {"observer", "motion", "ik"});
   if (config.gripper_closed_m > config.gripper_open_m) {
@@ -873,10 +877,12 @@ void read_grasp_settings(const Node& node, grasp::GraspConfig& config) {
                       {"margin_robot_m", &O::margin_robot_m, any},
                       {"limit_margin_rad", &O::limit_margin_rad, non_negative},
                       {"max_step_rad", &O::max_step_rad, positive},
+                      {"min_damping", &O::min_damping, positive},
+                      {"max_damping", &O::max_damping, positive},
                       {"max_opening_m", &O::max_opening_m, positive},
                       {"opening_tolerance_m", &O::opening_tolerance_m, non_negative},
                       {"max_penetration_m", &O::max_penetration_m, non_negative},
-                      {"min_approach_down", &O::min_approach_down, Range::interval(-1.0, false, 1.0, true)}},
+                      {"min_approach_down", &O::min_approach_down, Range::interval(-1.0, false, 0.9, false)}},
                      {{"candidates", &O::candidates, 1, 1000}, {"reseed_age_ticks", &O::reseed_age_ticks, 1, 1000000}});
   }
   if (const auto motion = node.find("motion")) {
@@ -903,8 +909,9 @@ void read_grasp_settings(const Node& node, grasp::GraspConfig& config) {
 }
 
 void read_success(const Node& node, SuccessSpec& success) {
-  node.expect_keys({"lift_m"});
+  node.expect_keys({"lift_m", "goal_tolerance_m"});
   node.read("lift_m", success.lift_m, Range::non_negative());
+  node.read("goal_tolerance_m", success.goal_tolerance_m, Range::positive());
 }
 
 perception::CameraIntrinsics read_intrinsics(const Node& node) {
@@ -1484,9 +1491,48 @@ Scene read_scene(const Node& root, const std::filesystem::path& file) {
       robot_names.add(scene.robots.back().name, entry.at("name"));
       // The grasp task names an object of the scene; a robot is scripted or grasps, not both.
       if (const auto task = entry.find("grasp")) {
-        task->expect_keys({"object"});
+        task->expect_keys({"object", "carry_to", "give_to", "take_from"});
         if (entry.has("script")) task->fail("expected either \"script\" or \"grasp\" for a robot, got both");
-        scene.robots.back().grasp = GraspTask{reference(task->at("object"), object_names.names(), "an object")};
+        GraspTask grasp_task;
+        grasp_task.object = reference(task->at("object"), object_names.names(), "an object");
+        if (const auto poses = task->find("carry_to")) {
+          for (const Node& pose : poses->elements()) grasp_task.carry_to.push_back(read_pose(pose));
+        }
+        task->read("give_to", grasp_task.give_to);
+        task->read("take_from", grasp_task.take_from);
+        if (!grasp_task.give_to.empty() && grasp_task.carry_to.empty()) {
+          task->at("give_to").fail("expected a \"carry_to\" list whose last pose is where the object is handed over");
+        }
+        scene.robots.back().grasp = grasp_task;
+      }
+    }
+  }
+  // Hand-over partners name other robots of the scene, and each other.
+  if (const auto robots = root.find("robots")) {
+    const std::vector<Node> entries = robots->elements();
+    for (std::size_t r = 0; r < scene.robots.size(); ++r) {
+      if (!scene.robots[r].grasp) continue;
+      const GraspTask& task = *scene.robots[r].grasp;
+      std::vector<std::string> others;
+      for (const RobotSpec& other : scene.robots) {
+        if (other.name != scene.robots[r].name) others.push_back(other.name);
+      }
+      const Node task_node = entries[r].at("grasp");
+      if (!task.give_to.empty()) {
+        const std::string to = reference(task_node.at("give_to"), others, "another robot");
+        const auto& partner = scene.robots[*scene.find_robot(to)].grasp;
+        if (!partner || partner->take_from != scene.robots[r].name || partner->object != task.object) {
+          task_node.at("give_to").fail("expected robot " + quote_json(to) + " to have a grasp task with \"take_from\": " +
+                                       quote_json(scene.robots[r].name) + " and the same object");
+        }
+      }
+      if (!task.take_from.empty()) {
+        const std::string from = reference(task_node.at("take_from"), others, "another robot");
+        const auto& partner = scene.robots[*scene.find_robot(from)].grasp;
+        if (!partner || partner->give_to != scene.robots[r].name) {
+          task_node.at("take_from").fail("expected robot " + quote_json(from) + " to have a grasp task with \"give_to\": " +
+                                         quote_json(scene.robots[r].name));
+        }
       }
     }
   }
