@@ -166,6 +166,7 @@ json run_episode(const physics::Scene& scene, const EpisodeOptions& options) {
   }
   const grasp::Cuboid table = table_cuboid(scene.table);
   std::vector<double> control_ms;
+  double visible_px_start = 1.0, min_visible_fraction = 1.0;
   double z_at_close = scene.objects[target].T_world_object.translation().z();  // where the last grasp closed
 
   // The tracker of the target, started from the top-down detection.
@@ -197,6 +198,10 @@ json run_episode(const physics::Scene& scene, const EpisodeOptions& options) {
       const auto render_start = Clock::now();
       const physics::RenderOutput camera_out = view.render(*tracking, world, camera_rng);
       render_ms.push_back(1e3 * seconds_since(render_start));
+      // Ground truth for the summary: the share of the target's first-frame pixels visible now.
+      const double visible_px = cv::countNonZero(camera_out.segmentation == physics::segment::object(target));
+      if (frame == 0) visible_px_start = std::max(1.0, visible_px);
+      min_visible_fraction = std::min(min_visible_fraction, visible_px / visible_px_start);
 
       // Perception: the tracker follows the target; while a robot holds it, the kinematic map
       // T_world_tcp(q) * T_tcp_object is the initial guess.
@@ -228,7 +233,8 @@ json run_episode(const physics::Scene& scene, const EpisodeOptions& options) {
 
       const std::vector<std::string> active = world.active_events();
       if (log.is_open()) {
-        json line = {{"t", t}, {"frame", frame}, {"active_events", active}};
+        json line = {{"t", t}, {"frame", frame}, {"active_events", active},
+                     {"target_visible_fraction", visible_px / visible_px_start}};
         for (std::size_t r = 0; r < world.robot_count(); ++r) {
           const physics::RobotState state = world.robot_state(r);
           const auto held = world.held_object(r);
@@ -392,6 +398,7 @@ json run_episode(const physics::Scene& scene, const EpisodeOptions& options) {
                            {"position_error_m", to_json(stats(position_errors))},
                            {"rotation_error_rad", to_json(stats(rotation_errors))},
                            {"lost_frames", lost_frames},
+                           {"min_visible_fraction", min_visible_fraction},
                            {"ms_per_frame", {{"median", ms.median}, {"p95", ms.p95}}}};
   }
   // The grasp: success from ground truth (the target held and lifted), the rest from the controllers.
