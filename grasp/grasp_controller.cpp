@@ -259,6 +259,9 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
       tcp_z_grasp_m_ = kin_.tcp_pose().translation().z();
       object_z_grasp_m_ = last_object_ ? last_object_->T_world_box.translation().z() : 0.0;
       if (last_object_) T_tcp_grasp_object_ = kin_.tcp_pose().inverse() * last_object_->T_world_box;
+      // The kinematic map starts with the grasp (the taker of a hand-over waits for the release):
+      // verify then judges the tracker's pose, registered from the map's guess.
+      if (!plan_.take) T_tcp_object_ = T_tcp_grasp_object_;
       lift_height_m_ = 0.0;
       enter(plan_.take ? GraspPhase::TakeOver : GraspPhase::Verify, t);
       break;
@@ -324,7 +327,6 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
           retry(GraspFailure::Missed, t);
           break;
         }
-        T_tcp_object_ = T_tcp_grasp_object_;
         enter(GraspPhase::Lift, t);
       } else if (phase_ == GraspPhase::Lift) {
         if (!time_lifted_s_) time_lifted_s_ = t;
