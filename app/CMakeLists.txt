@@ -3,11 +3,13 @@ find_package(benchmark REQUIRED)
 # The episode loop, video and benchmarks; main.cpp alone includes CLI11.
 add_library(thorgrasp_app
   bench.cpp
+  bench_grasp.cpp
   bench_registration.cpp
   bench_siamese.cpp
   episode.cpp
   metrics.cpp
   plot.cpp
+  stress.cpp
   target_detection.cpp
   track_eval.cpp
   video.cpp

@@ -69,7 +69,7 @@ int run_bench(const std::filesystem::path& scene_file, const std::vector<std::st
       frames.push_back(view.render(*tracking, world, rng).frame);
       for (int s = 0; s < steps_per_frame; ++s) world.step();
     }
-    perception::ThorGicpTracker tracker;
+    perception::ThorGicpTracker tracker(scene.tracker.thor_gicp);
     tracker.initialize(frames.front(), start.object);
     std::size_t next = 1;
     for (auto _ : state) {
@@ -81,6 +81,7 @@ int run_bench(const std::filesystem::path& scene_file, const std::vector<std::st
 
   register_registration_benchmarks();
   register_siamese_benchmarks();
+  register_grasp_benchmarks(scene);
 
   std::vector<std::string> args{"thorgrasp bench"};
   args.insert(args.end(), benchmark_args.begin(), benchmark_args.end());

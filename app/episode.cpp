@@ -124,8 +124,8 @@ json run_episode(const physics::Scene& scene, const EpisodeOptions& options) {
   std::ofstream log;
   if (options.log) log = open_output(*options.log, "log");
 
-  // The target: the object of the first grasp task, else the first object.
-  std::size_t target = 0;
+  // The target: the object of the first grasp task, else the one asked for, else the first object.
+  std::size_t target = options.target.value_or(0);
   for (const physics::RobotSpec& robot : scene.robots) {
     if (robot.grasp) {
       target = *scene.find_object(robot.grasp->object);
@@ -172,8 +172,8 @@ json run_episode(const physics::Scene& scene, const EpisodeOptions& options) {
   // The tracker of the target, started from the top-down detection.
   std::unique_ptr<perception::ObjectTracker> tracker;
   std::optional<TargetDetection> start;
-  if (options.tracker != "none" && !scene.objects.empty()) {
-    tracker = make_tracker(options.tracker, scene.tracker);
+  if ((options.tracker != "none" || options.on_frame) && !scene.objects.empty()) {
+    if (options.tracker != "none") tracker = make_tracker(options.tracker, scene.tracker);
     std::mt19937_64 detection_rng(scene.seed * 0x9E3779B97F4A7C15ull + 29);
     start = detect_target(scene, world, view, target, detection_rng);
   }
@@ -206,16 +206,16 @@ json run_episode(const physics::Scene& scene, const EpisodeOptions& options) {
       // Perception: the tracker follows the target; while a robot holds it, the kinematic map
       // T_world_tcp(q) * T_tcp_object is the initial guess.
       perception::TrackResult tracked;
+      std::optional<perception::Pose> guess;
+      for (ControlledRobot& c : controlled) {
+        if (!guess) guess = c.controller->kinematic_map(world.robot_state(c.robot).q_rad);
+      }
       if (tracker) {
         const auto track_start = Clock::now();
         if (frame == 0) {
           tracker->initialize(camera_out.frame, start->object);
           tracked.T_world_object = start->object.T_world_box;
         } else {
-          std::optional<perception::Pose> guess;
-          for (ControlledRobot& c : controlled) {
-            if (!guess) guess = c.controller->kinematic_map(world.robot_state(c.robot).q_rad);
-          }
           tracked = tracker->track(camera_out.frame, guess);
           tracker_ms.push_back(1e3 * seconds_since(track_start));
           const PoseError e = pose_error(tracked.T_world_object * start->T_detected_true, world.object_pose(target),
@@ -229,6 +229,9 @@ json run_episode(const physics::Scene& scene, const EpisodeOptions& options) {
         } else {
           tracked_cuboid = grasp::TrackedCuboid{tracked.T_world_object, start->object.size_m};
         }
+      }
+      if (options.on_frame) {
+        options.on_frame({t, frame, &camera_out, frame == 0 ? std::nullopt : guess, &world, target, &*start});
       }
 
       const std::vector<std::string> active = world.active_events();

@@ -4,9 +4,11 @@
 
 #include <cstdio>
 #include <iostream>
+#include <limits>
 
 #include "app/bench.hpp"
 #include "app/episode.hpp"
+#include "app/stress.hpp"
 #include "app/track_eval.hpp"
 #include "physics/scene.hpp"
 
@@ -57,6 +59,32 @@ int main(int argc, char** argv) {
   eval->add_option("--duration", eval_duration, "seconds (overrides the scene's)")->check(CLI::PositiveNumber);
   eval->add_flag("--quiet,-q", eval_quiet, "no progress on stderr");
 
+  // thorgrasp stress SCENE --episodes N [--first-seed] [--jobs] [--out] [--no-randomize] [--duration] [--video-failures]
+  std::string stress_scene;
+  app::StressOptions stress_options;
+  std::optional<double> stress_duration;
+  bool stress_quiet = false;
+  CLI::App* stress = cli.add_subcommand("stress", "run many seeded episodes of a scene, one process each, and aggregate");
+  stress->add_option("scene", stress_scene, "scene JSON file")->required();
+  stress->add_option("--episodes,-n", stress_options.episodes, "number of episodes (seeds first-seed ..)")
+      ->required()
+      ->check(CLI::Range(1, std::numeric_limits<int>::max()));
+  stress->add_option("--first-seed", stress_options.first_seed, "seed of the first episode")->capture_default_str();
+  stress->add_option("--jobs,-j", stress_options.jobs, "episodes at a time (processes)")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 64));
+  stress->add_option("--out", stress_options.out, "output folder (default: out/stress/SCENE_NAME)");
+  stress->add_flag("--randomize,!--no-randomize", stress_options.randomize,
+                   "sample the scene's random ranges with each seed (default) or not");
+  stress->add_option("--duration", stress_duration, "episode length in seconds (overrides the scene's)")
+      ->check(CLI::PositiveNumber);
+  stress->add_flag("--video-failures", stress_options.video_failures, "re-run each failed seed with a video");
+  stress->add_option("--episode-timeout", stress_options.episode_timeout_s,
+                     "wall seconds after which an episode is killed and counted as crashed (0: no limit)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  stress->add_flag("--quiet,-q", stress_quiet, "no progress on stderr");
+
   // thorgrasp bench [--scene SCENE] [--benchmark_* flags]
   std::string bench_scene = std::string(THORGRASP_SOURCE_DIR) + "/scenes/pringles_push.json";
   CLI::App* bench = cli.add_subcommand("bench", "throughput of each stage (Google Benchmark)");
@@ -99,6 +127,18 @@ int main(int argc, char** argv) {
       eval_options.duration_s = eval_duration;
       eval_options.progress = !eval_quiet;
       std::cout << app::run_track_eval(scene, eval_options).dump(2) << std::endl;
+      return 0;
+    }
+    if (*stress) {
+      if (stress->count("--out") == 0) {
+        stress_options.out = std::filesystem::path("out") / "stress" / std::filesystem::path(stress_scene).stem();
+      }
+      stress_options.duration_s = stress_duration;
+      stress_options.progress = !stress_quiet;
+      app::validate_stress_scene(stress_scene, stress_options);
+      nlohmann::json result = app::run_stress(stress_scene, stress_options);
+      result.erase("per_episode");  // the per-episode rows are in the files
+      std::cout << result.dump(2) << std::endl;
       return 0;
     }
     if (*bench) return app::run_bench(bench_scene, bench->remaining());

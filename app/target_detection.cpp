@@ -12,7 +12,7 @@ TargetDetection detect_target(const physics::Scene& scene, const physics::World&
   const physics::CameraSpec* camera = scene.camera_with_role(physics::CameraSpec::Role::Detection);
   if (!camera) throw std::runtime_error(scene.file.string() + ": tracking needs a camera with role \"detection\"");
   const physics::RenderOutput top = view.render(*camera, world, rng);
-  const std::vector<perception::DetectedObject> detected = perception::detect_objects(top.frame, {});
+  const std::vector<perception::DetectedObject> detected = perception::detect_objects(top.frame, scene.tracker.detection);
   if (detected.empty()) throw std::runtime_error(scene.file.string() + ": detection found no object on the table");
 
   // The detection nearest the target's true position is the one to score.

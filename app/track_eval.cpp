@@ -6,6 +6,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <stdexcept>
 
+#include "app/episode.hpp"
 #include "app/metrics.hpp"
 #include "app/output.hpp"
 #include "app/plot.hpp"
@@ -33,13 +34,13 @@ struct FrameRecord {
 };
 }  // namespace
 
-std::unique_ptr<perception::ObjectTracker> make_tracker(const std::string& name) {
+std::unique_ptr<perception::ObjectTracker> make_tracker(const std::string& name, const perception::TrackerConfig& config) {
   if (name == "thor-gicp" || name == "thor-gicp-pcl") {
-    perception::ThorGicpConfig config;
-    if (name == "thor-gicp-pcl") config.registration_backend = "pcl";
-    return std::make_unique<perception::ThorGicpTracker>(config);
+    perception::ThorGicpConfig thor_gicp = config.thor_gicp;
+    if (name == "thor-gicp-pcl") thor_gicp.registration_backend = "pcl";
+    return std::make_unique<perception::ThorGicpTracker>(thor_gicp);
   }
-  if (name == "particle") return perception::make_particle_tracker();
+  if (name == "particle") return perception::make_particle_tracker(config.particle);
   throw std::invalid_argument("unknown tracker '" + name + "' (expected thor-gicp, thor-gicp-pcl or particle)");
 }
 
@@ -56,65 +57,60 @@ json run_track_eval(const physics::Scene& scene, const TrackEvalOptions& options
   const physics::Symmetry symmetry = scene.objects[target].symmetry;
 
   std::vector<std::unique_ptr<perception::ObjectTracker>> trackers;
-  for (const std::string& name : options.trackers) trackers.push_back(make_tracker(name));
+  for (const std::string& name : options.trackers) trackers.push_back(make_tracker(name, scene.tracker));
 
-  physics::World world(scene);
-  physics::Renderer renderer;
-  physics::WorldView view(renderer, world);
-  std::mt19937_64 tracking_rng(scene.seed * 0x9E3779B97F4A7C15ull + 17);
-  std::mt19937_64 detection_rng(scene.seed * 0x9E3779B97F4A7C15ull + 29);
-
-  // Paper step 1: detect the objects from the top-down view.
-  const TargetDetection start = detect_target(scene, world, view, target, detection_rng);
-
-  // Run: physics at dt, every tracking frame to every tracker.
-  const double duration_s = options.duration_s.value_or(scene.duration_s);
-  const auto total_steps = static_cast<std::uint64_t>(std::llround(duration_s / world.dt_s()));
-  const double frame_period_s = 1.0 / tracking->rate_hz;
+  // Run the episode (closed loop when the scene has grasp tasks: the robots move as in `run`, the
+  // episode's own THOR + G-ICP drives them) and feed every tracking frame, with the same
+  // kinematic-map guess, to each compared tracker.
+  bool grasping = false;
+  for (const physics::RobotSpec& robot : scene.robots) grasping = grasping || robot.grasp.has_value();
+  EpisodeOptions episode;
+  episode.duration_s = options.duration_s;
+  episode.progress = options.progress;
+  episode.tracker = grasping ? "thor-gicp" : "none";
+  episode.target = target;
   std::vector<std::vector<FrameRecord>> records(trackers.size());
   std::uint64_t frame = 0;
-  double visible_at_start = 0.0;
-  const auto wall_start = Clock::now();
-  double last_progress_s = 0.0;
-  for (std::uint64_t step = 0; step < total_steps; ++step) {
-    const double t = world.time_s();
-    if (t + 1e-9 >= static_cast<double>(frame) * frame_period_s) {
-      const physics::RenderOutput out = view.render(*tracking, world, tracking_rng);
-      const double visible = cv::countNonZero(out.segmentation == physics::segment::object(target));
-      if (frame == 0) visible_at_start = std::max(1.0, visible);
-      const Eigen::Isometry3d T_true = world.object_pose(target);
-      for (std::size_t k = 0; k < trackers.size(); ++k) {
-        const auto t0 = Clock::now();
-        perception::TrackResult result;
-        if (frame == 0) {
-          trackers[k]->initialize(out.frame, start.object);
-          result.T_world_object = start.object.T_world_box;
-        } else {
-          result = trackers[k]->track(out.frame, std::nullopt);
-        }
-        const double ms = ms_since(t0);
-        records[k].push_back({t, pose_error(result.T_world_object * start.T_detected_true, T_true, symmetry), result.lost,
-                              frame == 0 ? 0.0 : ms, visible / visible_at_start});
-      }
-      ++frame;
-    }
-    world.step();
-    if (options.progress && std::chrono::duration<double>(Clock::now() - wall_start).count() - last_progress_s > 2.0) {
-      last_progress_s = std::chrono::duration<double>(Clock::now() - wall_start).count();
-      std::fprintf(stderr, "\r[thorgrasp track-eval] t = %6.2f / %.2f s", world.time_s(), duration_s);
-    }
-  }
-  if (options.progress && last_progress_s > 0.0) std::fprintf(stderr, "\n");
-
-  // Occluded intervals (for the plot): while an occluder is active.
+  double visible_at_start = 1.0;
   std::vector<std::pair<double, double>> occluded;
-  for (const physics::EventState& e : world.events()) {
-    if (e.type == "occluder" && e.start_s >= 0.0) occluded.emplace_back(e.start_s, e.end_s >= 0.0 ? e.end_s : world.time_s());
-  }
+  json start_error;
+  episode.on_frame = [&](const FrameTap& tap) {
+    const physics::RenderOutput& out = *tap.camera;
+    const double visible = cv::countNonZero(out.segmentation == physics::segment::object(target));
+    if (tap.frame == 0) {
+      visible_at_start = std::max(1.0, visible);
+      start_error = tap.start->error;
+    }
+    const Eigen::Isometry3d T_true = tap.world->object_pose(target);
+    for (std::size_t k = 0; k < trackers.size(); ++k) {
+      const auto t0 = Clock::now();
+      perception::TrackResult result;
+      if (tap.frame == 0) {
+        trackers[k]->initialize(out.frame, tap.start->object);
+        result.T_world_object = tap.start->object.T_world_box;
+      } else {
+        result = trackers[k]->track(out.frame, tap.guess);
+      }
+      const double ms = ms_since(t0);
+      records[k].push_back({tap.t_s, pose_error(result.T_world_object * tap.start->T_detected_true, T_true, symmetry),
+                            result.lost, tap.frame == 0 ? 0.0 : ms, visible / visible_at_start});
+    }
+    // Occluded intervals (for the plot): while an occluder is active.
+    occluded.clear();
+    for (const physics::EventState& e : tap.world->events()) {
+      if (e.type == "occluder" && e.start_s >= 0.0) occluded.emplace_back(e.start_s, e.end_s >= 0.0 ? e.end_s : tap.t_s);
+    }
+    frame = tap.frame + 1;
+  };
+  const json episode_summary = run_episode(scene, episode);
 
   // Summary.
   json summary = {{"scene", scene.file.string()}, {"seed", scene.seed}, {"object", scene.objects[target].name},
-                  {"frames", frame}, {"detection_error", start.error}};
+                  {"frames", frame}, {"detection_error", start_error}};
+  if (grasping) {
+    summary["closed_loop"] = {{"success", episode_summary.value("success", json(nullptr))},
+                              {"failure", episode_summary.value("failure", json(nullptr))}};
+  }
   summary["occluded_intervals_s"] = occluded;
   double min_visible = 1.0;
   if (!records.empty()) {

@@ -21,33 +21,9 @@
 #include "perception/camera_model.hpp"
 #include "perception/rgbd_frame.hpp"
 #include "perception/tracker.hpp"
+#include "perception/tracker_config.hpp"
 
 namespace thorgrasp::perception {
-
-/// Where the table plane comes from.
-enum class TablePlaneSource {
-  Ransac,      ///< fitted to the depth points; checked against table_z_m when that is set
-  KnownHeight  ///< the horizontal plane z = table_z_m (table_z_m must be set)
-};
-
-/// Settings of the detector (units in the names).
-struct DetectionConfig {
-  TablePlaneSource plane_source = TablePlaneSource::Ransac;
-  std::optional<double> table_z_m;        ///< known table height in the world; unset = unknown
-  int pixel_stride = 1;                   ///< use every n-th pixel in both directions
-  int ransac_iterations = 200;            ///< plane hypotheses tried
-  int ransac_pixel_stride = 8;            ///< the plane is fitted to every n-th pixel in both directions
-  double plane_inlier_distance_m = 0.005;  ///< a point this close to a plane supports it
-  double min_plane_inlier_ratio = 0.2;    ///< a plane must explain this share of the points
-  std::uint64_t ransac_seed = 1;          ///< RANSAC draws are deterministic for a given seed
-  double table_check_distance_m = 0.02;   ///< RANSAC plane vs table_z_m: larger height offsets fail the check
-  double table_check_angle_rad = 0.17;    ///< RANSAC normal vs world z: larger tilts fail the check
-  double min_height_m = 0.008;            ///< points lower above the table belong to the table
-  double cluster_distance_m = 0.01;       ///< points whose footprints on the table are closer join one cluster
-  int min_cluster_points = 50;            ///< smaller clusters are noise
-  double max_object_size_m = 0.4;         ///< clusters with a larger box edge are not objects
-  double top_percentile = 0.98;           ///< box top = this height percentile of the cluster (robust to noise)
-};
 
 /// A plane n . p = offset_m with unit normal n pointing up (towards the camera).
 struct TablePlane {

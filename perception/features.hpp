@@ -11,6 +11,8 @@
 #include <opencv2/core.hpp>
 #include <string>
 
+#include "perception/tracker_config.hpp"
+
 namespace thorgrasp::perception {
 
 /// Maps a BGR patch to a dense feature map (see the file comment for the layout).
@@ -23,18 +25,6 @@ class FeatureExtractor {
   virtual int stride_px() const = 0;
   /// Channels of the feature map.
   virtual int channels() const = 0;
-};
-
-/// Settings of the training-free gradient + colour features.
-struct GradientColourConfig {
-  int cell_size_px = 4;               ///< stride: pixels per feature cell side
-  int orientation_bins = 9;           ///< unsigned gradient orientation bins over 0..180 deg
-  double gradient_noise_floor = 6.0;  ///< grey levels per pixel of gradient treated as noise in the
-                                      ///< block normalisation (keeps flat noisy areas near zero)
-  double gradient_clip = 0.5;         ///< normalised orientation channels are clipped here (HOG-style)
-  double colour_weight = 0.5;         ///< scale of the three Lab channels relative to the gradient ones
-  bool smooth_cells = true;           ///< [1 2 1] / 4 smoothing across cells (anti-aliasing: responses
-                                      ///< then vary smoothly with sub-cell shifts)
 };
 
 /// HOG-like oriented-gradient channels plus Lab colour channels on cells of cell_size_px.

@@ -24,38 +24,9 @@
 #include <string>
 
 #include "perception/tracker.hpp"
+#include "perception/tracker_config.hpp"
 
 namespace thorgrasp::perception {
-
-/// Every number of the particle filter; defaults follow PCL's tracking tutorial unless noted.
-struct ParticleFilterConfig {
-  int max_particles = 500;              ///< KLD upper bound (tutorial 1000; 500 keeps ~30 ms/frame on 2 cores)
-  int initial_particles = 300;          ///< particles drawn at initialization (tutorial 600 of 1000)
-  int min_particles = 50;               ///< a resampling leaving fewer is redrawn (see the file comment)
-  double kld_delta = 0.99;              ///< KLD bound confidence
-  double kld_epsilon = 0.2;             ///< KLD bound error
-  double bin_size_m = 0.1;              ///< KLD histogram bin along x, y, z
-  double bin_size_rad = 0.1;            ///< KLD histogram bin along roll, pitch, yaw
-  double step_sigma_m = 0.015;          ///< per-step translation noise sigma (covariance 0.015^2 m^2)
-  double step_rotation_variance_factor = 40.0;  ///< rotation step variance = this * step_sigma^2 (rad^2)
-  double initial_noise_variance = 1e-5;  ///< variance of the initial spread, each of x..yaw (m^2, rad^2)
-  int iterations = 1;                   ///< filter iterations per frame
-  double resample_likelihood_threshold = 0.0;  ///< PCL's resample likelihood threshold
-  double motion_ratio = 0.25;           ///< share of resampled particles moved by the last motion (PCL default)
-  double alpha = 15.0;                  ///< weight sharpness exp(1 - alpha * normalized weight) (PCL default)
-  double coherence_max_distance_m = 0.01;  ///< nearest pairs farther apart do not count (tutorial 0.01)
-  double distance_coherence_weight_per_m2 = 1.0;  ///< pair score 1 / (1 + weight * d^2) (PCL default 1)
-  int threads = 2;                      ///< OpenMP threads of the weight computation
-  double reference_voxel_leaf_m = 0.008;   ///< voxel grid of the reference (tutorial 0.002; the cost grows with its points)
-  double observation_voxel_leaf_m = 0.005;  ///< voxel grid of the observation (tutorial 0.002)
-  int pixel_stride = 2;                 ///< observation: every n-th pixel in both directions
-  double table_margin_m = 0.008;        ///< points less than this above the table are dropped
-  double crop_half_size_m = 0.3;        ///< observation: axis-aligned cube of this half size around the estimate
-  double reference_box_margin_m = 0.01;  ///< reference: detected box inflated by this on each side
-  int min_observed_points = 20;         ///< fewer points near the estimate: lost, filter not run
-  double min_fit_ratio = 0.25;          ///< fewer reference points matched at the estimate: lost
-  bool reseed_at_guess_when_lost = true;  ///< restart the particles at `guess` when lost and one is given
-};
 
 /// The PCL particle-filter baseline behind the ObjectTracker interface (see the file comment).
 class ParticleFilterTracker : public ObjectTracker {

@@ -6,18 +6,9 @@
 
 #include "perception/point_cloud.hpp"
 #include "perception/pose.hpp"
+#include "perception/tracker_config.hpp"
 
 namespace thorgrasp::perception {
-
-/// Settings shared by the registration backends (units in the names).
-struct RegistrationSetting {
-  double max_correspondence_distance_m = 0.02;  ///< pairs farther apart are ignored
-  int max_iterations = 30;
-  double translation_eps_m = 1e-5;  ///< converged when an update moves less than this ...
-  double rotation_eps_rad = 1e-5;   ///< ... and turns less than this
-  int covariance_neighbors = 10;    ///< k for the local covariance of each point
-  double plane_epsilon = 1e-3;      ///< GICP's covariance regulariser (eigenvalue ratio of the normal)
-};
 
 /// What one alignment returned.
 struct RegistrationResult {

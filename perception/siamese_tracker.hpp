@@ -22,30 +22,9 @@
 
 #include "perception/features.hpp"
 #include "perception/thor_memory.hpp"
+#include "perception/tracker_config.hpp"
 
 namespace thorgrasp::perception {
-
-/// Settings of the Siamese tracker (SiamFC-style crops; sizes in pixels).
-struct SiameseConfig {
-  double context_amount = 0.15;       ///< exemplar side s_z = sqrt((w + p)(h + p)), p = context * (w + h);
-                                      ///< small, because the template's context is masked out (below)
-  double context_weight = 0.0;        ///< template cells outside the box count this much (inside: 1);
-                                      ///< context that stays behind when the target moves pulls the peak back
-  double mask_inset_cells = 1.0;      ///< the template weights end this many feature cells inside the box: a
-                                      ///< slightly too large search scale then brings no background into the
-                                      ///< window, which would bias the scale estimate towards shrinking
-  int template_size_px = 64;          ///< the exemplar crop is resized to this side
-  int search_size_px = 128;           ///< the search crop (side s_z * search/template) is resized to this;
-                                      ///< the target may move (search - template) / 2 crop pixels a frame
-  std::vector<double> scales{0.96, 1.0, 1.04};  ///< search-crop scale factors tried each frame (sorted)
-  double scale_penalty = 0.97;        ///< multiplies the NCC of every scale other than 1
-  double scale_learning_rate = 0.6;   ///< share of the winning scale applied to the box size per frame
-  double window_influence = 0.2;      ///< weight of the cosine window against the NCC (0..1)
-  double score_threshold = 0.3;       ///< below: the target counts as not found and the box is held
-  double update_score_threshold = 0.5;  ///< THOR is offered the frame's crop only at this score or above
-  double min_box_side_px = 4.0;       ///< the box never shrinks below this side
-  double redetect_image_padding = 0.5;  ///< redetect pads the image by this share of the template crop side
-};
 
 /// The tracker's answer for one frame.
 struct SiameseResult {

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <opencv2/imgproc.hpp>
 
 namespace thorgrasp::perception {
@@ -44,6 +45,33 @@ cv::Mat predict_depth(const PointCloud& template_object, const Pose& T_world_obj
   return depth;
 }
 
+double see_through_fraction(const PointCloud& template_object, const Pose& T_world_object, const RgbdFrame& frame,
+                            double band_m, int window_px) {
+  // Each template point against the nearest depth measured around the pixel it projects to.
+  const CameraModel& camera = frame.camera;
+  const Pose T_cam_object = camera.T_world_cam.inverse() * T_world_object;
+  const int w = std::max(0, window_px);
+  int counted = 0, behind = 0;
+  for (const Eigen::Vector3d& p_object : template_object) {
+    const Eigen::Vector3d p = T_cam_object * p_object;
+    if (p.z() <= 1e-3) continue;
+    const Eigen::Vector2d uv = camera.project(p);
+    const int u = static_cast<int>(std::lround(uv.x())), v = static_cast<int>(std::lround(uv.y()));
+    if (u < 0 || v < 0 || u >= frame.depth_m.cols || v >= frame.depth_m.rows) continue;
+    float nearest = std::numeric_limits<float>::infinity();
+    for (int y = std::max(0, v - w); y <= std::min(frame.depth_m.rows - 1, v + w); ++y) {
+      const float* row = frame.depth_m.ptr<float>(y);
+      for (int x = std::max(0, u - w); x <= std::min(frame.depth_m.cols - 1, u + w); ++x) {
+        if (row[x] > 0.0f && row[x] < nearest) nearest = row[x];
+      }
+    }
+    if (!std::isfinite(nearest)) continue;
+    ++counted;
+    if (nearest > p.z() + band_m) ++behind;
+  }
+  return counted > 0 ? static_cast<double>(behind) / counted : 0.0;
+}
+
 namespace {
 int bin_index(const cv::Vec3b& c, int bins) {
   const int b = c[0] * bins / 256, g = c[1] * bins / 256, r = c[2] * bins / 256;
@@ -51,17 +79,41 @@ int bin_index(const cv::Vec3b& c, int bins) {
 }
 }  // namespace
 
-void ColourModel::learn(const cv::Mat& bgr, const cv::Mat& target_mask, const cv::Rect& region, int bins) {
-  // Count target and background colours in the region, with a small prior to avoid zero bins.
+void ColourModel::learn(const cv::Mat& bgr, const cv::Mat& target_mask, const cv::Rect& region, int bins,
+                        double neighbour_weight) {
+  // Count target and background colours in the region; the background gets one count per bin so
+  // that no bin is zero there.
   bins_ = bins;
   const int n = bins * bins * bins;
-  target_ = cv::Mat(1, n, CV_32FC1, cv::Scalar(1.0f));
+  cv::Mat counts(1, n, CV_32FC1, cv::Scalar(0.0f));
   background_ = cv::Mat(1, n, CV_32FC1, cv::Scalar(1.0f));
   const cv::Rect r = region & cv::Rect(0, 0, bgr.cols, bgr.rows);
   for (int y = r.y; y < r.y + r.height; ++y) {
     for (int x = r.x; x < r.x + r.width; ++x) {
       const int bin = bin_index(bgr.at<cv::Vec3b>(y, x), bins);
-      (target_mask.at<std::uint8_t>(y, x) ? target_ : background_).at<float>(bin) += 1.0f;
+      (target_mask.at<std::uint8_t>(y, x) ? counts : background_).at<float>(bin) += 1.0f;
+    }
+  }
+
+  // The target's counts spread to the neighbouring bins, plus a vanishing prior: a colour far from
+  // every target colour has a ratio near 0.
+  target_ = cv::Mat(1, n, CV_32FC1, cv::Scalar(1e-6f));
+  for (int b = 0; b < bins; ++b) {
+    for (int g = 0; g < bins; ++g) {
+      for (int rr = 0; rr < bins; ++rr) {
+        const float c = counts.at<float>((b * bins + g) * bins + rr);
+        if (c == 0.0f) continue;
+        for (int db = -1; db <= 1; ++db) {
+          for (int dg = -1; dg <= 1; ++dg) {
+            for (int dr = -1; dr <= 1; ++dr) {
+              const int nb = b + db, ng = g + dg, nr = rr + dr;
+              if (nb < 0 || ng < 0 || nr < 0 || nb >= bins || ng >= bins || nr >= bins) continue;
+              const bool centre = db == 0 && dg == 0 && dr == 0;
+              target_.at<float>((nb * bins + ng) * bins + nr) += c * (centre ? 1.0f : static_cast<float>(neighbour_weight));
+            }
+          }
+        }
+      }
     }
   }
   target_ /= cv::sum(target_)[0];

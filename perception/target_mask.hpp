@@ -8,31 +8,31 @@
 
 #include "perception/point_cloud.hpp"
 #include "perception/rgbd_frame.hpp"
+#include "perception/tracker_config.hpp"
 
 namespace thorgrasp::perception {
-
-/// Settings of the mask (units in the names).
-struct MaskConfig {
-  double depth_band_m = 0.03;       ///< accepted depth deviation behind the predicted surface
-  double occluder_margin_m = 0.012; ///< nearer than predicted by more than this = occluder
-  double table_margin_m = 0.004;    ///< points closer than this above the table plane are table
-  int splat_radius_px = 3;          ///< template points are drawn as squares of this half size
-  int hole_fill_px = 7;             ///< predicted depth is closed over gaps of this size
-  bool use_colour = true;           ///< require the colour to match the target's model
-  double colour_min_ratio = 0.5;    ///< min target/background likelihood ratio of a pixel's colour
-  int colour_bins = 12;             ///< per channel of the quantised BGR histogram
-};
 
 /// Depth of the template surface as the camera would see it at `T_world_object`, inside `roi`
 /// (CV_32FC1, 0 where the template does not project).
 cv::Mat predict_depth(const PointCloud& template_object, const Pose& T_world_object, const CameraModel& camera,
                       const cv::Rect& roi, const MaskConfig& config);
 
+/// Share of the template's points at `T_world_object` where the camera sees more than `band_m`
+/// behind them: where the object would be, the depth image shows what lies beyond it (free space).
+/// The nearest valid depth within `window_px` of the point's pixel counts, so that a pose a few
+/// pixels off at the silhouette is not judged by the background. An occluder in front or the
+/// object's own front hiding a point never counts against a pose. Points outside the image or
+/// without any depth in their window are not counted; 0 when none is.
+double see_through_fraction(const PointCloud& template_object, const Pose& T_world_object, const RgbdFrame& frame,
+                            double band_m, int window_px = 0);
+
 /// A colour model of the target against its surroundings (a quantised BGR likelihood ratio).
 class ColourModel {
  public:
-  /// Learns from the target's pixels (mask nonzero) against the other pixels of `region`.
-  void learn(const cv::Mat& bgr, const cv::Mat& target_mask, const cv::Rect& region, int bins);
+  /// Learns from the target's pixels (mask nonzero) against the other pixels of `region`. The
+  /// background has a prior of one count per bin; the target, only the neighbour spread.
+  void learn(const cv::Mat& bgr, const cv::Mat& target_mask, const cv::Rect& region, int bins,
+             double neighbour_weight = 0.0);
   /// Likelihood ratio target/background of each pixel of `roi` (CV_32FC1).
   cv::Mat ratio(const cv::Mat& bgr, const cv::Rect& roi) const;
   bool empty() const { return target_.empty(); }

@@ -3,11 +3,15 @@
 //
 // Per frame: Siamese 2D tracking with the THOR template memory -> target mask from depth and
 // colour -> back-projection of the masked depth -> voxel filter -> Generalized-ICP of the template
-// cloud (taken at initialization) onto the observation, starting from the last pose or the
-// kinematic-map pose the caller passes while the robot holds the object.
+// cloud (taken at initialization, its unseen back completed by a half turn) onto the observation,
+// starting from the constant-velocity prediction or the kinematic-map pose the caller passes while
+// the robot holds the object. A fit is trusted when it is close, explains the observation and puts
+// no template point where the camera sees free space. When the prediction fails: the last pose, the
+// 2D box's centre, then G-ICP from the rotations of the box frame (docs/tracking.md, steps 5-9).
 
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "perception/features.hpp"
 #include "perception/registration.hpp"
@@ -15,31 +19,12 @@
 #include "perception/target_mask.hpp"
 #include "perception/thor_memory.hpp"
 #include "perception/tracker.hpp"
+#include "perception/tracker_config.hpp"
 
 namespace thorgrasp::perception {
 
-/// Every setting of the tracker, with the defaults used in the experiments.
-struct ThorGicpConfig {
-  SiameseConfig siamese;
-  ThorConfig thor;
-  MaskConfig mask;
-  RegistrationSetting registration;
-  std::string registration_backend = "fast";  ///< "fast" (the project's GICP) or "pcl" (reference)
-  double voxel_leaf_m = 0.005;        ///< voxel filter of the template and the observation
-  double template_margin_m = 0.006;   ///< detected box inflation when the template is collected
-  int pixel_stride = 1;               ///< back-project every n-th pixel of the mask
-  double min_score_2d = 0.2;          ///< below: the 2D tracker is not trusted this frame
-  double max_rmse_m = 0.006;          ///< above: the registration is not trusted this frame
-  double min_inlier_ratio = 0.4;      ///< below: the registration is not trusted this frame
-  int min_points = 25;                ///< fewer observed points: no registration this frame
-  int bad_frames_to_lost = 5;         ///< consecutive untrusted frames before reporting lost
-  double max_jump_m = 0.08;           ///< a registration moving the object farther in one frame is rejected
-  double max_turn_rad = 0.5;          ///< cap of the rotation extrapolated from the last motion
-  double relaxed_mask_fraction = 0.15;  ///< fewer observed points than this share of the template: relax the mask
-  double relaxed_depth_band_m = 0.08;   ///< depth band (both sides) of the relaxed, colour-led mask
-};
-
-/// The THOR + G-ICP tracker. The feature extractor defaults to GradientColourFeatures.
+/// The THOR + G-ICP tracker (settings: ThorGicpConfig in perception/tracker_config.hpp). The
+/// feature extractor defaults to GradientColourFeatures with config.features.
 class ThorGicpTracker final : public ObjectTracker {
  public:
   explicit ThorGicpTracker(ThorGicpConfig config = {}, std::unique_ptr<FeatureExtractor> features = nullptr);
@@ -55,14 +40,25 @@ class ThorGicpTracker final : public ObjectTracker {
   struct Attempt {
     TrackResult result;
     bool trusted = false;
+    double see_through = 1.0;  ///< see_through_fraction of the registered pose
+    double cost = 1e9;         ///< lower is better: rmse, unexplained points and see-through, each scaled
   };
   Attempt register_frame(const RgbdFrame& frame, const cv::Rect2d& box, const Pose& prior, double score) const;
+  // Registers an observed cloud from `start` and judges the fit (trust, cost).
+  Attempt register_points(const RgbdFrame& frame, const PointCloud& observed, const Pose& start) const;
+  // Along translation directions the visible surface does not constrain (two planes, a cylinder's
+  // axis), moves the pose so that the visible, unoccluded template centroid meets the observation's.
+  Pose hold_free_directions(const RgbdFrame& frame, const PointCloud& observed, const Pose& T) const;
+  // Re-acquisition: a colour mask independent of the prediction, G-ICP from the 24 rotations of the
+  // box frame composed with the prediction, each centred on the observation; the best fit wins.
+  Attempt recover(const RgbdFrame& frame, const cv::Rect2d& box, const Pose& prior, double score) const;
 
   ThorGicpConfig config_;
   std::unique_ptr<SiameseTracker> siamese_;
   std::unique_ptr<Registration> registration_;
   ColourModel colour_;
   PointCloud template_object_;
+  std::vector<Eigen::Vector3d> template_normals_;  // unit normals of the template points, object frame
   Eigen::Vector3d template_min_, template_max_;  // bounds of the template in the object frame
   Eigen::Vector4d table_plane_{0, 0, 1, 0};
   Pose T_world_object_ = Pose::Identity();

@@ -14,23 +14,9 @@
 #include <opencv2/core.hpp>
 #include <vector>
 
-namespace thorgrasp::perception {
+#include "perception/tracker_config.hpp"
 
-/// The constants of THOR; defaults follow the paper where it gives them.
-struct ThorConfig {
-  int lt_capacity = 5;                   ///< K_lt: LTM templates (paper: 5)
-  int st_capacity = 5;                   ///< K_st: STM templates (paper: 5)
-  int st_update_interval_frames = 10;    ///< a new template is offered every this many frames (paper: 10)
-  double lower_bound_l = 0.9;            ///< l: a candidate needs z_c * z_1 > l * G_11 - gamma
-  double min_lower_bound = 0.5;          ///< the bound l * G_11 - gamma never falls below this
-                                         ///< (a very diverse STM cannot admit unrelated templates)
-  bool dynamic_lower_bound = true;       ///< subtract gamma (STM diversity); false: static bound l * G_11
-  double min_fill_residual = 0.01;       ///< while LTM slots still hold copies of the initial template,
-                                         ///< a candidate needs this share of its squared norm outside
-                                         ///< the span of the distinct templates (0.01: ~6 deg)
-  double min_relative_det_gain = 1e-6;   ///< a full LTM takes a candidate only if det(G) grows by more
-                                         ///< than this fraction (rejects copies up to rounding)
-};
+namespace thorgrasp::perception {
 
 /// One stored template: an id shared by all slots holding it, and its features as given.
 struct ThorTemplate {

@@ -1361,6 +1361,7 @@ void read_thor_gicp_settings(const Node& node, perception::ThorGicpConfig& confi
                                {"max_see_through_fraction", &C::max_see_through_fraction, Range::interval(0.0, true, 1.0, false)},
                                {"max_table_penetration_m", &C::max_table_penetration_m, non_negative},
                                {"free_direction_eigenvalue", &C::free_direction_eigenvalue, unit},
+                               {"free_rotation_eigenvalue", &C::free_rotation_eigenvalue, unit},
                                {"max_free_shift_m", &C::max_free_shift_m, non_negative},
                                {"max_hidden_for_free_hold", &C::max_hidden_for_free_hold, unit},
                                {"recovery_region_inflation", &C::recovery_region_inflation,

@@ -81,6 +81,23 @@ TEST(Run, WritesVideoLogAndSummaryMatchingDurationAndRate) {
   EXPECT_EQ(summary.at("video").at("frames").get<int>(), 30);
 }
 
+TEST(Run, YellowCuboidIsGraspedAndLiftedInClosedLoop) {
+  // The whole loop: detection, tracking, observer, backstepping, gripper, lift; judged from ground truth.
+  const fs::path dir = fresh_dir("grasp");
+  const std::string scene = std::string(THORGRASP_SOURCE_DIR) + "/scenes/yellow_cuboid.json";
+  const Result r = run("run " + scene + " --duration 9 --quiet --summary " + (dir / "s.json").string(), dir);
+  ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
+  std::ifstream in(dir / "s.json");
+  const auto summary = nlohmann::json::parse(in);
+  EXPECT_TRUE(summary.at("success").get<bool>()) << summary.dump(2);
+  EXPECT_TRUE(summary.at("failure").is_null()) << summary.at("failure");
+  EXPECT_GE(summary.at("target_lift_m").get<double>(), 0.10);
+  ASSERT_TRUE(summary.at("time_to_grasp_s").is_number());
+  EXPECT_LE(summary.at("time_to_grasp_s").get<double>(), 15.0);
+  EXPECT_EQ(summary.at("robots").at(0).at("phase"), "hold");
+  EXPECT_LT(summary.at("tracking").at("position_error_m").at("median").get<double>(), 0.005);
+}
+
 TEST(Run, SeedOverridesTheSceneSeed) {
   const fs::path dir = fresh_dir("seed");
   const std::string scene = std::string(THORGRASP_SOURCE_DIR) + "/scenes/pringles_push.json";

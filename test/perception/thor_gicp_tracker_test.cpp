@@ -1,7 +1,11 @@
-// THOR + G-ICP on simulated frames: the mask keeps the occluder out, the pose follows the object.
+// THOR + G-ICP on simulated frames: the mask keeps the occluder out, the pose follows the object
+// through an occlusion and a tumble, and the hypotheses re-acquire an object put down elsewhere.
 #include "perception/thor_gicp_tracker.hpp"
 
 #include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
 
 #include "perception/detection.hpp"
 #include "physics/world.hpp"
@@ -65,6 +69,93 @@ TEST(ThorGicpTracker, OcclusionSceneMaskNeverContainsTheOccluderAndThePoseHolds)
   EXPECT_GT(occluded_frames, 30);  // the occluder really was in view
   EXPECT_EQ(lost, 0);
   EXPECT_LT(worst_position_m, 0.01);
+}
+
+
+// Runs the tracker over a whole scene; the worst errors after the first frame, the lost frames and
+// how far the object turned.
+struct SceneRun {
+  int frames = 0, lost = 0;
+  double worst_position_m = 0.0, worst_rotation_rad = 0.0, max_turn_rad = 0.0;
+};
+SceneRun run_scene(const physics::Scene& scene) {
+  physics::World world(scene);
+  physics::Renderer renderer;
+  physics::WorldView view(renderer, world);
+  const physics::CameraSpec& camera = *scene.camera_with_role(physics::CameraSpec::Role::Tracking);
+  const DetectedObject object = detect(scene, world, view);
+  const Pose T_detected_true = object.T_world_box.inverse() * world.object_pose(0);
+  const Eigen::Matrix3d R_start = world.object_pose(0).linear();
+  ThorGicpTracker tracker(scene.tracker.thor_gicp);
+  std::mt19937_64 rng(1);
+  SceneRun run;
+  for (int step = 0; world.time_s() < scene.duration_s - 1e-9; ++step) {
+    if (step % 8 == 0) {  // 240 Hz physics, 30 Hz camera
+      const physics::RenderOutput out = view.render(camera, world, rng);
+      const Pose T_true = world.object_pose(0);
+      if (run.frames == 0) {
+        tracker.initialize(out.frame, object);
+      } else {
+        const TrackResult r = tracker.track(out.frame, std::nullopt);
+        run.lost += r.lost ? 1 : 0;
+        const Pose T_estimate = r.T_world_object * T_detected_true;
+        run.worst_position_m = std::max(run.worst_position_m, (T_estimate.translation() - T_true.translation()).norm());
+        run.worst_rotation_rad = std::max(run.worst_rotation_rad, rotation_angle_rad(T_estimate.linear(), T_true.linear()));
+      }
+      run.max_turn_rad = std::max(run.max_turn_rad, rotation_angle_rad(R_start, T_true.linear()));
+      ++run.frames;
+    }
+    world.step();
+  }
+  return run;
+}
+
+TEST(ThorGicpTracker, FollowsACuboidThatIsPushedOverAndTumbles) {
+  // The cuboid falls about 90 degrees towards the camera in about 0.3 s, half hidden by the hand.
+  const SceneRun run = run_scene(physics::load_scene(kScenes / "push_tumble.json"));
+  EXPECT_GT(run.max_turn_rad, 60.0 * M_PI / 180.0);  // it really tumbled
+  EXPECT_EQ(run.lost, 0);
+  EXPECT_LT(run.worst_position_m, 0.008);
+  EXPECT_LT(run.worst_rotation_rad, 6.0 * M_PI / 180.0);
+}
+
+TEST(ThorGicpTracker, ReacquiresAnObjectThatWasPutDownElsewhereOnItsSide) {
+  // The tracker starts on the standing box; then the frames show it lying on its side, turned by
+  // 20 degrees about the vertical and moved: no local start reaches that, the hypotheses must.
+  physics::Scene standing = physics::load_scene(kScenes / "occlusion.json");
+  standing.perturbations.clear();
+  physics::Scene lying = standing;
+  const double half_width_m = 0.5 * standing.objects[0].shape.size_m.x();
+  lying.objects[0].T_world_object.linear() =
+      (Eigen::AngleAxisd(20.0 * M_PI / 180.0, Eigen::Vector3d::UnitZ()) * Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitX()))
+          .toRotationMatrix();
+  lying.objects[0].T_world_object.translation() = Eigen::Vector3d(0.52, -0.06, half_width_m);
+
+  physics::World world_standing(standing), world_lying(lying);
+  physics::Renderer renderer;
+  physics::WorldView view_standing(renderer, world_standing), view_lying(renderer, world_lying);
+  const physics::CameraSpec& camera = *standing.camera_with_role(physics::CameraSpec::Role::Tracking);
+  const DetectedObject object = detect(standing, world_standing, view_standing);
+  const Pose T_detected_true = object.T_world_box.inverse() * world_standing.object_pose(0);
+  for (int i = 0; i < 240; ++i) world_lying.step();  // settle on the table
+  const Pose T_true = world_lying.object_pose(0);
+
+  ThorGicpTracker tracker;
+  std::mt19937_64 rng(3);
+  tracker.initialize(view_standing.render(camera, world_standing, rng).frame, object);
+  int first_good = -1;
+  for (int frame = 1; frame <= 20; ++frame) {
+    const TrackResult r = tracker.track(view_lying.render(camera, world_lying, rng).frame, std::nullopt);
+    const Pose T_estimate = r.T_world_object * T_detected_true;
+    const double position_m = (T_estimate.translation() - T_true.translation()).norm();
+    // The box's long axis (its z) and position must be right; the half turn about it looks the same.
+    const double axis_rad = std::acos(std::min(1.0, std::abs(T_estimate.linear().col(2).dot(T_true.linear().col(2)))));
+    const bool good = !r.lost && position_m < 0.005 && axis_rad < 3.0 * M_PI / 180.0;
+    if (first_good < 0 && good) first_good = frame;
+    if (first_good > 0) EXPECT_TRUE(good) << "frame " << frame << ": " << 1e3 * position_m << " mm, " << axis_rad << " rad";
+  }
+  EXPECT_GT(first_good, 0);
+  EXPECT_LE(first_good, 8);
 }
 
 }  // namespace

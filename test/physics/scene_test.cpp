@@ -18,6 +18,7 @@
 #include <string>
 #include <vector>
 
+#include "perception/thor_memory.hpp"
 #include "physics/scene.hpp"
 
 namespace thorgrasp::physics {
@@ -134,7 +135,7 @@ std::vector<BadScene> bad_scenes() {
       // Keys: unknown at the top, nested, of another perturbation type; required ones missing.
       {"UnknownTopLevelKey", R"([{"op": "add", "path": "/colour", "value": 1}])", "/colour",
        "unknown key \"colour\"; allowed keys: name, description, duration_s, seed, physics, table, light, objects, "
-       "robots, cameras, perturbations, random"},
+       "robots, cameras, perturbations, random, grasp, success, tracker"},
       {"UnknownNestedKey", R"([{"op": "add", "path": "/objects/0/colour", "value": [1, 0, 0]}])", "/objects/0/colour",
        "unknown key \"colour\"; allowed keys: name, shape, mass_kg, friction, spinning_friction, rolling_friction, "
        "restitution, color_rgb, texture, surface, symmetry, pose"},
@@ -312,6 +313,149 @@ std::vector<BadScene> bad_scenes() {
       {"NoObjects", R"([{"op": "replace", "path": "/objects", "value": []}])", "/objects",
        "expected at least one object, got an empty array"},
 
+      // Grasping: the robot's grasp task, the controllers' settings, the success criterion. The settings'
+      // key lists grow with the controllers: only their beginning is compared.
+      {"UnknownGraspKey", R"([{"op": "add", "path": "/grasp", "value": {"colour": 1}}])", "/grasp/colour",
+       "unknown key \"colour\"; allowed keys: observer, motion, ik, control_rate_hz, pregrasp_distance_m, ", true},
+      {"UnknownObserverKey", R"([{"op": "add", "path": "/grasp", "value": {"observer": {"n": 10}}}])",
+       "/grasp/observer/n",
+       "unknown key \"n\"; allowed keys: alpha_ticks, step_regularization, lambda_position, ", true},
+      {"GraspNotAnObject", R"([{"op": "add", "path": "/grasp", "value": [1]}])", "/grasp",
+       "expected an object, got an array"},
+      {"ZeroCandidates", R"([{"op": "add", "path": "/grasp", "value": {"observer": {"candidates": 0}}}])",
+       "/grasp/observer/candidates", "expected an integer in [1, 1000], got 0"},
+      {"CandidatesNotInteger", R"([{"op": "add", "path": "/grasp", "value": {"observer": {"candidates": 2.5}}}])",
+       "/grasp/observer/candidates", "expected an integer in [1, 1000], got 2.5"},
+      {"ZeroAlpha", R"([{"op": "add", "path": "/grasp", "value": {"observer": {"alpha_ticks": 0}}}])",
+       "/grasp/observer/alpha_ticks", "expected a number > 0, got 0"},
+      {"NegativeLambda", R"([{"op": "add", "path": "/grasp", "value": {"observer": {"lambda_random": -1}}}])",
+       "/grasp/observer/lambda_random", "expected a number >= 0, got -1"},
+      {"ApproachStraightDownExcluded",
+       R"([{"op": "add", "path": "/grasp", "value": {"observer": {"min_approach_down": 1}}}])",
+       "/grasp/observer/min_approach_down", "expected a number in [-1, 0.9], got 1"},
+      {"NegativeTau", R"([{"op": "add", "path": "/grasp", "value": {"motion": {"tau_rad": -1}}}])",
+       "/grasp/motion/tau_rad", "expected a number > 0, got -1"},
+      {"VelocityFractionAboveOne",
+       R"([{"op": "add", "path": "/grasp", "value": {"motion": {"velocity_fraction": 1.5}}}])",
+       "/grasp/motion/velocity_fraction", "expected a number in (0, 1], got 1.5"},
+      {"UnknownMotionKey", R"([{"op": "add", "path": "/grasp", "value": {"motion": {"tau": 0.1}}}])",
+       "/grasp/motion/tau",
+       "unknown key \"tau\"; allowed keys: tau_rad, speed_radps, velocity_fraction, ", true},
+      {"ZeroIkIterations", R"([{"op": "add", "path": "/grasp", "value": {"ik": {"iterations": 0}}}])",
+       "/grasp/ik/iterations", "expected an integer in [1, 1000], got 0"},
+      {"ControlRateTooHigh", R"([{"op": "add", "path": "/grasp", "value": {"control_rate_hz": 2000}}])",
+       "/grasp/control_rate_hz", "expected a number in (0, 1000], got 2000"},
+      {"NegativeMaxRetries", R"([{"op": "add", "path": "/grasp", "value": {"max_retries": -1}}])",
+       "/grasp/max_retries", "expected an integer in [0, 1000], got -1"},
+      {"FollowFractionAboveOne", R"([{"op": "add", "path": "/grasp", "value": {"verify_follow_fraction": 1.5}}])",
+       "/grasp/verify_follow_fraction", "expected a number in [0, 1], got 1.5"},
+      {"GripperClosedWiderThanOpen",
+       R"([{"op": "add", "path": "/grasp", "value": {"gripper_open_m": 0.05, "gripper_closed_m": 0.06}}])", "/grasp",
+       "expected gripper_closed_m <= gripper_open_m, got 0.06 > 0.05"},
+      {"GripperClosedWiderThanDefaultOpen", R"([{"op": "add", "path": "/grasp", "value": {"gripper_closed_m": 0.1}}])",
+       "/grasp", "expected gripper_closed_m <= gripper_open_m, got 0.1 > 0.08"},
+      {"GraspTaskNamesNoObject",
+       R"([{"op": "remove", "path": "/robots/0/script"},
+           {"op": "add", "path": "/robots/0/grasp", "value": {"object": "cup"}}])",
+       "/robots/0/grasp/object", "expected the name of an object (one of \"can\", \"box\"), got \"cup\""},
+      {"GraspTaskWithoutObject",
+       R"([{"op": "remove", "path": "/robots/0/script"}, {"op": "add", "path": "/robots/0/grasp", "value": {}}])",
+       "/robots/0/grasp", "missing required key \"object\""},
+      {"GraspTaskUnknownKey",
+       R"([{"op": "remove", "path": "/robots/0/script"},
+           {"op": "add", "path": "/robots/0/grasp", "value": {"object": "can", "lift_m": 0.1}}])",
+       "/robots/0/grasp/lift_m", "unknown key \"lift_m\"; allowed keys: object, carry_to, give_to, take_from"},
+      {"RobotWithScriptAndGrasp", R"([{"op": "add", "path": "/robots/0/grasp", "value": {"object": "can"}}])",
+       "/robots/0/grasp", "expected either \"script\" or \"grasp\" for a robot, got both"},
+      {"NegativeSuccessLift", R"([{"op": "add", "path": "/success", "value": {"lift_m": -0.1}}])",
+       "/success/lift_m", "expected a number >= 0, got -0.1"},
+      {"UnknownSuccessKey", R"([{"op": "add", "path": "/success", "value": {"height_m": 0.1}}])",
+       "/success/height_m", "unknown key \"height_m\"; allowed keys: lift_m, goal_tolerance_m"},
+
+      // Tracker settings: every key names a member of perception/tracker_config.hpp. Long key
+      // lists: only their beginning is compared.
+      {"UnknownTrackerKey", R"([{"op": "add", "path": "/tracker", "value": {"thor": {}}}])", "/tracker/thor",
+       "unknown key \"thor\"; allowed keys: thor_gicp, particle, detection"},
+      {"TrackerNotAnObject", R"([{"op": "add", "path": "/tracker", "value": [1]}])", "/tracker",
+       "expected an object, got an array"},
+      {"UnknownThorKey", R"([{"op": "add", "path": "/tracker", "value": {"thor_gicp": {"thor": {"ltm_size": 5}}}}])",
+       "/tracker/thor_gicp/thor/ltm_size", "unknown key \"ltm_size\"; allowed keys: lower_bound_l, min_lower_bound, ",
+       true},
+      {"UnknownThorGicpKey", R"([{"op": "add", "path": "/tracker", "value": {"thor_gicp": {"leaf_m": 0.005}}}])",
+       "/tracker/thor_gicp/leaf_m", "unknown key \"leaf_m\"; allowed keys: voxel_leaf_m, template_margin_m, ", true},
+      {"ZeroLtmSlots", R"([{"op": "add", "path": "/tracker", "value": {"thor_gicp": {"thor": {"lt_capacity": 0}}}}])",
+       "/tracker/thor_gicp/thor/lt_capacity", "expected an integer in [1, 64], got 0"},
+      {"FractionalStmSlots",
+       R"([{"op": "add", "path": "/tracker", "value": {"thor_gicp": {"thor": {"st_capacity": 2.5}}}}])",
+       "/tracker/thor_gicp/thor/st_capacity", "expected an integer in [1, 64], got 2.5"},
+      {"ZeroUpdateInterval",
+       R"([{"op": "add", "path": "/tracker", "value": {"thor_gicp": {"thor": {"st_update_interval_frames": 0}}}}])",
+       "/tracker/thor_gicp/thor/st_update_interval_frames", "expected an integer in [1, 1000000], got 0"},
+      {"LowerBoundAboveOne",
+       R"([{"op": "add", "path": "/tracker", "value": {"thor_gicp": {"thor": {"lower_bound_l": 1.5}}}}])",
+       "/tracker/thor_gicp/thor/lower_bound_l", "expected a number in [0, 1], got 1.5"},
+      {"DynamicBoundNotABoolean",
+       R"([{"op": "add", "path": "/tracker", "value": {"thor_gicp": {"thor": {"dynamic_lower_bound": "yes"}}}}])",
+       "/tracker/thor_gicp/thor/dynamic_lower_bound", "expected a boolean, got a string"},
+      {"NegativeVoxelLeaf", R"([{"op": "add", "path": "/tracker", "value": {"thor_gicp": {"voxel_leaf_m": -0.005}}}])",
+       "/tracker/thor_gicp/voxel_leaf_m", "expected a number > 0, got -0.005"},
+      {"VoxelLeafNotANumber", R"([{"op": "add", "path": "/tracker", "value": {"thor_gicp": {"voxel_leaf_m": "5mm"}}}])",
+       "/tracker/thor_gicp/voxel_leaf_m", "expected a number, got a string"},
+      {"ZeroLostFrames", R"([{"op": "add", "path": "/tracker", "value": {"thor_gicp": {"bad_frames_to_lost": 0}}}])",
+       "/tracker/thor_gicp/bad_frames_to_lost", "expected an integer in [1, 1000000], got 0"},
+      {"InflationBelowOne",
+       R"([{"op": "add", "path": "/tracker", "value": {"thor_gicp": {"recovery_region_inflation": 0.5}}}])",
+       "/tracker/thor_gicp/recovery_region_inflation", "expected a number >= 1, got 0.5"},
+      {"UnknownBackend",
+       R"([{"op": "add", "path": "/tracker", "value": {"thor_gicp": {"registration_backend": "icp"}}}])",
+       "/tracker/thor_gicp/registration_backend", "expected one of \"fast\", \"pcl\", got \"icp\""},
+      {"SearchSmallerThanTemplate",
+       R"([{"op": "add", "path": "/tracker", "value": {"thor_gicp": {"siamese": {"search_size_px": 32}}}}])",
+       "/tracker/thor_gicp/siamese", "expected template_size_px <= search_size_px, got 64 > 32"},
+      {"ScalesNotIncreasing",
+       R"([{"op": "add", "path": "/tracker", "value": {"thor_gicp": {"siamese": {"scales": [1.0, 0.9]}}}}])",
+       "/tracker/thor_gicp/siamese/scales/1", "expected a number > 1 (the previous scale), got 0.9"},
+      {"EmptyScales", R"([{"op": "add", "path": "/tracker", "value": {"thor_gicp": {"siamese": {"scales": []}}}}])",
+       "/tracker/thor_gicp/siamese/scales", "expected a non-empty array of numbers, got an empty array"},
+      {"ScalesNotAnArray", R"([{"op": "add", "path": "/tracker", "value": {"thor_gicp": {"siamese": {"scales": 1}}}}])",
+       "/tracker/thor_gicp/siamese/scales", "expected an array, got a number"},
+      {"NegativeDepthBand",
+       R"([{"op": "add", "path": "/tracker", "value": {"thor_gicp": {"mask": {"depth_band_m": -0.01}}}}])",
+       "/tracker/thor_gicp/mask/depth_band_m", "expected a number > 0, got -0.01"},
+      {"UnknownMaskKey", R"([{"op": "add", "path": "/tracker", "value": {"thor_gicp": {"mask": {"band_m": 0.01}}}}])",
+       "/tracker/thor_gicp/mask/band_m", "unknown key \"band_m\"; allowed keys: depth_band_m, occluder_margin_m, ",
+       true},
+      {"ZeroCorrespondenceDistance",
+       R"([{"op": "add", "path": "/tracker",
+            "value": {"thor_gicp": {"registration": {"max_correspondence_distance_m": 0}}}}])",
+       "/tracker/thor_gicp/registration/max_correspondence_distance_m", "expected a number > 0, got 0"},
+      {"TooFewCovarianceNeighbours",
+       R"([{"op": "add", "path": "/tracker", "value": {"thor_gicp": {"registration": {"covariance_neighbors": 2}}}}])",
+       "/tracker/thor_gicp/registration/covariance_neighbors", "expected an integer in [3, 100], got 2"},
+      {"ZeroFeatureCell",
+       R"([{"op": "add", "path": "/tracker", "value": {"thor_gicp": {"features": {"cell_size_px": 0}}}}])",
+       "/tracker/thor_gicp/features/cell_size_px", "expected an integer in [1, 64], got 0"},
+      {"InitialParticlesAboveMax",
+       R"([{"op": "add", "path": "/tracker", "value": {"particle": {"initial_particles": 600}}}])", "/tracker/particle",
+       "expected initial_particles <= max_particles, got 600 > 500"},
+      {"KldDeltaOne", R"([{"op": "add", "path": "/tracker", "value": {"particle": {"kld_delta": 1}}}])",
+       "/tracker/particle/kld_delta", "expected a number in (0, 1), got 1"},
+      {"ZeroParticleThreads", R"([{"op": "add", "path": "/tracker", "value": {"particle": {"threads": 0}}}])",
+       "/tracker/particle/threads", "expected an integer in [1, 256], got 0"},
+      {"UnknownPlaneSource",
+       R"([{"op": "add", "path": "/tracker", "value": {"detection": {"plane_source": "lidar"}}}])",
+       "/tracker/detection/plane_source", "expected one of \"ransac\", \"known_height\", got \"lidar\""},
+      {"KnownHeightWithoutTableZ",
+       R"([{"op": "add", "path": "/tracker", "value": {"detection": {"plane_source": "known_height"}}}])",
+       "/tracker/detection", "expected \"table_z_m\" with plane_source \"known_height\""},
+      {"NegativeRansacSeed", R"([{"op": "add", "path": "/tracker", "value": {"detection": {"ransac_seed": -1}}}])",
+       "/tracker/detection/ransac_seed", "expected a non-negative integer, got -1"},
+      {"RandomTrackerValueInvalid",
+       R"([{"op": "add", "path": "/tracker", "value": {"thor_gicp": {"voxel_leaf_m": 0.005}}},
+           {"op": "add", "path": "/random",
+            "value": {"/tracker/thor_gicp/voxel_leaf_m": {"uniform": [-0.01, -0.005]}}}])",
+       "/tracker/thor_gicp/voxel_leaf_m", "expected a number > 0, got -", true},
+
       // Random ranges.
       {"RandomPointerToNothing",
        R"([{"op": "add", "path": "/random", "value": {"/objects/5/mass_kg": {"uniform": [0.1, 0.2]}}}])",
@@ -481,6 +625,132 @@ TEST_F(SceneFiles, ZeroFrictionIsAllowed) {
   json document = base();
   document["objects"][0]["friction"] = 0.0;
   EXPECT_DOUBLE_EQ(parse(document).objects[0].friction, 0.0);
+}
+
+TEST_F(SceneFiles, GraspSettingsDefaultToTheControllersStructs) {
+  const Scene scene = parse(base());
+  const grasp::GraspConfig defaults;
+  EXPECT_FALSE(scene.robots[0].grasp.has_value());
+  EXPECT_EQ(scene.grasp.observer.candidates, defaults.observer.candidates);
+  EXPECT_EQ(scene.grasp.observer.candidates, 10);
+  EXPECT_DOUBLE_EQ(scene.grasp.observer.alpha_ticks, 40.0);
+  EXPECT_DOUBLE_EQ(scene.grasp.motion.tau_rad, defaults.motion.tau_rad);
+  EXPECT_DOUBLE_EQ(scene.grasp.control_rate_hz, 120.0);
+  EXPECT_EQ(scene.grasp.ik.iterations, defaults.ik.iterations);
+  EXPECT_DOUBLE_EQ(scene.success.lift_m, 0.10);
+}
+
+TEST_F(SceneFiles, GraspSettingsFromJsonReachTheScene) {
+  json document = base();
+  document["robots"][0].erase("script");
+  document["robots"][0]["grasp"] = {{"object", "box"}};
+  document["grasp"] = json::parse(R"({
+    "control_rate_hz": 60, "lift_m": 0.15, "gripper_open_m": 0.07, "gripper_closed_m": 0.01, "max_retries": 3,
+    "observer": {"candidates": 4, "alpha_ticks": 20, "lambda_random": 5, "margin_hand_m": -0.001,
+                 "reseed_age_ticks": 100, "min_approach_down": 0.5},
+    "motion": {"tau_rad": 0.03, "speed_radps": 0.4, "margin_table_m": 0.0},
+    "ik": {"iterations": 5, "orientation_weight_m": 0.1}
+  })");
+  document["success"] = {{"lift_m", 0.05}};
+  const Scene scene = parse(document);
+
+  // The task names the object; given settings are taken, the others keep their defaults.
+  ASSERT_TRUE(scene.robots[0].grasp.has_value());
+  EXPECT_EQ(scene.robots[0].grasp->object, "box");
+  EXPECT_TRUE(scene.robots[0].script.empty());
+  const grasp::GraspConfig defaults;
+  EXPECT_DOUBLE_EQ(scene.grasp.control_rate_hz, 60.0);
+  EXPECT_DOUBLE_EQ(scene.grasp.lift_m, 0.15);
+  EXPECT_DOUBLE_EQ(scene.grasp.gripper_open_m, 0.07);
+  EXPECT_DOUBLE_EQ(scene.grasp.gripper_closed_m, 0.01);
+  EXPECT_EQ(scene.grasp.max_retries, 3);
+  EXPECT_DOUBLE_EQ(scene.grasp.pregrasp_distance_m, defaults.pregrasp_distance_m);
+  EXPECT_EQ(scene.grasp.observer.candidates, 4);
+  EXPECT_DOUBLE_EQ(scene.grasp.observer.alpha_ticks, 20.0);
+  EXPECT_DOUBLE_EQ(scene.grasp.observer.lambda_random, 5.0);
+  EXPECT_DOUBLE_EQ(scene.grasp.observer.margin_hand_m, -0.001);
+  EXPECT_EQ(scene.grasp.observer.reseed_age_ticks, 100);
+  EXPECT_DOUBLE_EQ(scene.grasp.observer.min_approach_down, 0.5);
+  EXPECT_DOUBLE_EQ(scene.grasp.observer.lambda_position, defaults.observer.lambda_position);
+  EXPECT_DOUBLE_EQ(scene.grasp.motion.tau_rad, 0.03);
+  EXPECT_DOUBLE_EQ(scene.grasp.motion.speed_radps, 0.4);
+  EXPECT_DOUBLE_EQ(scene.grasp.motion.margin_table_m, 0.0);
+  EXPECT_DOUBLE_EQ(scene.grasp.motion.arrived_rad, defaults.motion.arrived_rad);
+  EXPECT_EQ(scene.grasp.ik.iterations, 5);
+  EXPECT_DOUBLE_EQ(scene.grasp.ik.orientation_weight_m, 0.1);
+  EXPECT_DOUBLE_EQ(scene.grasp.ik.damping, defaults.ik.damping);
+  EXPECT_DOUBLE_EQ(scene.success.lift_m, 0.05);
+}
+
+TEST_F(SceneFiles, TrackerSettingsDefaultToTheStructs) {
+  const Scene scene = parse(base());
+  const perception::TrackerConfig defaults;
+  EXPECT_EQ(scene.tracker.thor_gicp.thor.lt_capacity, 5);
+  EXPECT_EQ(scene.tracker.thor_gicp.thor.st_capacity, 5);
+  EXPECT_EQ(scene.tracker.thor_gicp.thor.st_update_interval_frames, 10);
+  EXPECT_DOUBLE_EQ(scene.tracker.thor_gicp.voxel_leaf_m, 0.005);
+  EXPECT_EQ(scene.tracker.thor_gicp.registration_backend, "fast");
+  EXPECT_EQ(scene.tracker.thor_gicp.siamese.scales, defaults.thor_gicp.siamese.scales);
+  EXPECT_EQ(scene.tracker.particle.max_particles, defaults.particle.max_particles);
+  EXPECT_EQ(scene.tracker.detection.plane_source, perception::TablePlaneSource::Ransac);
+  EXPECT_FALSE(scene.tracker.detection.table_z_m.has_value());
+}
+
+TEST_F(SceneFiles, TrackerSettingsFromJsonReachTheScene) {
+  json document = base();
+  document["tracker"] = json::parse(R"({
+    "thor_gicp": {
+      "voxel_leaf_m": 0.004, "registration_backend": "pcl", "bad_frames_to_lost": 8,
+      "complete_back_half_turn": false,
+      "thor": {"lt_capacity": 3, "st_capacity": 4, "st_update_interval_frames": 7, "lower_bound_l": 0.8,
+               "dynamic_lower_bound": false},
+      "siamese": {"scales": [0.95, 1.0, 1.05], "search_size_px": 160, "window_influence": 0.3},
+      "features": {"cell_size_px": 8},
+      "mask": {"depth_band_m": 0.02, "use_colour": false, "colour_bins": 8},
+      "registration": {"max_iterations": 20, "max_correspondence_distance_m": 0.015}
+    },
+    "particle": {"max_particles": 800, "threads": 1},
+    "detection": {"plane_source": "known_height", "table_z_m": 0.0, "ransac_seed": 7}
+  })");
+  const Scene scene = parse(document);
+
+  // Given values are taken, the others keep their defaults.
+  const perception::TrackerConfig defaults;
+  const perception::ThorGicpConfig& thor_gicp = scene.tracker.thor_gicp;
+  EXPECT_DOUBLE_EQ(thor_gicp.voxel_leaf_m, 0.004);
+  EXPECT_EQ(thor_gicp.registration_backend, "pcl");
+  EXPECT_EQ(thor_gicp.bad_frames_to_lost, 8);
+  EXPECT_FALSE(thor_gicp.complete_back_half_turn);
+  EXPECT_DOUBLE_EQ(thor_gicp.max_rmse_m, defaults.thor_gicp.max_rmse_m);
+  EXPECT_EQ(thor_gicp.thor.st_capacity, 4);
+  EXPECT_DOUBLE_EQ(thor_gicp.thor.lower_bound_l, 0.8);
+  EXPECT_FALSE(thor_gicp.thor.dynamic_lower_bound);
+  EXPECT_DOUBLE_EQ(thor_gicp.thor.min_lower_bound, defaults.thor_gicp.thor.min_lower_bound);
+  EXPECT_EQ(thor_gicp.siamese.scales, (std::vector<double>{0.95, 1.0, 1.05}));
+  EXPECT_EQ(thor_gicp.siamese.search_size_px, 160);
+  EXPECT_EQ(thor_gicp.siamese.template_size_px, defaults.thor_gicp.siamese.template_size_px);
+  EXPECT_DOUBLE_EQ(thor_gicp.siamese.window_influence, 0.3);
+  EXPECT_EQ(thor_gicp.features.cell_size_px, 8);
+  EXPECT_DOUBLE_EQ(thor_gicp.mask.depth_band_m, 0.02);
+  EXPECT_FALSE(thor_gicp.mask.use_colour);
+  EXPECT_EQ(thor_gicp.mask.colour_bins, 8);
+  EXPECT_EQ(thor_gicp.registration.max_iterations, 20);
+  EXPECT_DOUBLE_EQ(thor_gicp.registration.max_correspondence_distance_m, 0.015);
+  EXPECT_EQ(scene.tracker.particle.max_particles, 800);
+  EXPECT_EQ(scene.tracker.particle.threads, 1);
+  EXPECT_EQ(scene.tracker.particle.initial_particles, defaults.particle.initial_particles);
+  EXPECT_EQ(scene.tracker.detection.plane_source, perception::TablePlaneSource::KnownHeight);
+  ASSERT_TRUE(scene.tracker.detection.table_z_m.has_value());
+  EXPECT_DOUBLE_EQ(*scene.tracker.detection.table_z_m, 0.0);
+  EXPECT_EQ(scene.tracker.detection.ransac_seed, 7u);
+
+  // The memory built from these settings has 3 LTM and 4 STM slots and offers every 7th frame.
+  perception::ThorMemory memory(thor_gicp.thor);
+  memory.initialize(cv::Mat(4, 4, CV_32FC3, cv::Scalar(0.1f, 0.2f, 0.3f)));
+  EXPECT_EQ(memory.long_term().size(), 3u);
+  EXPECT_EQ(memory.short_term().size(), 4u);
+  for (int frame = 1; frame < 7; ++frame) EXPECT_FALSE(memory.tick()) << "frame " << frame;
+  EXPECT_TRUE(memory.tick());
 }
 
 TEST_F(SceneFiles, RollPitchYawIsRzRyRxInDegrees) {
@@ -765,11 +1035,77 @@ TEST(ShippedScenes, DocumentedMinimalExampleParses) {
   EXPECT_EQ(scene.cameras.at(0).model.K.width, 640);
 }
 
+TEST(ShippedScenes, DocumentedGraspExampleParses) {
+  // The grasping example of docs/scene-format.md with the objects and cameras of its minimal scene.
+  std::ifstream in(source_dir() / "docs/scene-format.md");
+  std::stringstream markdown;
+  markdown << in.rdbuf();
+  const std::string text = markdown.str();
+  const auto json_block_after = [&](const std::string& heading) {
+    const std::size_t at = text.find(heading);
+    if (at == std::string::npos) return json();
+    const std::size_t begin = text.find("```json\n", at);
+    const std::size_t end = text.find("```", begin + 8);
+    return json::parse(text.substr(begin + 8, end - begin - 8));
+  };
+  json document = json_block_after("## Grasping (`grasp` and `success`)");
+  const json minimal = json_block_after("## A complete minimal scene");
+  ASSERT_TRUE(document.is_object() && minimal.is_object());
+  document["objects"] = minimal.at("objects");
+  document["cameras"] = minimal.at("cameras");
+  const Scene scene = parse_scene(document.dump(), source_dir() / "scenes/grasp_example.json");
+  ASSERT_TRUE(scene.robots.at(0).grasp.has_value());
+  EXPECT_EQ(scene.robots[0].grasp->object, "can");
+  EXPECT_EQ(scene.grasp.observer.candidates, 10);
+  EXPECT_DOUBLE_EQ(scene.success.lift_m, 0.1);
+}
+
+TEST(ShippedScenes, YellowCuboidGraspsAGraspableCuboid) {
+  const Scene scene = load_scene(source_dir() / "scenes/yellow_cuboid.json");
+  ASSERT_EQ(scene.robots.size(), 1u);
+  ASSERT_TRUE(scene.robots[0].grasp.has_value());
+  const std::optional<std::size_t> target = scene.find_object(scene.robots[0].grasp->object);
+  ASSERT_TRUE(target.has_value());
+  EXPECT_TRUE(scene.robots[0].script.empty());
+  // The 0.05 x 0.05 x 0.15 m cuboid fits the gripper across its 0.05 m faces, and the success
+  // height is below the controller's lift.
+  EXPECT_EQ(scene.objects[*target].shape.kind, ShapeSpec::Kind::Mesh);
+  EXPECT_LE(0.05, scene.grasp.observer.max_opening_m);
+  EXPECT_GE(scene.success.lift_m, 0.10);
+  EXPECT_LT(scene.success.lift_m, scene.grasp.lift_m);
+}
+
+TEST(ShippedScenes, DocumentedTrackerExampleParses) {
+  // The tracker example of docs/scene-format.md with the objects and cameras of its minimal scene.
+  std::ifstream in(source_dir() / "docs/scene-format.md");
+  std::stringstream markdown;
+  markdown << in.rdbuf();
+  const std::string text = markdown.str();
+  const auto json_block_after = [&](const std::string& heading) {
+    const std::size_t at = text.find(heading);
+    if (at == std::string::npos) return json();
+    const std::size_t begin = text.find("```json\n", at);
+    const std::size_t end = text.find("```", begin + 8);
+    return json::parse(text.substr(begin + 8, end - begin - 8));
+  };
+  json document = json_block_after("## Tracker settings (`tracker`)");
+  const json minimal = json_block_after("## A complete minimal scene");
+  ASSERT_TRUE(document.is_object() && minimal.is_object());
+  document["objects"] = minimal.at("objects");
+  document["cameras"] = minimal.at("cameras");
+  const Scene scene = parse_scene(document.dump(), source_dir() / "scenes/tracker_example.json");
+  EXPECT_EQ(scene.tracker.thor_gicp.thor.lt_capacity, 5);
+  EXPECT_DOUBLE_EQ(scene.tracker.thor_gicp.voxel_leaf_m, 0.005);
+  EXPECT_EQ(scene.tracker.particle.max_particles, 500);
+}
+
 TEST(ShippedScenes, PaperScenesShareRobotAndCameras) {
   for (const char* name : {"pringles_push.json", "occlusion.json", "displace_arm.json"}) {
     SCOPED_TRACE(name);
     const Scene scene = load_scene(source_dir() / "scenes" / name);
-    EXPECT_NEAR(scene.duration_s, 6.0, 1.0);
+    // Seconds: a scripted scene runs about 6 s, a grasp scene up to the 15 s grasp target and a hold.
+    EXPECT_GE(scene.duration_s, 5.0);
+    EXPECT_LE(scene.duration_s, 20.0);
 
     // One Panda at the origin in its home configuration.
     ASSERT_EQ(scene.robots.size(), 1u);

@@ -1,0 +1,80 @@
+// Benchmarks of the grasp side: one observer tick and one whole control tick (observer + choice +
+// pre-grasp IK + backstepping step) on a standing cuboid with the table, as in the paper scenes.
+#include <benchmark/benchmark.h>
+
+#include "app/bench.hpp"
+#include "grasp/grasp_controller.hpp"
+#include "physics/scene.hpp"
+
+namespace thorgrasp::app {
+
+namespace {
+
+// The yellow cuboid of the paper scenes standing on the table, and the table.
+grasp::TrackedCuboid standing_cuboid() {
+  grasp::TrackedCuboid box;
+  box.T_world_box.translation() = Eigen::Vector3d(0.5, 0.05, 0.075);
+  box.T_world_box.linear() = Eigen::AngleAxisd(0.35, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  box.size_m = Eigen::Vector3d(0.05, 0.05, 0.15);
+  return box;
+}
+
+grasp::Environment table_environment(const physics::TableSpec& spec) {
+  grasp::Environment env;
+  grasp::Cuboid table;
+  table.T_world_box.translation() =
+      Eigen::Vector3d(spec.center_xy_m.x(), spec.center_xy_m.y(), spec.top_z_m - 0.5 * spec.size_m.z());
+  table.half_extents_m = 0.5 * spec.size_m;
+  env.table = table;
+  return env;
+}
+
+}  // namespace
+
+void register_grasp_benchmarks(const physics::Scene& scene) {
+  if (scene.robots.empty()) return;
+  const physics::RobotSpec robot = scene.robots.front();
+  const grasp::GraspConfig config = scene.grasp;
+  const physics::TableSpec table = scene.table;
+  const Eigen::VectorXd q_home =
+      Eigen::Map<const Eigen::VectorXd>(robot.q_home_rad.data(), static_cast<Eigen::Index>(robot.q_home_rad.size()));
+
+  // One observer tick: N candidates each take one LM step, are re-costed and ranked.
+  benchmark::RegisterBenchmark("grasp/observer_tick", [=](benchmark::State& state) {
+    const grasp::RobotModel model = grasp::load_urdf(robot.urdf_file);
+    grasp::ObserverConfig observer_config = config.observer;
+    observer_config.candidates = static_cast<int>(state.range(0));
+    grasp::GraspObserver observer(model, robot.T_world_base, q_home, observer_config);
+    const grasp::TrackedCuboid box = standing_cuboid();
+    const grasp::Environment env = table_environment(table);
+    for (auto _ : state) observer.update(q_home, box, env);
+  })->Arg(10)->Arg(20)->Unit(benchmark::kMicrosecond);
+
+  // One control tick in approach: observer + candidate choice + pre-grasp IK + backstepping step,
+  // with the arm following the command exactly (restarted every 2 s of control so it keeps approaching).
+  benchmark::RegisterBenchmark("grasp/control_tick", [=](benchmark::State& state) {
+    const grasp::RobotModel model = grasp::load_urdf(robot.urdf_file);
+    const double dt = 1.0 / config.control_rate_hz;
+    auto controller = std::make_unique<grasp::GraspController>(model, robot.T_world_base, q_home, config);
+    grasp::GraspInput input;
+    input.q = q_home;
+    input.gripper_width_m = 0.08;
+    input.object = standing_cuboid();
+    input.environment = table_environment(table);
+    int ticks = 0;
+    for (auto _ : state) {
+      const grasp::GraspOutput out = controller->step(input, dt);
+      input.q = out.q_target;
+      input.t_s += dt;
+      if (++ticks % 240 == 0) {
+        state.PauseTiming();
+        controller = std::make_unique<grasp::GraspController>(model, robot.T_world_base, q_home, config);
+        input.q = q_home;
+        input.t_s = 0.0;
+        state.ResumeTiming();
+      }
+    }
+  })->Unit(benchmark::kMicrosecond);
+}
+
+}  // namespace thorgrasp::app
