@@ -122,6 +122,8 @@ void GraspController::choose_candidate() {
   const std::vector<GraspCandidate>& c = observer_.candidates();
   const auto at = [&](int i) -> const GraspCandidate& { return c[static_cast<std::size_t>(i)]; };
   const auto usable = [&](int i) { return at(i).feasible && at(i).inside; };
+  // A followed candidate that was re-seeded is a new candidate: drop it at once.
+  if (chosen_ && at(*chosen_).age < chosen_age_) chosen_.reset();
   // The followed candidate survives short lapses (tracking noise flickers feasibility).
   if (chosen_) {
     unusable_ticks_ = usable(*chosen_) ? 0 : unusable_ticks_ + 1;
@@ -129,20 +131,32 @@ void GraspController::choose_candidate() {
   }
   const std::optional<int> best = observer_.best();
   if (!best) return;
-  // Hysteresis: a settled candidate takes over only when clearly nearer the centre.
-  const bool settled = at(*best).age >= config_.observer.alpha_ticks;
+  // Hysteresis: a settled candidate takes over only when clearly nearer the centre, and never
+  // during the final approach (the hand is at the object: a new target would sweep it across).
+  const bool settled = at(*best).age >= config_.observer.alpha_ticks && phase_ != GraspPhase::PreGrasp;
   if (!chosen_ || (settled && usable(*chosen_) &&
                    at(*best).centre_distance_m < at(*chosen_).centre_distance_m - config_.switch_improvement_m) ||
       (!usable(*chosen_) && unusable_ticks_ > config_.chosen_patience_ticks / 2)) {
     chosen_ = best;
     unusable_ticks_ = 0;
   }
+  chosen_age_ = chosen_ ? at(*chosen_).age : 0;
 }
 
-Eigen::VectorXd GraspController::pregrasp(const GraspCandidate& candidate) {
-  Eigen::Isometry3d T = candidate.T_world_tcp;
-  T.translation() -= config_.pregrasp_distance_m * candidate.T_world_tcp.linear().col(2);
-  return solve_tcp_pose(kin_, candidate.q, T, config_.ik).q;
+std::vector<Eigen::VectorXd> GraspController::pregrasp_path(const GraspCandidate& candidate) {
+  // Configurations whose TCP lies on the straight line from the stand-off to the grasp (the
+  // candidate's orientation), from the stand-off inwards, each solved from the next one.
+  const int n = std::max(1, config_.pregrasp_waypoints);
+  std::vector<Eigen::VectorXd> path(static_cast<std::size_t>(n));
+  Eigen::VectorXd q = candidate.q;
+  for (int i = n - 1; i >= 0; --i) {
+    Eigen::Isometry3d T = candidate.T_world_tcp;
+    const double back_m = config_.pregrasp_distance_m * (n - i) / n;
+    T.translation() -= back_m * candidate.T_world_tcp.linear().col(2);
+    q = solve_tcp_pose(kin_, q, T, config_.ik).q;
+    path[static_cast<std::size_t>(i)] = q;
+  }
+  return path;
 }
 
 Eigen::VectorXd GraspController::lift_target(double height_m) {
@@ -211,26 +225,39 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
         break;
       }
       no_grasp_since_s_ = -1.0;
+      if (chosen_ != last_chosen_) blocked_approaches_ = 0;
+      last_chosen_ = chosen_;
       const GraspCandidate& candidate = observer_.candidates()[static_cast<std::size_t>(*chosen_)];
       q_star_ = candidate.q;
-      q_pre_ = pregrasp(candidate);
+      const std::vector<Eigen::VectorXd> via = pregrasp_path(candidate);
+      q_pre_ = via.front();
 
-      // Move along T = q0 -> q_pre -> q*, slower on the last segment (pre-grasp).
-      const PolylinePoint at = closest_on_polyline({q_home_, q_pre_, q_star_}, q_cmd_);
+      // Move along T = q0 -> q_pre -> (straight line of the TCP) -> q*, slower after q_pre (pre-grasp).
+      std::vector<Eigen::VectorXd> T = {q_home_};
+      T.insert(T.end(), via.begin(), via.end());
+      T.push_back(q_star_);
+      const PolylinePoint at = closest_on_polyline(T, q_cmd_);
       const double s_pre = (q_pre_ - q_home_).norm();
       const bool final_segment = at.s >= s_pre - motion_.config().tau_rad;
       const double speed = final_segment ? config_.pregrasp_speed_fraction : 1.0;
-      const MotionStep m = motion_.step(q_cmd_, q_star_, {q_pre_}, &*in.object, in.environment, speed * dt_s);
+      const MotionStep m = motion_.step(q_cmd_, q_star_, via, &*in.object, in.environment, speed * dt_s);
       q_cmd_ = m.q_next;
       out.backstep = m.backstep;
       out.blocking = m.blocking;
       const GraspPhase now = final_segment && !m.backstep ? GraspPhase::PreGrasp : GraspPhase::Approach;
+      // A final approach that keeps running into the object: that candidate cannot be executed.
+      if (phase_ == GraspPhase::PreGrasp && now == GraspPhase::Approach && ++blocked_approaches_ >= config_.max_blocked_approaches) {
+        observer_.reseed(*chosen_, q_cmd_);
+        chosen_.reset();
+        blocked_approaches_ = 0;
+      }
       if (now != phase_) enter(now, t);
 
       // At the grasp configuration, with the measured TCP there too: close.
       kin_.update(in.q);
       const double tcp_error_m = (kin_.tcp_pose().translation() - candidate.T_world_tcp.translation()).norm();
-      if (phase_ == GraspPhase::PreGrasp && m.arrived && tcp_error_m < config_.grasp_position_tolerance_m) {
+      const bool usable = candidate.feasible && candidate.inside;
+      if (phase_ == GraspPhase::PreGrasp && usable && m.arrived && tcp_error_m < config_.grasp_position_tolerance_m) {
         extent_m_ = candidate.closing_extent_m;
         gripper_cmd_m_ = config_.gripper_closed_m;
         stopped_since_s_ = -1.0;

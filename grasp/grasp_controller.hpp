@@ -45,6 +45,8 @@ struct GraspConfig {
   double control_rate_hz = 120.0;          ///< ticks of observer + controller per second
   double pregrasp_distance_m = 0.08;       ///< pre-grasp stand-off of the TCP back along the approach axis
   double pregrasp_speed_fraction = 0.35;   ///< share of the motion speed for pre-grasp -> grasp
+  int pregrasp_waypoints = 4;              ///< configurations on the TCP's straight line from the stand-off to the grasp
+  int max_blocked_approaches = 2;          ///< final approaches ending in a backstep before the candidate is re-seeded
   double grasp_position_tolerance_m = 0.01;   ///< TCP this near the candidate's TCP: close
   double switch_improvement_m = 0.02;      ///< another candidate must be this much nearer the centre to take over
   int chosen_patience_ticks = 30;          ///< the followed candidate may be unusable this long before it is dropped
@@ -131,7 +133,7 @@ class GraspController {
   void enter(GraspPhase phase, double t_s);
   void retry(GraspFailure reason, double t_s);
   void choose_candidate();
-  Eigen::VectorXd pregrasp(const GraspCandidate& candidate);
+  std::vector<Eigen::VectorXd> pregrasp_path(const GraspCandidate& candidate);
   Eigen::VectorXd lift_target(double height_m);
   void carry(const GraspInput& in, double dt_s);
   void after_lift(double t_s);
@@ -148,6 +150,9 @@ class GraspController {
   GraspFailure last_retry_reason_ = GraspFailure::None;
   std::optional<int> chosen_;
   int unusable_ticks_ = 0;
+  int chosen_age_ = 0;
+  std::optional<int> last_chosen_;
+  int blocked_approaches_ = 0;   // final approaches of the followed candidate that ended in a backstep   // the followed candidate's age last tick (a drop means it was re-seeded)
   Eigen::VectorXd q_star_, q_pre_;
   std::optional<TrackedCuboid> last_object_;
   double phase_start_s_ = 0.0;

@@ -101,6 +101,12 @@ void GraspObserver::reset(const Eigen::VectorXd& q) {
   best_.reset();
 }
 
+void GraspObserver::reseed(int index, const Eigen::VectorXd& q) {
+  seed(candidates_.at(static_cast<std::size_t>(index)), q);
+  ++reseeds_;
+  if (best_ == index) best_.reset();
+}
+
 void GraspObserver::seed(GraspCandidate& c, const Eigen::VectorXd& q) {
   // A random orthonormal basis: approach v3 not from below the table, closing v1 perpendicular to it.
   std::normal_distribution<double> normal(0.0, 1.0);

@@ -104,6 +104,8 @@ class GraspObserver {
 
   /// Re-seeds every candidate at q (new random bases, age 0).
   void reset(const Eigen::VectorXd& q);
+  /// Re-seeds one candidate at q (a new random basis, age 0): the controller gives up on it.
+  void reseed(int index, const Eigen::VectorXd& q);
   /// One tick: one Gauss-Newton step per candidate towards the cuboid, age + 1, re-cost, rank.
   /// Candidates that diverged or stayed infeasible too long are re-seeded at q_t.
   void update(const Eigen::VectorXd& q_t, const TrackedCuboid& object, const Environment& environment);

@@ -855,7 +855,10 @@ void read_grasp_settings(const Node& node, grasp::GraspConfig& config) {
                     {"carry_tolerance_m", &G::carry_tolerance_m, positive},
                     {"present_settle_s", &G::present_settle_s, non_negative},
                     {"release_s", &G::release_s, non_negative}},
-                   {{"max_retries", &G::max_retries, 0, 1000}, {"chosen_patience_ticks", &G::chosen_patience_ticks, 0, 100000}},
+                   {{"max_retries", &G::max_retries, 0, 1000},
+                    {"chosen_patience_ticks", &G::chosen_patience_ticks, 0, 100000},
+                    {"pregrasp_waypoints", &G::pregrasp_waypoints, 1, 100},
+                    {"max_blocked_approaches", &G::max_blocked_approaches, 1, 1000}},
                    {"observer", "motion", "ik"});
   if (config.gripper_closed_m > config.gripper_open_m) {
     node.fail("expected gripper_closed_m <= gripper_open_m, got " + format_number(config.gripper_closed_m) + " > " +
