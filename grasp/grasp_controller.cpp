@@ -228,8 +228,18 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
       if (chosen_ != last_chosen_) blocked_approaches_ = 0;
       last_chosen_ = chosen_;
       const GraspCandidate& candidate = observer_.candidates()[static_cast<std::size_t>(*chosen_)];
-      q_star_ = candidate.q;
-      const std::vector<Eigen::VectorXd> via = pregrasp_path(candidate);
+      // The target follows the candidate; during pre-grasp it is held (a candidate still settling
+      // in its null space would keep moving the end of T) unless the grasp pose itself moved.
+      const bool target_moved =
+          (candidate.T_world_tcp.translation() - T_world_tcp_target_.translation()).norm() > config_.retarget_m ||
+          Eigen::AngleAxisd(candidate.T_world_tcp.linear().transpose() * T_world_tcp_target_.linear()).angle() >
+              config_.retarget_rad;
+      if (phase_ != GraspPhase::PreGrasp || target_moved || via_.empty()) {
+        q_star_ = candidate.q;
+        T_world_tcp_target_ = candidate.T_world_tcp;
+        via_ = pregrasp_path(candidate);
+      }
+      const std::vector<Eigen::VectorXd>& via = via_;
       q_pre_ = via.front();
 
       // Move along T = q0 -> q_pre -> (straight line of the TCP) -> q*, slower after q_pre (pre-grasp).
@@ -255,7 +265,7 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
 
       // At the grasp configuration, with the measured TCP there too: close.
       kin_.update(in.q);
-      const double tcp_error_m = (kin_.tcp_pose().translation() - candidate.T_world_tcp.translation()).norm();
+      const double tcp_error_m = (kin_.tcp_pose().translation() - T_world_tcp_target_.translation()).norm();
       const bool usable = candidate.feasible && candidate.inside;
       if (phase_ == GraspPhase::PreGrasp && usable && m.arrived && tcp_error_m < config_.grasp_position_tolerance_m) {
         extent_m_ = candidate.closing_extent_m;

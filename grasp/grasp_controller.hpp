@@ -47,6 +47,8 @@ struct GraspConfig {
   double pregrasp_speed_fraction = 0.35;   ///< share of the motion speed for pre-grasp -> grasp
   int pregrasp_waypoints = 4;              ///< configurations on the TCP's straight line from the stand-off to the grasp
   int max_blocked_approaches = 2;          ///< final approaches ending in a backstep before the candidate is re-seeded
+  double retarget_m = 0.01;                ///< during pre-grasp the target is held unless the grasp pose moves farther
+  double retarget_rad = 0.1;               ///< ... or turns more
   double grasp_position_tolerance_m = 0.01;   ///< TCP this near the candidate's TCP: close
   double switch_improvement_m = 0.02;      ///< another candidate must be this much nearer the centre to take over
   int chosen_patience_ticks = 30;          ///< the followed candidate may be unusable this long before it is dropped
@@ -154,6 +156,8 @@ class GraspController {
   std::optional<int> last_chosen_;
   int blocked_approaches_ = 0;   // final approaches of the followed candidate that ended in a backstep   // the followed candidate's age last tick (a drop means it was re-seeded)
   Eigen::VectorXd q_star_, q_pre_;
+  std::vector<Eigen::VectorXd> via_;                                     // the pre-grasp path of the target
+  Eigen::Isometry3d T_world_tcp_target_ = Eigen::Isometry3d::Identity();  // the grasp pose being approached
   std::optional<TrackedCuboid> last_object_;
   double phase_start_s_ = 0.0;
   double lost_since_s_ = -1.0;
