@@ -87,10 +87,16 @@ void GraspController::carry(const GraspInput& in, double dt_s) {
   const Eigen::Quaterniond q_now(T_world_tcp_carry_.linear()), q_goal(T_goal.linear());
   T_world_tcp_carry_.linear() = q_now.slerp(s, q_goal).toRotationMatrix();
   q_cmd_ = solve_tcp_pose(kin_, q_cmd_, T_world_tcp_carry_, config_.ik).q;
-  // Reached when the commanded pose is there and the measured TCP too.
+  // Reached when the commanded pose is there and the measured TCP too, or, where the arm cannot
+  // get nearer (IK at a limit), once the commanded pose has been there for carry_settle_s.
   kin_.update(in.q);
-  const bool reached = s >= 1.0 && (kin_.tcp_pose().translation() - T_goal.translation()).norm() < config_.carry_tolerance_m;
+  if (s < 1.0) carry_arrived_s_ = -1.0;
+  else if (carry_arrived_s_ < 0.0) carry_arrived_s_ = in.t_s;
+  const bool reached =
+      s >= 1.0 && ((kin_.tcp_pose().translation() - T_goal.translation()).norm() < config_.carry_tolerance_m ||
+                   in.t_s - carry_arrived_s_ > config_.carry_settle_s);
   if (!reached) return;
+  carry_arrived_s_ = -1.0;
   if (carry_index_ + 1 < plan_.carry_to.size()) {
     ++carry_index_;
     return;

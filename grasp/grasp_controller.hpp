@@ -69,6 +69,7 @@ struct GraspConfig {
   double no_grasp_timeout_s = 8.0;         ///< no feasible candidate this long: failure no_feasible_grasp
   double carry_speed_mps = 0.1;            ///< TCP speed while carrying the object through the plan's poses
   double carry_tolerance_m = 0.01;         ///< a carry pose counts as reached within this distance
+  double carry_settle_s = 1.0;             ///< ... or this long after the command got there (the arm cannot get nearer)
   double present_settle_s = 0.5;           ///< hand-over: held still this long before the partner may take it
   double release_s = 0.8;                  ///< hand-over: time given to the opening fingers
   int max_retries = 8;                     ///< more retries: failure (the last reason)
@@ -173,6 +174,7 @@ class GraspController {
   bool started_ = false;
   GraspPlan plan_;
   std::size_t carry_index_ = 0;
+  double carry_arrived_s_ = -1.0;   // when the carry command reached the current pose
   bool backed_off_ = false;  // hand-over giver: at the stand-off after letting go
   Eigen::Isometry3d T_world_tcp_carry_ = Eigen::Isometry3d::Identity();  // commanded TCP while carrying
   double lift_height_m_ = 0.0;

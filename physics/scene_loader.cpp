@@ -853,6 +853,7 @@ void read_grasp_settings(const Node& node, grasp::GraspConfig& config) {
                     {"no_grasp_timeout_s", &G::no_grasp_timeout_s, positive},
                     {"carry_speed_mps", &G::carry_speed_mps, positive},
                     {"carry_tolerance_m", &G::carry_tolerance_m, positive},
+                    {"carry_settle_s", &G::carry_settle_s, non_negative},
                     {"present_settle_s", &G::present_settle_s, non_negative},
                     {"release_s", &G::release_s, non_negative},
                     {"retarget_m", &G::retarget_m, positive},
