@@ -53,7 +53,6 @@ json run_track_eval(const physics::Scene& scene, const TrackEvalOptions& options
     target = *found;
   }
   if (scene.objects.empty()) throw std::invalid_argument(scene.file.string() + ": the scene has no objects to track");
-  const physics::CameraSpec* tracking = scene.camera_with_role(physics::CameraSpec::Role::Tracking);
   const physics::Symmetry symmetry = scene.objects[target].symmetry;
 
   std::vector<std::unique_ptr<perception::ObjectTracker>> trackers;

@@ -41,8 +41,7 @@ const char* failure_name(GraspFailure failure) {
 
 GraspController::GraspController(const RobotModel& model, const Eigen::Isometry3d& T_world_base,
                                  const Eigen::VectorXd& q_home, GraspConfig config)
-    : model_(&model),
-      config_(config),
+    : config_(config),
       observer_(model, T_world_base, q_home, config.observer),
       motion_(model, T_world_base, q_home, config.motion),
       kin_(model, T_world_base),

@@ -141,7 +141,6 @@ class GraspController {
   void carry(const GraspInput& in, double dt_s);
   void after_lift(double t_s);
 
-  const RobotModel* model_;
   GraspConfig config_;
   GraspObserver observer_;
   BacksteppingController motion_;

@@ -36,18 +36,16 @@ std::vector<int> graspable_axes(const TrackedCuboid& object, const ObserverConfi
 
 }  // namespace
 
-// Accumulates lambda * (J^T J, J^T phi, phi^2) of one residual block.
+// Accumulates lambda * (J^T J, J^T phi) of one residual block.
 struct GraspObserver::NormalEquations {
   Eigen::MatrixXd H;
   Eigen::VectorXd g;
-  double cost = 0.0;
   explicit NormalEquations(int n) : H(Eigen::MatrixXd::Zero(n, n)), g(Eigen::VectorXd::Zero(n)) {}
   template <typename Phi, typename Jac>
   void add(double lambda, const Phi& phi, const Jac& J) {
     if (lambda <= 0.0) return;
     H.noalias() += lambda * J.transpose() * J;
     g.noalias() += lambda * J.transpose() * phi;
-    cost += lambda * phi.squaredNorm();
   }
 };
 
@@ -133,7 +131,8 @@ void GraspObserver::seed(GraspCandidate& c, const Eigen::VectorXd& q) {
 }
 
 double GraspObserver::objective(const Eigen::VectorXd& q, int age, const Eigen::Matrix3d& R_random,
-                                const TrackedCuboid& object, const Environment& env, NormalEquations* ne) {
+                                const TrackedCuboid& object, const Environment& env, NormalEquations* ne,
+                                double* min_distance_m) {
   const int n = model_->dof();
   kin_.update(q);
   const Eigen::Isometry3d& T_tcp = kin_.tcp_pose();
@@ -186,8 +185,10 @@ double GraspObserver::objective(const Eigen::VectorXd& q, int age, const Eigen::
   }
 
   // Collision: hinge (d - m)[d < m] against the object, the table and other robots.
+  double nearest_m = std::numeric_limits<double>::infinity();
   const auto hinges = [&](const std::vector<Distance>& distances, auto margin_of, double weight) {
     for (const Distance& d : distances) {
+      nearest_m = std::min(nearest_m, d.distance_m);
       const double m = margin_of(d);
       if (d.distance_m >= m) continue;
       add(config_.lambda_collision * weight, scalar(d.distance_m - m),
@@ -213,6 +214,7 @@ double GraspObserver::objective(const Eigen::VectorXd& q, int age, const Eigen::
     add(config_.lambda_limits, scalar(phi), [&] { return Eigen::MatrixXd(Eigen::RowVectorXd::Unit(n, j)); });
   }
   add(config_.lambda_home, Eigen::VectorXd(q - q_home_), [&] { return Eigen::MatrixXd::Identity(n, n); });
+  if (min_distance_m) *min_distance_m = nearest_m;
   return cost;
 }
 
@@ -237,7 +239,9 @@ void GraspObserver::gauss_newton_step(GraspCandidate& c, const TrackedCuboid& ob
 }
 
 void GraspObserver::evaluate(GraspCandidate& c, const TrackedCuboid& object, const Environment& env) {
-  kin_.update(c.q);
+  // The paper's objective at q (without the step regularization) and the nearest robot shape to
+  // the object, the table or another robot; kin_ is left at q.
+  c.cost = objective(c.q, c.age, c.R_random, object, env, nullptr, &c.min_distance_m);
   const Eigen::Isometry3d& T_tcp = kin_.tcp_pose();
   c.T_world_tcp = T_tcp;
 
@@ -261,29 +265,8 @@ void GraspObserver::evaluate(GraspCandidate& c, const TrackedCuboid& object, con
   c.closing_extent_m = c.closing_axis >= 0 ? object.size_m[c.closing_axis] : 0.0;
   const bool spans = c.closing_axis >= 0 && c.closing_extent_m <= config_.max_opening_m + config_.opening_tolerance_m;
 
-  // Collision distances.
-  double min_d = std::numeric_limits<double>::infinity();
-  const Cuboid object_box{object.T_world_box, 0.5 * object.size_m};
-  for (const Distance& d : collision_.distances(kin_, object_box, finger_links_)) {
-    min_d = std::min(min_d, d.distance_m);
-  }
-  if (env.table) {
-    for (const Distance& d : collision_.distances(kin_, *env.table, {0})) {
-      min_d = std::min(min_d, d.distance_m);
-    }
-  }
-  for (const OtherRobot& other : env.robots) {
-    for (const Distance& d : collision_.distances(kin_, *other.collision, *other.kinematics)) {
-      min_d = std::min(min_d, d.distance_m);
-    }
-  }
-  c.min_distance_m = min_d;
-
-  // The cost of the paper's objective at q (without the step regularization).
-  c.cost = objective(c.q, c.age, c.R_random, object, env, nullptr);
-
   const bool within_limits = ((c.q - q_lower_).array() >= -1e-9).all() && ((q_upper_ - c.q).array() >= -1e-9).all();
-  c.feasible = c.inside && spans && min_d >= -config_.max_penetration_m && within_limits && std::isfinite(c.cost);
+  c.feasible = c.inside && spans && c.min_distance_m >= -config_.max_penetration_m && within_limits && std::isfinite(c.cost);
 }
 
 void GraspObserver::update(const Eigen::VectorXd& q_t, const TrackedCuboid& object, const Environment& env) {

@@ -126,7 +126,7 @@ class GraspObserver {
   struct NormalEquations;
   /// The objective at q; when `ne` is given, also its Gauss-Newton normal equations.
   double objective(const Eigen::VectorXd& q, int age, const Eigen::Matrix3d& R_random, const TrackedCuboid& object,
-                   const Environment& environment, NormalEquations* ne);
+                   const Environment& environment, NormalEquations* ne, double* min_distance_m = nullptr);
   void gauss_newton_step(GraspCandidate& candidate, const TrackedCuboid& object, const Environment& environment);
   bool is_hand_link(int link) const { return hand_link_[static_cast<std::size_t>(link)]; }
 

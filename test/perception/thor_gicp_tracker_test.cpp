@@ -152,7 +152,9 @@ TEST(ThorGicpTracker, ReacquiresAnObjectThatWasPutDownElsewhereOnItsSide) {
     const double axis_rad = std::acos(std::min(1.0, std::abs(T_estimate.linear().col(2).dot(T_true.linear().col(2)))));
     const bool good = !r.lost && position_m < 0.005 && axis_rad < 3.0 * M_PI / 180.0;
     if (first_good < 0 && good) first_good = frame;
-    if (first_good > 0) EXPECT_TRUE(good) << "frame " << frame << ": " << 1e3 * position_m << " mm, " << axis_rad << " rad";
+    if (first_good > 0) {
+      EXPECT_TRUE(good) << "frame " << frame << ": " << 1e3 * position_m << " mm, " << axis_rad << " rad";
+    }
   }
   EXPECT_GT(first_good, 0);
   EXPECT_LE(first_good, 8);
