@@ -146,6 +146,17 @@ json run_episode(const physics::Scene& scene, const EpisodeOptions& options) {
     if (!scene.robots[r].grasp) continue;
     grasp::GraspConfig config = scene.grasp;
     config.observer.seed = scene.seed * 0x9E3779B97F4A7C15ull + 101 + r;
+    config.observer.grasp_height_fraction = scene.robots[r].grasp->height_fraction;
+    // In a hand-over each robot grasps from its own side, approaching towards the partner's base,
+    // so the other half of the object stays free for the partner's hand.
+    const std::string& partner = !scene.robots[r].grasp->give_to.empty() ? scene.robots[r].grasp->give_to
+                                                                          : scene.robots[r].grasp->take_from;
+    for (const physics::RobotSpec& other : scene.robots) {
+      if (partner.empty() || other.name != partner) continue;
+      Eigen::Vector3d towards = other.T_world_base.translation() - scene.robots[r].T_world_base.translation();
+      towards.z() = 0.0;
+      if (towards.norm() > 1e-6) config.observer.approach_direction = towards.normalized();
+    }
     controlled.push_back({r, std::make_unique<grasp::GraspController>(world.robot_model(r), scene.robots[r].T_world_base,
                                                                        to_vector(scene.robots[r].q_home_rad), config),
                           {}});
@@ -255,6 +266,17 @@ json run_episode(const physics::Scene& scene, const EpisodeOptions& options) {
           robot["retries"] = c.controller->retries();
           const auto chosen = c.controller->chosen();
           robot["candidate"] = chosen ? json(*chosen) : json(nullptr);
+          robot["q_command"] = vec_json(c.last.q_target);
+          if (chosen) {
+            const grasp::GraspCandidate& g = c.controller->observer().candidates()[static_cast<std::size_t>(*chosen)];
+            robot["followed"] = {{"q", vec_json(g.q)},
+                                 {"age", g.age},
+                                 {"feasible", g.feasible},
+                                 {"inside", g.inside},
+                                 {"centre_distance_m", g.centre_distance_m},
+                                 {"min_distance_m", g.min_distance_m},
+                                 {"tcp", pose_json(g.T_world_tcp)}};
+          }
         }
         for (std::size_t o = 0; o < scene.objects.size(); ++o) {
           json pose = pose_json(world.object_pose(o));
@@ -417,8 +439,18 @@ json run_episode(const physics::Scene& scene, const EpisodeOptions& options) {
     const bool success = held && *held == target && placed && g.phase() == grasp::GraspPhase::Hold;
     grasp::GraspFailure failure = grasp::GraspFailure::None;
     if (!success) {
+      // The reason of the robot that failed: the main one, else a partner that failed first
+      // (a hand-over giver that never picked the object up).
+      const auto partner_failure = [&] {
+        for (const ControlledRobot& c : controlled) {
+          if (c.controller->failure() != grasp::GraspFailure::None) return c.controller->failure();
+        }
+        return grasp::GraspFailure::None;
+      };
       if (g.failure() != grasp::GraspFailure::None) {
         failure = g.failure();
+      } else if (partner_failure() != grasp::GraspFailure::None) {
+        failure = partner_failure();
       } else if (g.phase() == grasp::GraspPhase::Hold) {
         failure = grasp::GraspFailure::Dropped;
       } else {
@@ -429,6 +461,7 @@ json run_episode(const physics::Scene& scene, const EpisodeOptions& options) {
     summary["time_to_grasp_s"] = success && g.time_lifted_s() ? json(*g.time_lifted_s()) : json(nullptr);
     summary["retries"] = g.retries();
     summary["backsteps"] = g.backsteps();
+    summary["detours"] = g.detours();
     summary["failure"] = success ? json(nullptr) : json(grasp::failure_name(failure));
     summary["target_lift_m"] = lift_m;
     if (!goals.empty()) summary["goal_error_m"] = goal_error_m;
@@ -440,8 +473,12 @@ json run_episode(const physics::Scene& scene, const EpisodeOptions& options) {
       summary["robots"].push_back({{"name", scene.robots[c.robot].name},
                                    {"phase", grasp::phase_name(c.controller->phase())},
                                    {"time_to_grasp_s", c.controller->time_lifted_s() ? json(*c.controller->time_lifted_s()) : json(nullptr)},
+                                   {"failure", c.controller->failure() == grasp::GraspFailure::None
+                                                   ? json(nullptr)
+                                                   : json(grasp::failure_name(c.controller->failure()))},
                                    {"retries", c.controller->retries()},
                                    {"backsteps", c.controller->backsteps()},
+                                   {"detours", c.controller->detours()},
                                    {"last_retry_reason", grasp::failure_name(c.controller->last_retry_reason())}});
     }
   }

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 namespace thorgrasp::grasp {
 
@@ -113,6 +114,7 @@ void GraspController::retry(GraspFailure reason, double t_s) {
   last_retry_reason_ = reason;
   T_tcp_object_.reset();
   chosen_.reset();
+  detour_.reset();
   gripper_cmd_m_ = config_.gripper_open_m;
   stopped_since_s_ = -1.0;
   if (retries_ > config_.max_retries) {
@@ -162,6 +164,17 @@ std::vector<Eigen::VectorXd> GraspController::pregrasp_path(const GraspCandidate
     path[static_cast<std::size_t>(i)] = q;
   }
   return path;
+}
+
+Eigen::VectorXd GraspController::detour_above(const TrackedCuboid& object) {
+  // The stand-off pose raised until the TCP is detour_clearance_m above the object's highest
+  // corner: T then reaches the stand-off from above, over whatever blocked the direct line.
+  Eigen::Isometry3d T = T_world_tcp_target_;
+  T.translation() -= config_.pregrasp_distance_m * T_world_tcp_target_.linear().col(2);
+  const Eigen::Matrix3d& R = object.T_world_box.linear();
+  const double top_z = object.T_world_box.translation().z() + 0.5 * (R.row(2).cwiseAbs().dot(object.size_m));
+  T.translation().z() = std::max(T.translation().z(), top_z + config_.detour_clearance_m);
+  return solve_tcp_pose(kin_, via_.front(), T, config_.ik).q;
 }
 
 Eigen::VectorXd GraspController::lift_target(double height_m) {
@@ -216,7 +229,12 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
           failure_ = GraspFailure::TrackingLost;
           enter(GraspPhase::Failed, t);
         }
-        break;  // hold still until the tracker has the object again
+        // Hold still until the tracker has the object again; if that takes long, the hand itself
+        // may hide the object from the camera: back off slowly towards home.
+        if (t - lost_since_s_ > config_.lost_backoff_s) {
+          q_cmd_ = motion_.limited_step(q_cmd_, q_home_, config_.pregrasp_speed_fraction * dt_s);
+        }
+        break;
       }
       // Observe: one step of every candidate, re-cost, rank; follow the chosen one.
       observer_.update(q_cmd_, *in.object, in.environment);
@@ -230,7 +248,12 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
         break;
       }
       no_grasp_since_s_ = -1.0;
-      if (chosen_ != last_chosen_) blocked_approaches_ = 0;
+      if (chosen_ != last_chosen_) {
+        blocked_approaches_ = 0;
+        detour_.reset();
+        stall_gap_rad_ = std::numeric_limits<double>::infinity();
+        stall_since_s_ = t;
+      }
       last_chosen_ = chosen_;
       const GraspCandidate& candidate = observer_.candidates()[static_cast<std::size_t>(*chosen_)];
       // The target follows the candidate; during pre-grasp it is held (a candidate still settling
@@ -243,25 +266,48 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
         q_star_ = candidate.q;
         T_world_tcp_target_ = candidate.T_world_tcp;
         via_ = pregrasp_path(candidate);
+        if (detour_) detour_ = detour_above(*in.object);
       }
-      const std::vector<Eigen::VectorXd>& via = via_;
-      q_pre_ = via.front();
+      q_pre_ = via_.front();
 
-      // Move along T = q0 -> q_pre -> (straight line of the TCP) -> q*, slower after q_pre (pre-grasp).
+      // Move along T = q0 -> [detour] -> q_pre -> (straight line of the TCP) -> q*, slower after
+      // q_pre (pre-grasp).
+      std::vector<Eigen::VectorXd> via;
+      via.reserve(via_.size() + 1);
+      if (detour_) via.push_back(*detour_);
+      via.insert(via.end(), via_.begin(), via_.end());
       std::vector<Eigen::VectorXd> T = {q_home_};
       T.insert(T.end(), via.begin(), via.end());
       T.push_back(q_star_);
       const PolylinePoint at = closest_on_polyline(T, q_cmd_);
-      const double s_pre = (q_pre_ - q_home_).norm();
+      const double s_pre = detour_ ? (*detour_ - q_home_).norm() + (q_pre_ - *detour_).norm() : (q_pre_ - q_home_).norm();
       const bool final_segment = at.s >= s_pre - motion_.config().tau_rad;
       const double speed = final_segment ? config_.pregrasp_speed_fraction : 1.0;
       const MotionStep m = motion_.step(q_cmd_, q_star_, via, &*in.object, in.environment, speed * dt_s);
       q_cmd_ = m.q_next;
       out.backstep = m.backstep;
       out.blocking = m.blocking;
+      // Stalled: backstepping at the same place, T blocked and q* not moving (the backstep limit
+      // cycle). First send T over the object; stalled again, give the candidate up.
+      const double gap_rad = (q_cmd_ - q_star_).norm();
+      if (gap_rad < stall_gap_rad_ - config_.stall_progress_rad) {
+        stall_gap_rad_ = gap_rad;
+        stall_since_s_ = t;
+      } else if (m.backstep && t - stall_since_s_ > config_.stall_s) {
+        if (!detour_) {
+          detour_ = detour_above(*in.object);
+          ++detours_;
+        } else {
+          observer_.reseed(*chosen_, q_cmd_);
+          chosen_.reset();
+          detour_.reset();
+        }
+        stall_gap_rad_ = gap_rad;
+        stall_since_s_ = t;
+      }
       const GraspPhase now = final_segment && !m.backstep ? GraspPhase::PreGrasp : GraspPhase::Approach;
       // A final approach that keeps running into the object: that candidate cannot be executed.
-      if (phase_ == GraspPhase::PreGrasp && now == GraspPhase::Approach && ++blocked_approaches_ >= config_.max_blocked_approaches) {
+      if (chosen_ && phase_ == GraspPhase::PreGrasp && now == GraspPhase::Approach && ++blocked_approaches_ >= config_.max_blocked_approaches) {
         observer_.reseed(*chosen_, q_cmd_);
         chosen_.reset();
         blocked_approaches_ = 0;

@@ -47,6 +47,9 @@ struct GraspConfig {
   double pregrasp_speed_fraction = 0.35;   ///< share of the motion speed for pre-grasp -> grasp
   int pregrasp_waypoints = 4;              ///< configurations on the TCP's straight line from the stand-off to the grasp
   int max_blocked_approaches = 2;          ///< final approaches ending in a backstep before the candidate is re-seeded
+  double stall_s = 1.0;                    ///< backstepping without getting nearer q* for this long: stalled
+  double stall_progress_rad = 0.05;        ///< ... nearer meaning by at least this (joint-space norm)
+  double detour_clearance_m = 0.1;         ///< stalled: T goes through the stand-off raised to this far above the object's top
   double retarget_m = 0.01;                ///< during pre-grasp the target is held unless the grasp pose moves farther
   double retarget_rad = 0.1;               ///< ... or turns more
   double grasp_position_tolerance_m = 0.01;   ///< TCP this near the candidate's TCP: close
@@ -66,6 +69,7 @@ struct GraspConfig {
   double drop_distance_m = 0.04;           ///< tracked object this far from the kinematic-map pose: dropped
   double disturbance_rad = 0.08;           ///< measured q this far from the command (any joint): the arm is being moved
   double lost_timeout_s = 4.0;             ///< tracking lost this long: failure tracking_lost
+  double lost_backoff_s = 1.0;             ///< lost this long while approaching: back off towards home (the hand may be what hides the object)
   double no_grasp_timeout_s = 8.0;         ///< no feasible candidate this long: failure no_feasible_grasp
   double carry_speed_mps = 0.1;            ///< TCP speed while carrying the object through the plan's poses
   double carry_tolerance_m = 0.01;         ///< a carry pose counts as reached within this distance
@@ -123,6 +127,7 @@ class GraspController {
   GraspFailure last_retry_reason() const { return last_retry_reason_; }
   int retries() const { return retries_; }
   int backsteps() const { return motion_.backsteps(); }
+  int detours() const { return detours_; }   ///< stalls that sent T over the object
   std::optional<double> time_lifted_s() const { return time_lifted_s_; }   ///< first time the lift completed
   const GraspObserver& observer() const { return observer_; }
   std::optional<int> chosen() const { return chosen_; }       ///< the candidate being followed
@@ -137,6 +142,7 @@ class GraspController {
   void retry(GraspFailure reason, double t_s);
   void choose_candidate();
   std::vector<Eigen::VectorXd> pregrasp_path(const GraspCandidate& candidate);
+  Eigen::VectorXd detour_above(const TrackedCuboid& object);
   Eigen::VectorXd lift_target(double height_m);
   void carry(const GraspInput& in, double dt_s);
   void after_lift(double t_s);
@@ -154,7 +160,12 @@ class GraspController {
   int unusable_ticks_ = 0;
   int chosen_age_ = 0;
   std::optional<int> last_chosen_;
-  int blocked_approaches_ = 0;   // final approaches of the followed candidate that ended in a backstep   // the followed candidate's age last tick (a drop means it was re-seeded)
+  int blocked_approaches_ = 0;   // final approaches of the followed candidate that ended in a backstep
+  // Stall detection: the nearest the command came to q* since stall_since_s_; a stall turns on the detour.
+  double stall_gap_rad_ = 0.0;
+  double stall_since_s_ = 0.0;
+  std::optional<Eigen::VectorXd> detour_;   // T's extra configuration above the object, while stalled
+  int detours_ = 0;
   Eigen::VectorXd q_star_, q_pre_;
   std::vector<Eigen::VectorXd> via_;                                     // the pre-grasp path of the target
   Eigen::Isometry3d T_world_tcp_target_ = Eigen::Isometry3d::Identity();  // the grasp pose being approached

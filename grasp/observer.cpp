@@ -70,6 +70,15 @@ std::vector<int> finger_links(const RobotModel& model) {
 double f_inc(double age, double alpha) { return 1.0 / (1.0 + std::exp(0.5 * alpha - age)); }
 double f_dec(double age, double alpha) { return 1.0 / (1.0 + std::exp(age - 0.5 * alpha)); }
 
+Eigen::Vector3d grasp_point(const TrackedCuboid& object, double height_fraction) {
+  const Eigen::Matrix3d& R = object.T_world_box.linear();
+  if (height_fraction == 0.0) return object.T_world_box.translation();
+  Eigen::Index k = 0;
+  R.row(2).cwiseAbs().maxCoeff(&k);
+  const double up = R(2, k) >= 0.0 ? 1.0 : -1.0;   // the axis direction that points up
+  return object.T_world_box.translation() + height_fraction * object.size_m[k] * up * R.col(k);
+}
+
 bool ranks_before(const GraspCandidate& a, const GraspCandidate& b, double tie_m) {
   const bool a_ok = a.feasible && a.inside;
   const bool b_ok = b.feasible && b.inside;
@@ -111,7 +120,8 @@ void GraspObserver::seed(GraspCandidate& c, const Eigen::VectorXd& q) {
   Eigen::Vector3d v3;
   do {
     v3 = Eigen::Vector3d(normal(rng_), normal(rng_), normal(rng_));
-  } while (v3.norm() < 1e-6 || -v3.normalized().z() < config_.min_approach_down);
+  } while (v3.norm() < 1e-6 || -v3.normalized().z() < config_.min_approach_down ||
+           (!config_.approach_direction.isZero() && v3.normalized().dot(config_.approach_direction) < config_.min_approach_alignment));
   v3.normalize();
   Eigen::Vector3d v1;
   do {
@@ -150,7 +160,7 @@ double GraspObserver::objective(const Eigen::VectorXd& q, int age, const Eigen::
   const auto scalar = [](double x) { return Eigen::Matrix<double, 1, 1>(x); };
 
   // Position: phi_pos = p_o - p_e.
-  const Eigen::Vector3d phi_pos = object.T_world_box.translation() - T_tcp.translation();
+  const Eigen::Vector3d phi_pos = grasp_point(object, config_.grasp_height_fraction) - T_tcp.translation();
   add(config_.lambda_position * w_inc, phi_pos, [&] { return Eigen::MatrixXd(-J.topRows<3>()); });
 
   // Alignment, the paper's product form over the cuboid axes the gripper can open to.
@@ -248,7 +258,7 @@ void GraspObserver::evaluate(GraspCandidate& c, const TrackedCuboid& object, con
   // Where the TCP is in the cuboid.
   const Eigen::Vector3d p_box = object.T_world_box.inverse() * T_tcp.translation();
   c.inside = (p_box.cwiseAbs().array() <= 0.5 * object.size_m.array()).all();
-  c.centre_distance_m = p_box.norm();
+  c.centre_distance_m = (grasp_point(object, config_.grasp_height_fraction) - T_tcp.translation()).norm();
   c.home_cost = (c.q - q_home_).squaredNorm();
 
   // The cuboid axis the closing direction is aligned with, and whether the gripper spans it.
@@ -266,7 +276,10 @@ void GraspObserver::evaluate(GraspCandidate& c, const TrackedCuboid& object, con
   const bool spans = c.closing_axis >= 0 && c.closing_extent_m <= config_.max_opening_m + config_.opening_tolerance_m;
 
   const bool within_limits = ((c.q - q_lower_).array() >= -1e-9).all() && ((q_upper_ - c.q).array() >= -1e-9).all();
-  c.feasible = c.inside && spans && c.min_distance_m >= -config_.max_penetration_m && within_limits && std::isfinite(c.cost);
+  const bool approach_ok = config_.approach_direction.isZero() ||
+                           T_tcp.linear().col(2).dot(config_.approach_direction) >= config_.min_approach_alignment;
+  c.feasible = c.inside && spans && approach_ok && c.min_distance_m >= -config_.max_penetration_m && within_limits &&
+               std::isfinite(c.cost);
 }
 
 void GraspObserver::update(const Eigen::VectorXd& q_t, const TrackedCuboid& object, const Environment& env) {

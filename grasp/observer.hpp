@@ -60,6 +60,9 @@ struct ObserverConfig {
   double max_penetration_m = 0.002;    ///< deeper collisions make a candidate infeasible
   int reseed_age_ticks = 240;          ///< an infeasible candidate this old is re-seeded
   double min_approach_down = 0.0;      ///< random bases: approach axis . (-z_world) >= this (no approach from below)
+  double grasp_height_fraction = 0.0;  ///< the grasp point: see grasp_point()
+  Eigen::Vector3d approach_direction = Eigen::Vector3d::Zero();  ///< preferred approach axis (world, unit); zero: none
+  double min_approach_alignment = 0.0; ///< with a preferred direction: approach axis . it >= this (random bases, feasibility)
   std::uint64_t seed = 1;
 };
 
@@ -78,13 +81,18 @@ struct GraspCandidate {
   // Evaluated at q against the newest tracked cuboid:
   Eigen::Isometry3d T_world_tcp = Eigen::Isometry3d::Identity();
   bool inside = false;               ///< TCP inside the cuboid (the ranking's hard requirement)
-  double centre_distance_m = 0.0;    ///< TCP to the cuboid centre
+  double centre_distance_m = 0.0;    ///< TCP to the grasp point (the cuboid centre by default)
   double home_cost = 0.0;            ///< ||q - q_home||^2
   int closing_axis = -1;             ///< cuboid axis the closing direction is aligned with (-1: none)
   double closing_extent_m = 0.0;     ///< the cuboid's extent along that axis
   double min_distance_m = 0.0;       ///< nearest robot shape to the object, table or other robots
   bool feasible = false;             ///< inside, graspable extent, collision free, within limits
 };
+
+/// The point the position task pulls the TCP to: the cuboid centre moved along the cuboid axis
+/// nearest the world vertical by `height_fraction` of that extent (0: the centre, -0.5: the
+/// bottom face, 0.5: the top face).
+Eigen::Vector3d grasp_point(const TrackedCuboid& object, double height_fraction);
 
 /// Which links belong to the hand (moved by every arm joint, but not the last arm link itself):
 /// the hand, its TCP frame and the fingers. Indexed like RobotModel::links.

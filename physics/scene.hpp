@@ -106,6 +106,10 @@ struct GraspTask {
   std::vector<Eigen::Isometry3d> carry_to;     ///< object poses (world) after the lift; the last one is the goal
   std::string give_to;                         ///< robot that takes the object over at the last carry_to pose
   std::string take_from;                       ///< robot that hands the object over to this one
+  /// Where along the object's height to grasp: the grasp point is the centre moved along the box
+  /// axis nearest vertical by this share of that extent (-0.5 bottom .. 0.5 top). A hand-over
+  /// gives from one half and takes at the other, so the hands do not meet.
+  double height_fraction = 0.0;
 };
 
 /// One robot: a URDF, where it stands, and how it starts.

@@ -850,6 +850,10 @@ void read_grasp_settings(const Node& node, grasp::GraspConfig& config) {
                     {"drop_distance_m", &G::drop_distance_m, positive},
                     {"disturbance_rad", &G::disturbance_rad, positive},
                     {"lost_timeout_s", &G::lost_timeout_s, positive},
+                    {"lost_backoff_s", &G::lost_backoff_s, positive},
+                    {"stall_s", &G::stall_s, positive},
+                    {"stall_progress_rad", &G::stall_progress_rad, non_negative},
+                    {"detour_clearance_m", &G::detour_clearance_m, non_negative},
                     {"no_grasp_timeout_s", &G::no_grasp_timeout_s, positive},
                     {"carry_speed_mps", &G::carry_speed_mps, positive},
                     {"carry_tolerance_m", &G::carry_tolerance_m, positive},
@@ -888,7 +892,8 @@ void read_grasp_settings(const Node& node, grasp::GraspConfig& config) {
                       {"max_opening_m", &O::max_opening_m, positive},
                       {"opening_tolerance_m", &O::opening_tolerance_m, non_negative},
                       {"max_penetration_m", &O::max_penetration_m, non_negative},
-                      {"min_approach_down", &O::min_approach_down, Range::interval(-1.0, false, 0.9, false)}},
+                      {"min_approach_down", &O::min_approach_down, Range::interval(-1.0, false, 0.9, false)},
+                      {"min_approach_alignment", &O::min_approach_alignment, Range::interval(-1.0, false, 0.9, false)}},
                      {{"candidates", &O::candidates, 1, 1000}, {"reseed_age_ticks", &O::reseed_age_ticks, 1, 1000000}});
   }
   if (const auto motion = node.find("motion")) {
@@ -1498,7 +1503,7 @@ Scene read_scene(const Node& root, const std::filesystem::path& file) {
       robot_names.add(scene.robots.back().name, entry.at("name"));
       // The grasp task names an object of the scene; a robot is scripted or grasps, not both.
       if (const auto task = entry.find("grasp")) {
-        task->expect_keys({"object", "carry_to", "give_to", "take_from"});
+        task->expect_keys({"object", "carry_to", "give_to", "take_from", "height_fraction"});
         if (entry.has("script")) task->fail("expected either \"script\" or \"grasp\" for a robot, got both");
         GraspTask grasp_task;
         grasp_task.object = reference(task->at("object"), object_names.names(), "an object");
@@ -1507,6 +1512,8 @@ Scene read_scene(const Node& root, const std::filesystem::path& file) {
         }
         task->read("give_to", grasp_task.give_to);
         task->read("take_from", grasp_task.take_from);
+        task->read("height_fraction", grasp_task.height_fraction,
+                   Range::interval(-0.5, false, 0.5, false, "from the bottom (-0.5) to the top (0.5) of the object"));
         if (!grasp_task.give_to.empty() && grasp_task.carry_to.empty()) {
           task->at("give_to").fail("expected a \"carry_to\" list whose last pose is where the object is handed over");
         }

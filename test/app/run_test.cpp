@@ -98,6 +98,22 @@ TEST(Run, YellowCuboidIsGraspedAndLiftedInClosedLoop) {
   EXPECT_LT(summary.at("tracking").at("position_error_m").at("median").get<double>(), 0.005);
 }
 
+TEST(Run, AStalledApproachDetoursOverTheCanAndGraspsIt) {
+  // pringles_push, seed 3 randomized: the push leaves the can where the joint-space line to the
+  // chosen grasp sweeps the hand through it, and the candidate does not change. Backstepping alone
+  // oscillates at the obstacle; the stall detection sends T over the can, and the grasp succeeds.
+  const fs::path dir = fresh_dir("detour");
+  const std::string scene = std::string(THORGRASP_SOURCE_DIR) + "/scenes/pringles_push.json";
+  const Result r = run("run " + scene + " --seed 3 --randomize --duration 13 --quiet --summary " + (dir / "s.json").string(), dir);
+  ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
+  std::ifstream in(dir / "s.json");
+  const auto summary = nlohmann::json::parse(in);
+  EXPECT_GE(summary.at("detours").get<int>(), 1);
+  EXPECT_GE(summary.at("backsteps").get<int>(), 1);
+  EXPECT_TRUE(summary.at("success").get<bool>()) << summary.dump(2);
+  EXPECT_GE(summary.at("target_lift_m").get<double>(), 0.10);
+}
+
 TEST(Run, SeedOverridesTheSceneSeed) {
   const fs::path dir = fresh_dir("seed");
   const std::string scene = std::string(THORGRASP_SOURCE_DIR) + "/scenes/pringles_push.json";

@@ -92,6 +92,40 @@ TEST(Observer, CandidatesConvergeToFeasibleGraspsOfAStandingBox) {
   EXPECT_GE(feasible, 3);
 }
 
+TEST(Observer, GraspPointMovesAlongTheAxisNearestVerticalTowardsTheTop) {
+  TrackedCuboid bar = standing_box(0.5, 0.1, 0.3, {0.04, 0.04, 0.2});
+  EXPECT_LT((grasp_point(bar, 0.0) - bar.T_world_box.translation()).norm(), 1e-12);
+  EXPECT_LT((grasp_point(bar, 0.25) - (bar.T_world_box.translation() + Eigen::Vector3d(0, 0, 0.05))).norm(), 1e-12);
+  EXPECT_LT((grasp_point(bar, -0.5) - Eigen::Vector3d(0.5, 0.1, 0.0)).norm(), 1e-12);
+  // Upside down (its z axis points down), +0.25 is still above the centre.
+  bar.T_world_box.linear() = bar.T_world_box.linear() * Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitX()).toRotationMatrix();
+  EXPECT_LT((grasp_point(bar, 0.25) - (bar.T_world_box.translation() + Eigen::Vector3d(0, 0, 0.05))).norm(), 1e-12);
+  // Lying on its side, tilted by 10 degrees: the long axis is no longer the vertical one.
+  TrackedCuboid lying = standing_box(0.5, 0.0, 0.0, {0.2, 0.06, 0.04});
+  lying.T_world_box.linear() = Eigen::AngleAxisd(10.0 * M_PI / 180.0, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  const Eigen::Vector3d up = grasp_point(lying, 0.5) - lying.T_world_box.translation();
+  EXPECT_NEAR(up.norm(), 0.02, 1e-12);
+  EXPECT_GT(up.z(), 0.0);
+  EXPECT_NEAR(std::abs(up.normalized().dot(lying.T_world_box.linear().col(2))), 1.0, 1e-12);
+}
+
+TEST(Observer, CandidatesGraspTheUpperQuarterOfABarWhenAsked) {
+  const RobotModel model = load_urdf(kPandaUrdf);
+  ObserverConfig config;
+  config.grasp_height_fraction = 0.25;
+  GraspObserver observer(model, Eigen::Isometry3d::Identity(), home(), config);
+  const TrackedCuboid bar = standing_box(0.5, 0.05, 0.0, {0.04, 0.04, 0.2});
+  const Environment env = table_environment();
+  for (int tick = 0; tick < 300; ++tick) observer.update(home(), bar, env);
+  ASSERT_TRUE(observer.best().has_value());
+  const GraspCandidate& best = observer.candidates()[static_cast<std::size_t>(*observer.best())];
+  EXPECT_TRUE(best.feasible);
+  // Within 1.5 cm of the point 5 cm above the centre, so clearly in the upper half.
+  EXPECT_LT((best.T_world_tcp.translation() - grasp_point(bar, 0.25)).norm(), 0.015);
+  EXPECT_NEAR(best.centre_distance_m, (best.T_world_tcp.translation() - grasp_point(bar, 0.25)).norm(), 1e-12);
+  EXPECT_GT(best.T_world_tcp.translation().z(), bar.T_world_box.translation().z() + 0.035);
+}
+
 TEST(Observer, DifferentRandomBasesEndAtDifferentApproachAxes) {
   const RobotModel model = load_urdf(kPandaUrdf);
   GraspObserver observer(model, Eigen::Isometry3d::Identity(), home());
