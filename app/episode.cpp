@@ -354,8 +354,9 @@ json run_episode(const physics::Scene& scene, const EpisodeOptions& options) {
         if (const grasp::GraspController* giver = task.take_from.empty() ? nullptr : controller_of(task.take_from)) {
           input.partner_presenting = giver->phase() == grasp::GraspPhase::Present &&
                                      t - giver->phase_start_s() > giver->config().present_settle_s;
-          input.partner_released =
-              giver->phase() == grasp::GraspPhase::Retreat || giver->phase() == grasp::GraspPhase::Done;
+          // Released once the giver's open fingers are off the object: carrying it away earlier
+          // drags it through them (the bar was twisted out of the taker's grip).
+          input.partner_released = giver->let_go();
         }
         if (const grasp::GraspController* taker = task.give_to.empty() ? nullptr : controller_of(task.give_to)) {
           input.partner_holding = taker->phase() == grasp::GraspPhase::TakeOver;

@@ -114,7 +114,7 @@ void GraspController::retry(GraspFailure reason, double t_s) {
   last_retry_reason_ = reason;
   T_tcp_object_.reset();
   chosen_.reset();
-  detour_.reset();
+  detour_.clear();
   gripper_cmd_m_ = config_.gripper_open_m;
   stopped_since_s_ = -1.0;
   if (retries_ > config_.max_retries) {
@@ -166,15 +166,26 @@ std::vector<Eigen::VectorXd> GraspController::pregrasp_path(const GraspCandidate
   return path;
 }
 
-Eigen::VectorXd GraspController::detour_above(const TrackedCuboid& object) {
+std::vector<Eigen::VectorXd> GraspController::detour_above(const TrackedCuboid& object) {
   // The stand-off pose raised until the TCP is detour_clearance_m above the object's highest
-  // corner: T then reaches the stand-off from above, over whatever blocked the direct line.
+  // corner, and configurations on the vertical line down from there to the stand-off (each solved
+  // from the one below): T then reaches the stand-off from straight above, over whatever blocked
+  // the direct line.
   Eigen::Isometry3d T = T_world_tcp_target_;
   T.translation() -= config_.pregrasp_distance_m * T_world_tcp_target_.linear().col(2);
   const Eigen::Matrix3d& R = object.T_world_box.linear();
   const double top_z = object.T_world_box.translation().z() + 0.5 * (R.row(2).cwiseAbs().dot(object.size_m));
-  T.translation().z() = std::max(T.translation().z(), top_z + config_.detour_clearance_m);
-  return solve_tcp_pose(kin_, via_.front(), T, config_.ik).q;
+  const double z_pre = T.translation().z();
+  const double rise_m = std::max(0.0, top_z + config_.detour_clearance_m - z_pre);
+  const int n = std::max(1, config_.pregrasp_waypoints - 1);
+  std::vector<Eigen::VectorXd> path(static_cast<std::size_t>(n));
+  Eigen::VectorXd q = via_.front();
+  for (int i = n - 1; i >= 0; --i) {
+    T.translation().z() = z_pre + rise_m * (n - i) / n;
+    q = solve_tcp_pose(kin_, q, T, config_.ik).q;
+    path[static_cast<std::size_t>(i)] = q;
+  }
+  return path;
 }
 
 Eigen::VectorXd GraspController::lift_target(double height_m) {
@@ -250,7 +261,7 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
       no_grasp_since_s_ = -1.0;
       if (chosen_ != last_chosen_) {
         blocked_approaches_ = 0;
-        detour_.reset();
+        detour_.clear();
         stall_gap_rad_ = std::numeric_limits<double>::infinity();
         stall_since_s_ = t;
       }
@@ -266,7 +277,7 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
         q_star_ = candidate.q;
         T_world_tcp_target_ = candidate.T_world_tcp;
         via_ = pregrasp_path(candidate);
-        if (detour_) detour_ = detour_above(*in.object);
+        if (!detour_.empty()) detour_ = detour_above(*in.object);
       }
       q_pre_ = via_.front();
 
@@ -274,13 +285,15 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
       // q_pre (pre-grasp).
       std::vector<Eigen::VectorXd> via;
       via.reserve(via_.size() + 1);
-      if (detour_) via.push_back(*detour_);
+      via.insert(via.end(), detour_.begin(), detour_.end());
       via.insert(via.end(), via_.begin(), via_.end());
       std::vector<Eigen::VectorXd> T = {q_home_};
       T.insert(T.end(), via.begin(), via.end());
       T.push_back(q_star_);
       const PolylinePoint at = closest_on_polyline(T, q_cmd_);
-      const double s_pre = detour_ ? (*detour_ - q_home_).norm() + (q_pre_ - *detour_).norm() : (q_pre_ - q_home_).norm();
+      // Arc length of T up to q_pre: where the final segment starts.
+      double s_pre = 0.0;
+      for (std::size_t k = 0; k <= detour_.size(); ++k) s_pre += (T[k + 1] - T[k]).norm();
       const bool final_segment = at.s >= s_pre - motion_.config().tau_rad;
       const double speed = final_segment ? config_.pregrasp_speed_fraction : 1.0;
       const MotionStep m = motion_.step(q_cmd_, q_star_, via, &*in.object, in.environment, speed * dt_s);
@@ -294,13 +307,13 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
         stall_gap_rad_ = gap_rad;
         stall_since_s_ = t;
       } else if (m.backstep && t - stall_since_s_ > config_.stall_s) {
-        if (!detour_) {
+        if (detour_.empty()) {
           detour_ = detour_above(*in.object);
           ++detours_;
         } else {
           observer_.reseed(*chosen_, q_cmd_);
           chosen_.reset();
-          detour_.reset();
+          detour_.clear();
         }
         stall_gap_rad_ = gap_rad;
         stall_since_s_ = t;

@@ -95,7 +95,7 @@ struct GraspInput {
   Environment environment;                  ///< table and other robots
   bool partner_presenting = false;          ///< hand-over: the giver holds the object still at the hand-over pose
   bool partner_holding = false;             ///< hand-over: the taker has closed on the object
-  bool partner_released = false;            ///< hand-over: the giver has opened its gripper
+  bool partner_released = false;            ///< hand-over: the giver has opened its gripper and backed off
 };
 
 /// One tick's output: what the motors are told, and what happened.
@@ -118,6 +118,8 @@ class GraspController {
   /// Whether the gripper holds the object now (closed on it and not released).
   bool holding() const;
   double phase_start_s() const { return phase_start_s_; }
+  /// Hand-over giver: let go and backed off to the stand-off (or home), so the object may move.
+  bool let_go() const { return phase_ == GraspPhase::Done || (phase_ == GraspPhase::Retreat && backed_off_); }
 
   /// One control tick of dt_s.
   GraspOutput step(const GraspInput& input, double dt_s);
@@ -142,7 +144,7 @@ class GraspController {
   void retry(GraspFailure reason, double t_s);
   void choose_candidate();
   std::vector<Eigen::VectorXd> pregrasp_path(const GraspCandidate& candidate);
-  Eigen::VectorXd detour_above(const TrackedCuboid& object);
+  std::vector<Eigen::VectorXd> detour_above(const TrackedCuboid& object);
   Eigen::VectorXd lift_target(double height_m);
   void carry(const GraspInput& in, double dt_s);
   void after_lift(double t_s);
@@ -164,7 +166,7 @@ class GraspController {
   // Stall detection: the nearest the command came to q* since stall_since_s_; a stall turns on the detour.
   double stall_gap_rad_ = 0.0;
   double stall_since_s_ = 0.0;
-  std::optional<Eigen::VectorXd> detour_;   // T's extra configuration above the object, while stalled
+  std::vector<Eigen::VectorXd> detour_;   // T's extra configurations above the object, while stalled (else empty)
   int detours_ = 0;
   Eigen::VectorXd q_star_, q_pre_;
   std::vector<Eigen::VectorXd> via_;                                     // the pre-grasp path of the target
