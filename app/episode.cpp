@@ -352,6 +352,7 @@ json run_episode(const physics::Scene& scene, const EpisodeOptions& options) {
         // Hand-over signals between the partners (what they would tell each other over the network).
         const physics::GraspTask& task = *scene.robots[c.robot].grasp;
         if (const grasp::GraspController* giver = task.take_from.empty() ? nullptr : controller_of(task.take_from)) {
+          input.partner_coming = giver->phase() == grasp::GraspPhase::Carry || giver->phase() == grasp::GraspPhase::Present;
           input.partner_presenting = giver->phase() == grasp::GraspPhase::Present &&
                                      t - giver->phase_start_s() > giver->config().present_settle_s;
           // Released once the giver's open fingers are off the object: carrying it away earlier

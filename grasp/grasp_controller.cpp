@@ -125,6 +125,20 @@ void GraspController::retry(GraspFailure reason, double t_s) {
   enter(GraspPhase::Approach, t_s);
 }
 
+void GraspController::give_up_candidate(double t_s) {
+  // The way to the followed candidate collides (stalled after the detour, or its final approach
+  // keeps running into the object): re-seed it. When that keeps happening the object cannot be
+  // reached without collision.
+  observer_.reseed(*chosen_, q_cmd_);
+  chosen_.reset();
+  detour_.clear();
+  blocked_approaches_ = 0;
+  if (++blocked_candidates_ > config_.max_blocked_candidates) {
+    failure_ = GraspFailure::Collision;
+    enter(GraspPhase::Failed, t_s);
+  }
+}
+
 void GraspController::choose_candidate() {
   const std::vector<GraspCandidate>& c = observer_.candidates();
   const auto at = [&](int i) -> const GraspCandidate& { return c[static_cast<std::size_t>(i)]; };
@@ -230,7 +244,7 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
     case GraspPhase::Wait:
       // Hand-over taker: stay home, open, until the partner presents the object.
       gripper_cmd_m_ = config_.gripper_open_m;
-      if (in.partner_presenting) enter(GraspPhase::Approach, t);
+      if (in.partner_coming || in.partner_presenting) enter(GraspPhase::Approach, t);
       break;
     case GraspPhase::Approach:
     case GraspPhase::PreGrasp: {
@@ -296,7 +310,13 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
       for (std::size_t k = 0; k <= detour_.size(); ++k) s_pre += (T[k + 1] - T[k]).norm();
       const bool final_segment = at.s >= s_pre - motion_.config().tau_rad;
       const double speed = final_segment ? config_.pregrasp_speed_fraction : 1.0;
-      const MotionStep m = motion_.step(q_cmd_, q_star_, via, &*in.object, in.environment, speed * dt_s);
+      // Hand-over taker while the giver still moves the object: go only as far as the stand-off;
+      // the final approach waits until the object is held still at the hand-over pose.
+      const bool wait_at_standoff = plan_.take && !in.partner_presenting;
+      if (wait_at_standoff) via.resize(via.size() - via_.size() + 1);   // T ends at q_pre
+      const MotionStep m = wait_at_standoff
+                               ? motion_.step(q_cmd_, q_pre_, {via.begin(), via.end() - 1}, &*in.object, in.environment, dt_s)
+                               : motion_.step(q_cmd_, q_star_, via, &*in.object, in.environment, speed * dt_s);
       q_cmd_ = m.q_next;
       out.backstep = m.backstep;
       out.blocking = m.blocking;
@@ -311,20 +331,18 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
           detour_ = detour_above(*in.object);
           ++detours_;
         } else {
-          observer_.reseed(*chosen_, q_cmd_);
-          chosen_.reset();
-          detour_.clear();
+          give_up_candidate(t);
         }
         stall_gap_rad_ = gap_rad;
         stall_since_s_ = t;
       }
-      const GraspPhase now = final_segment && !m.backstep ? GraspPhase::PreGrasp : GraspPhase::Approach;
+      const GraspPhase now =
+          final_segment && !m.backstep && !wait_at_standoff ? GraspPhase::PreGrasp : GraspPhase::Approach;
       // A final approach that keeps running into the object: that candidate cannot be executed.
       if (chosen_ && phase_ == GraspPhase::PreGrasp && now == GraspPhase::Approach && ++blocked_approaches_ >= config_.max_blocked_approaches) {
-        observer_.reseed(*chosen_, q_cmd_);
-        chosen_.reset();
-        blocked_approaches_ = 0;
+        give_up_candidate(t);
       }
+      if (phase_ == GraspPhase::Failed) break;
       if (now != phase_) enter(now, t);
 
       // At the grasp configuration, with the measured TCP there too: close.
@@ -342,7 +360,7 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
     case GraspPhase::Close: {
       // Close force-limited until the fingers stop, then judge the width.
       gripper_cmd_m_ = config_.gripper_closed_m;
-      if (finger_speed_mps > config_.finger_stopped_mps || t - phase_start_s_ < 0.1) {
+      if (finger_speed_mps > config_.finger_stopped_mps || t - phase_start_s_ < config_.close_min_s) {
         stopped_since_s_ = -1.0;
         break;
       }
@@ -420,7 +438,7 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
       }
       kin_.update(in.q);
       const double tcp_rise_m = kin_.tcp_pose().translation().z() - tcp_z_grasp_m_;
-      if (lift_height_m_ < goal_m || tcp_rise_m < 0.8 * goal_m) break;
+      if (lift_height_m_ < goal_m || tcp_rise_m < config_.lift_rise_fraction * goal_m) break;
       if (phase_ == GraspPhase::Verify) {
         // The object must have come along.
         const double object_rise_m = last_object_ ? last_object_->T_world_box.translation().z() - object_z_grasp_m_ : 0.0;

@@ -47,6 +47,7 @@ struct GraspConfig {
   double pregrasp_speed_fraction = 0.35;   ///< share of the motion speed for pre-grasp -> grasp
   int pregrasp_waypoints = 4;              ///< configurations on the TCP's straight line from the stand-off to the grasp
   int max_blocked_approaches = 2;          ///< final approaches ending in a backstep before the candidate is re-seeded
+  int max_blocked_candidates = 6;          ///< candidates given up because the way to them collides; more: failure collision
   double stall_s = 1.0;                    ///< backstepping without getting nearer q* for this long: stalled
   double stall_progress_rad = 0.05;        ///< ... nearer meaning by at least this (joint-space norm)
   double detour_clearance_m = 0.1;         ///< stalled: T goes through the stand-off raised to this far above the object's top
@@ -57,6 +58,7 @@ struct GraspConfig {
   int chosen_patience_ticks = 30;          ///< the followed candidate may be unusable this long before it is dropped
   double gripper_open_m = 0.08;            ///< width while approaching
   double gripper_closed_m = 0.0;           ///< commanded width when closing (the motor is force-limited)
+  double close_min_s = 0.1;                ///< the fingers are given this long to start moving before "stopped" counts
   double close_settle_s = 0.3;             ///< fingers stopped this long: closed
   double finger_stopped_mps = 0.01;        ///< finger speed below this counts as stopped
   double min_grip_width_m = 0.008;         ///< closed narrower than this: nothing in the hand
@@ -65,6 +67,7 @@ struct GraspConfig {
   double verify_follow_fraction = 0.6;     ///< the tracked object must rise by this share of the hand's rise
   double lift_m = 0.12;                    ///< final lift above the grasp pose
   double lift_speed_mps = 0.08;            ///< TCP speed while lifting
+  double lift_rise_fraction = 0.8;         ///< a verify or lift step is done once the measured TCP rose this share of it
   double slip_width_m = 0.01;              ///< fingers closing this much further after the grasp: slipped
   double drop_distance_m = 0.04;           ///< tracked object this far from the kinematic-map pose: dropped
   double disturbance_rad = 0.08;           ///< measured q this far from the command (any joint): the arm is being moved
@@ -93,6 +96,7 @@ struct GraspInput {
   double gripper_width_m = 0.0;             ///< measured opening
   std::optional<TrackedCuboid> object;      ///< the tracked cuboid, nullopt while lost
   Environment environment;                  ///< table and other robots
+  bool partner_coming = false;              ///< hand-over: the giver is carrying the object to the hand-over pose (or presenting it)
   bool partner_presenting = false;          ///< hand-over: the giver holds the object still at the hand-over pose
   bool partner_holding = false;             ///< hand-over: the taker has closed on the object
   bool partner_released = false;            ///< hand-over: the giver has opened its gripper and backed off
@@ -168,6 +172,8 @@ class GraspController {
   double stall_since_s_ = 0.0;
   std::vector<Eigen::VectorXd> detour_;   // T's extra configurations above the object, while stalled (else empty)
   int detours_ = 0;
+  int blocked_candidates_ = 0;   // candidates given up because the way to them collided
+  void give_up_candidate(double t_s);
   Eigen::VectorXd q_star_, q_pre_;
   std::vector<Eigen::VectorXd> via_;                                     // the pre-grasp path of the target
   Eigen::Isometry3d T_world_tcp_target_ = Eigen::Isometry3d::Identity();  // the grasp pose being approached

@@ -242,9 +242,9 @@ void GraspObserver::gauss_newton_step(GraspCandidate& c, const TrackedCuboid& ob
   const double cost_after = objective(q_new, c.age, c.R_random, object, env, nullptr);
   if (cost_after <= cost_before) {
     c.q = q_new;
-    c.damping = std::max(config_.min_damping, c.damping * 0.5);
+    c.damping = std::max(config_.min_damping, c.damping * config_.damping_decrease);
   } else {
-    c.damping = std::min(config_.max_damping, c.damping * 4.0);
+    c.damping = std::min(config_.max_damping, c.damping * config_.damping_increase);
   }
 }
 
@@ -264,7 +264,7 @@ void GraspObserver::evaluate(GraspCandidate& c, const TrackedCuboid& object, con
   // The cuboid axis the closing direction is aligned with, and whether the gripper spans it.
   const Eigen::Vector3d e_close = closing_axis(T_tcp);
   c.closing_axis = -1;
-  double best_dot = std::cos(15.0 * M_PI / 180.0);
+  double best_dot = std::cos(config_.closing_axis_window_deg * M_PI / 180.0);
   for (int k = 0; k < 3; ++k) {
     const double dot = std::abs(object.T_world_box.linear().col(k).dot(e_close));
     if (dot > best_dot) {
@@ -298,7 +298,7 @@ void GraspObserver::update(const Eigen::VectorXd& q_t, const TrackedCuboid& obje
   for (int i = 0; i < static_cast<int>(candidates_.size()); ++i) {
     const GraspCandidate& c = candidates_[static_cast<std::size_t>(i)];
     if (!(c.feasible && c.inside)) continue;
-    if (!best_ || ranks_before(c, candidates_[static_cast<std::size_t>(*best_)])) best_ = i;
+    if (!best_ || ranks_before(c, candidates_[static_cast<std::size_t>(*best_)], config_.ranking_tie_m)) best_ = i;
   }
 }
 

@@ -55,6 +55,10 @@ struct ObserverConfig {
   double max_step_rad = 0.2;           ///< cap of one Gauss-Newton step per joint
   double min_damping = 1e-4;           ///< Levenberg-Marquardt damping mu added to W: its range
   double max_damping = 1e3;
+  double damping_decrease = 0.5;       ///< mu times this after a step that lowered the objective
+  double damping_increase = 4.0;       ///< mu times this after a rejected step
+  double closing_axis_window_deg = 15.0;  ///< the closing direction counts as along a cuboid axis within this angle
+  double ranking_tie_m = 1e-3;         ///< centre distances this close rank as a tie (the homing cost decides)
   double max_opening_m = 0.08;         ///< the gripper's largest opening
   double opening_tolerance_m = 0.006;  ///< tracked extents this much above the opening still fit (measurement noise)
   double max_penetration_m = 0.002;    ///< deeper collisions make a candidate infeasible

@@ -838,6 +838,7 @@ void read_grasp_settings(const Node& node, grasp::GraspConfig& config) {
                     {"switch_improvement_m", &G::switch_improvement_m, non_negative},
                     {"gripper_open_m", &G::gripper_open_m, non_negative},
                     {"gripper_closed_m", &G::gripper_closed_m, non_negative},
+                    {"close_min_s", &G::close_min_s, non_negative},
                     {"close_settle_s", &G::close_settle_s, non_negative},
                     {"finger_stopped_mps", &G::finger_stopped_mps, positive},
                     {"min_grip_width_m", &G::min_grip_width_m, non_negative},
@@ -846,6 +847,7 @@ void read_grasp_settings(const Node& node, grasp::GraspConfig& config) {
                     {"verify_follow_fraction", &G::verify_follow_fraction, Range::unit()},
                     {"lift_m", &G::lift_m, non_negative},
                     {"lift_speed_mps", &G::lift_speed_mps, positive},
+                    {"lift_rise_fraction", &G::lift_rise_fraction, Range::interval(0.0, true, 1.0, false)},
                     {"slip_width_m", &G::slip_width_m, positive},
                     {"drop_distance_m", &G::drop_distance_m, positive},
                     {"disturbance_rad", &G::disturbance_rad, positive},
@@ -865,7 +867,8 @@ void read_grasp_settings(const Node& node, grasp::GraspConfig& config) {
                    {{"max_retries", &G::max_retries, 0, 1000},
                     {"chosen_patience_ticks", &G::chosen_patience_ticks, 0, 100000},
                     {"pregrasp_waypoints", &G::pregrasp_waypoints, 1, 100},
-                    {"max_blocked_approaches", &G::max_blocked_approaches, 1, 1000}},
+                    {"max_blocked_approaches", &G::max_blocked_approaches, 1, 1000},
+                    {"max_blocked_candidates", &G::max_blocked_candidates, 0, 100000}},
                    {"observer", "motion", "ik"});
   if (config.gripper_closed_m > config.gripper_open_m) {
     node.fail("expected gripper_closed_m <= gripper_open_m, got " + format_number(config.gripper_closed_m) + " > " +
@@ -889,6 +892,10 @@ void read_grasp_settings(const Node& node, grasp::GraspConfig& config) {
                       {"max_step_rad", &O::max_step_rad, positive},
                       {"min_damping", &O::min_damping, positive},
                       {"max_damping", &O::max_damping, positive},
+                      {"damping_decrease", &O::damping_decrease, Range::interval(0.0, true, 1.0, false)},
+                      {"damping_increase", &O::damping_increase, Range::above(1.0, "a rejected step must raise the damping")},
+                      {"closing_axis_window_deg", &O::closing_axis_window_deg, Range::interval(0.0, true, 90.0, true)},
+                      {"ranking_tie_m", &O::ranking_tie_m, non_negative},
                       {"max_opening_m", &O::max_opening_m, positive},
                       {"opening_tolerance_m", &O::opening_tolerance_m, non_negative},
                       {"max_penetration_m", &O::max_penetration_m, non_negative},

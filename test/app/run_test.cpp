@@ -114,6 +114,35 @@ TEST(Run, AStalledApproachDetoursOverTheCanAndGraspsIt) {
   EXPECT_GE(summary.at("target_lift_m").get<double>(), 0.10);
 }
 
+TEST(Run, ApproachesThatKeepCollidingEndInFailureCollision) {
+  // pringles_push, seed 16 randomized: the way to the chosen grasps of the pushed can runs into
+  // its top edge, and the detour does not clear it (with the default settings: a timeout). With no blocked candidate allowed, the first one
+  // given up ends the episode with the reason `collision`.
+  const fs::path dir = fresh_dir("collision");
+  nlohmann::json scene;
+  {
+    std::ifstream in(std::string(THORGRASP_SOURCE_DIR) + "/scenes/pringles_push.json");
+    scene = nlohmann::json::parse(in);
+  }
+  // Mesh paths in the scene are relative to its folder.
+  scene["objects"][0]["shape"]["mesh"]["file"] = std::string(THORGRASP_SOURCE_DIR) + "/assets/objects/pringles_can.obj";
+  scene["robots"][0]["urdf"] = std::string(THORGRASP_SOURCE_DIR) + "/assets/panda/panda.urdf";
+  scene["grasp"] = {{"max_blocked_candidates", 0}};
+  const fs::path scene_file = dir / "pringles_blocked.json";
+  std::ofstream(scene_file) << scene.dump(2);
+  const Result r = run("run " + scene_file.string() + " --seed 16 --randomize --duration 10 --quiet --summary " +
+                           (dir / "s.json").string(),
+                       dir);
+  ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
+  std::ifstream in(dir / "s.json");
+  const auto summary = nlohmann::json::parse(in);
+  EXPECT_FALSE(summary.at("success").get<bool>());
+  EXPECT_EQ(summary.at("failure"), "collision") << summary.dump(2);
+  EXPECT_EQ(summary.at("robots").at(0).at("failure"), "collision");
+  EXPECT_EQ(summary.at("robots").at(0).at("phase"), "failed");
+  EXPECT_GE(summary.at("detours").get<int>(), 1);
+}
+
 TEST(Run, SeedOverridesTheSceneSeed) {
   const fs::path dir = fresh_dir("seed");
   const std::string scene = std::string(THORGRASP_SOURCE_DIR) + "/scenes/pringles_push.json";
