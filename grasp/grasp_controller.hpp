@@ -190,6 +190,7 @@ class GraspController {
   Eigen::Isometry3d T_tcp_grasp_object_ = Eigen::Isometry3d::Identity();
   std::optional<Eigen::Isometry3d> T_tcp_object_;
   bool started_ = false;
+  bool was_disturbed_ = false;
   GraspPlan plan_;
   std::size_t carry_index_ = 0;
   double carry_arrived_s_ = -1.0;   // when the carry command reached the current pose
