@@ -302,7 +302,7 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
       // Move along T = q0 -> [detour] -> q_pre -> (straight line of the TCP) -> q*, slower after
       // q_pre (pre-grasp).
       std::vector<Eigen::VectorXd> via;
-      via.reserve(via_.size() + 1);
+      via.reserve(detour_.size() + via_.size());
       via.insert(via.end(), detour_.begin(), detour_.end());
       via.insert(via.end(), via_.begin(), via_.end());
       std::vector<Eigen::VectorXd> T = {motion_.q_home()};
@@ -317,9 +317,8 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
       // Hand-over taker while the giver still moves the object: go only as far as the stand-off;
       // the final approach waits until the object is held still at the hand-over pose.
       const bool wait_at_standoff = plan_.take && !in.partner_presenting;
-      if (wait_at_standoff) via.resize(via.size() - via_.size() + 1);   // T ends at q_pre
       const MotionStep m = wait_at_standoff
-                               ? motion_.step(q_cmd_, q_pre_, {via.begin(), via.end() - 1}, &*in.object, in.environment, dt_s)
+                               ? motion_.step(q_cmd_, q_pre_, detour_, &*in.object, in.environment, dt_s)   // T = q0 -> [detour] -> q_pre
                                : motion_.step(q_cmd_, q_star_, via, &*in.object, in.environment, speed * dt_s);
       q_cmd_ = m.q_next;
       out.backstep = m.backstep;

@@ -126,6 +126,34 @@ TEST(Observer, CandidatesGraspTheUpperQuarterOfABarWhenAsked) {
   EXPECT_GT(best.T_world_tcp.translation().z(), bar.T_world_box.translation().z() + 0.035);
 }
 
+TEST(Observer, APreferredApproachDirectionKeepsEveryFeasibleCandidateOnItsSide) {
+  // A hand-over giver approaching towards a partner standing at -y: its hand stays on the +y side.
+  const RobotModel model = load_urdf(kPandaUrdf);
+  ObserverConfig config;
+  config.approach_direction = Eigen::Vector3d(0.0, -1.0, 0.0);
+  config.min_approach_alignment = 0.3;
+  GraspObserver observer(model, Eigen::Isometry3d::Identity(), home(), config);
+  const TrackedCuboid box = standing_box(0.5, 0.0, 0.0, {0.05, 0.05, 0.15});
+  const Environment env = table_environment();
+  for (int tick = 0; tick < 300; ++tick) observer.update(home(), box, env);
+  ASSERT_TRUE(observer.best().has_value());
+  int feasible = 0;
+  for (const GraspCandidate& c : observer.candidates()) {
+    if (!c.feasible) continue;
+    ++feasible;
+    EXPECT_GE(c.T_world_tcp.linear().col(2).dot(config.approach_direction), config.min_approach_alignment);
+  }
+  EXPECT_GE(feasible, 1);
+  // Without the preference the same seed has feasible candidates approaching from elsewhere.
+  GraspObserver free_observer(model, Eigen::Isometry3d::Identity(), home(), ObserverConfig{});
+  for (int tick = 0; tick < 300; ++tick) free_observer.update(home(), box, env);
+  int elsewhere = 0;
+  for (const GraspCandidate& c : free_observer.candidates()) {
+    elsewhere += c.feasible && c.T_world_tcp.linear().col(2).dot(config.approach_direction) < config.min_approach_alignment;
+  }
+  EXPECT_GE(elsewhere, 1);
+}
+
 TEST(Observer, DifferentRandomBasesEndAtDifferentApproachAxes) {
   const RobotModel model = load_urdf(kPandaUrdf);
   GraspObserver observer(model, Eigen::Isometry3d::Identity(), home());
