@@ -54,8 +54,6 @@ class BacksteppingController {
   Eigen::VectorXd limited_step(const Eigen::VectorXd& q_t, const Eigen::VectorXd& q_goal, double dt_s) const;
 
   const Eigen::VectorXd& q_home() const { return q_home_; }
-  /// Moves the start of T (and the backstep target) to q: where a person left the arm.
-  void set_start(const Eigen::VectorXd& q) { q_home_ = q; }
   const BacksteppingConfig& config() const { return config_; }
   int backsteps() const { return backsteps_; }   ///< ticks that stepped back since construction
 

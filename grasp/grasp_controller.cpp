@@ -226,10 +226,6 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
   // The arm is being moved by someone: comply (take the measured configuration as the command).
   const bool disturbed = (in.q - q_cmd_).cwiseAbs().maxCoeff() > config_.disturbance_rad;
   if (disturbed) q_cmd_ = in.q;
-  // Where the person let go, T starts anew (returning to home first would undo the free
-  // configuration they left the arm in, and backstepping towards there is collision free).
-  if (was_disturbed_ && !disturbed) motion_.set_start(q_cmd_);
-  was_disturbed_ = disturbed;
   if (disturbed && (phase_ == GraspPhase::Close || phase_ == GraspPhase::Verify || phase_ == GraspPhase::Lift)) {
     retry(GraspFailure::Disturbed, t);
   }
@@ -305,7 +301,7 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
       via.reserve(detour_.size() + via_.size());
       via.insert(via.end(), detour_.begin(), detour_.end());
       via.insert(via.end(), via_.begin(), via_.end());
-      std::vector<Eigen::VectorXd> T = {motion_.q_home()};
+      std::vector<Eigen::VectorXd> T = {q_home_};
       T.insert(T.end(), via.begin(), via.end());
       T.push_back(q_star_);
       const PolylinePoint at = closest_on_polyline(T, q_cmd_);

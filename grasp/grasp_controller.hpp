@@ -48,7 +48,7 @@ struct GraspConfig {
   int pregrasp_waypoints = 4;              ///< configurations on the TCP's straight line from the stand-off to the grasp
   int max_blocked_approaches = 2;          ///< final approaches ending in a backstep before the candidate is re-seeded
   int max_blocked_candidates = 6;          ///< candidates given up because the way to them collides; more: failure collision
-  double stall_s = 1.0;                    ///< backstepping without getting nearer q* for this long: stalled
+  double stall_s = 2.0;                    ///< backstepping without getting nearer q* for this long: stalled
   double stall_progress_rad = 0.05;        ///< ... nearer meaning by at least this (joint-space norm)
   double detour_clearance_m = 0.1;         ///< stalled: T goes through the stand-off raised to this far above the object's top
   double retarget_m = 0.01;                ///< during pre-grasp the target is held unless the grasp pose moves farther
@@ -190,7 +190,6 @@ class GraspController {
   Eigen::Isometry3d T_tcp_grasp_object_ = Eigen::Isometry3d::Identity();
   std::optional<Eigen::Isometry3d> T_tcp_object_;
   bool started_ = false;
-  bool was_disturbed_ = false;
   GraspPlan plan_;
   std::size_t carry_index_ = 0;
   double carry_arrived_s_ = -1.0;   // when the carry command reached the current pose

@@ -104,7 +104,7 @@ TEST(Run, AStalledApproachDetoursOverTheCanAndGraspsIt) {
   // oscillates at the obstacle; the stall detection sends T over the can, and the grasp succeeds.
   const fs::path dir = fresh_dir("detour");
   const std::string scene = std::string(THORGRASP_SOURCE_DIR) + "/scenes/pringles_push.json";
-  const Result r = run("run " + scene + " --seed 3 --randomize --duration 13 --quiet --summary " + (dir / "s.json").string(), dir);
+  const Result r = run("run " + scene + " --seed 3 --randomize --duration 15 --quiet --summary " + (dir / "s.json").string(), dir);
   ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
   std::ifstream in(dir / "s.json");
   const auto summary = nlohmann::json::parse(in);
@@ -130,7 +130,7 @@ TEST(Run, ApproachesThatKeepCollidingEndInFailureCollision) {
   scene["grasp"] = {{"max_blocked_candidates", 0}};
   const fs::path scene_file = dir / "pringles_blocked.json";
   std::ofstream(scene_file) << scene.dump(2);
-  const Result r = run("run " + scene_file.string() + " --seed 16 --randomize --duration 10 --quiet --summary " +
+  const Result r = run("run " + scene_file.string() + " --seed 16 --randomize --duration 15 --quiet --summary " +
                            (dir / "s.json").string(),
                        dir);
   ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
