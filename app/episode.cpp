@@ -151,9 +151,9 @@ json run_episode(const physics::Scene& scene, const EpisodeOptions& options) {
     // so the other half of the object stays free for the partner's hand.
     const std::string& partner = !scene.robots[r].grasp->give_to.empty() ? scene.robots[r].grasp->give_to
                                                                           : scene.robots[r].grasp->take_from;
-    for (const physics::RobotSpec& other : scene.robots) {
-      if (partner.empty() || other.name != partner) continue;
-      Eigen::Vector3d towards = other.T_world_base.translation() - scene.robots[r].T_world_base.translation();
+    if (const std::optional<std::size_t> other = partner.empty() ? std::nullopt : scene.find_robot(partner)) {
+      Eigen::Vector3d towards =
+          scene.robots[*other].T_world_base.translation() - scene.robots[r].T_world_base.translation();
       towards.z() = 0.0;
       if (towards.norm() > 1e-6) config.observer.approach_direction = towards.normalized();
     }
@@ -443,16 +443,14 @@ json run_episode(const physics::Scene& scene, const EpisodeOptions& options) {
     if (!success) {
       // The reason of the robot that failed: the main one, else a partner that failed first
       // (a hand-over giver that never picked the object up).
-      const auto partner_failure = [&] {
-        for (const ControlledRobot& c : controlled) {
-          if (c.controller->failure() != grasp::GraspFailure::None) return c.controller->failure();
-        }
-        return grasp::GraspFailure::None;
-      };
+      grasp::GraspFailure partner_failure = grasp::GraspFailure::None;
+      for (const ControlledRobot& c : controlled) {
+        if (partner_failure == grasp::GraspFailure::None) partner_failure = c.controller->failure();
+      }
       if (g.failure() != grasp::GraspFailure::None) {
         failure = g.failure();
-      } else if (partner_failure() != grasp::GraspFailure::None) {
-        failure = partner_failure();
+      } else if (partner_failure != grasp::GraspFailure::None) {
+        failure = partner_failure;
       } else if (g.phase() == grasp::GraspPhase::Hold) {
         failure = grasp::GraspFailure::Dropped;
       } else {

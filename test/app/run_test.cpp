@@ -28,6 +28,11 @@ Result run(const std::string& args, const fs::path& dir) {
   return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, text.str()};
 }
 
+nlohmann::json read_json(const fs::path& file) {
+  std::ifstream in(file);
+  return nlohmann::json::parse(in);
+}
+
 fs::path fresh_dir(const std::string& name) {
   const fs::path dir = fs::temp_directory_path() / ("thorgrasp_run_test_" + name);
   fs::remove_all(dir);
@@ -69,8 +74,7 @@ TEST(Run, WritesVideoLogAndSummaryMatchingDurationAndRate) {
   EXPECT_EQ(lines, 30);
 
   // The summary has the promised keys and consistent numbers.
-  std::ifstream summary_file(dir / "summary.json");
-  const auto summary = nlohmann::json::parse(summary_file);
+  const auto summary = read_json(dir / "summary.json");
   for (const char* key : {"scene", "seed", "sim_time_s", "wall_time_s", "real_time_factor", "events"}) {
     EXPECT_TRUE(summary.contains(key)) << key;
   }
@@ -87,8 +91,7 @@ TEST(Run, YellowCuboidIsGraspedAndLiftedInClosedLoop) {
   const std::string scene = std::string(THORGRASP_SOURCE_DIR) + "/scenes/yellow_cuboid.json";
   const Result r = run("run " + scene + " --duration 9 --quiet --summary " + (dir / "s.json").string(), dir);
   ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
-  std::ifstream in(dir / "s.json");
-  const auto summary = nlohmann::json::parse(in);
+  const auto summary = read_json(dir / "s.json");
   EXPECT_TRUE(summary.at("success").get<bool>()) << summary.dump(2);
   EXPECT_TRUE(summary.at("failure").is_null()) << summary.at("failure");
   EXPECT_GE(summary.at("target_lift_m").get<double>(), 0.10);
@@ -106,8 +109,7 @@ TEST(Run, AStalledApproachDetoursOverTheCanAndGraspsIt) {
   const std::string scene = std::string(THORGRASP_SOURCE_DIR) + "/scenes/pringles_push.json";
   const Result r = run("run " + scene + " --seed 3 --randomize --duration 15 --quiet --summary " + (dir / "s.json").string(), dir);
   ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
-  std::ifstream in(dir / "s.json");
-  const auto summary = nlohmann::json::parse(in);
+  const auto summary = read_json(dir / "s.json");
   EXPECT_GE(summary.at("detours").get<int>(), 1);
   EXPECT_GE(summary.at("backsteps").get<int>(), 1);
   EXPECT_TRUE(summary.at("success").get<bool>()) << summary.dump(2);
@@ -119,11 +121,7 @@ TEST(Run, ApproachesThatKeepCollidingEndInFailureCollision) {
   // its top edge, and the detour does not clear it (with the default settings: a timeout). With no blocked candidate allowed, the first one
   // given up ends the episode with the reason `collision`.
   const fs::path dir = fresh_dir("collision");
-  nlohmann::json scene;
-  {
-    std::ifstream in(std::string(THORGRASP_SOURCE_DIR) + "/scenes/pringles_push.json");
-    scene = nlohmann::json::parse(in);
-  }
+  nlohmann::json scene = read_json(fs::path(THORGRASP_SOURCE_DIR) / "scenes/pringles_push.json");
   // Mesh paths in the scene are relative to its folder.
   scene["objects"][0]["shape"]["mesh"]["file"] = std::string(THORGRASP_SOURCE_DIR) + "/assets/objects/pringles_can.obj";
   scene["robots"][0]["urdf"] = std::string(THORGRASP_SOURCE_DIR) + "/assets/panda/panda.urdf";
@@ -134,8 +132,7 @@ TEST(Run, ApproachesThatKeepCollidingEndInFailureCollision) {
                            (dir / "s.json").string(),
                        dir);
   ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
-  std::ifstream in(dir / "s.json");
-  const auto summary = nlohmann::json::parse(in);
+  const auto summary = read_json(dir / "s.json");
   EXPECT_FALSE(summary.at("success").get<bool>());
   EXPECT_EQ(summary.at("failure"), "collision") << summary.dump(2);
   EXPECT_EQ(summary.at("robots").at(0).at("failure"), "collision");
@@ -148,8 +145,7 @@ TEST(Run, SeedOverridesTheSceneSeed) {
   const std::string scene = std::string(THORGRASP_SOURCE_DIR) + "/scenes/pringles_push.json";
   const Result r = run("run " + scene + " --duration 0.1 --quiet --seed 42 --summary " + (dir / "s.json").string(), dir);
   ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
-  std::ifstream in(dir / "s.json");
-  EXPECT_EQ(nlohmann::json::parse(in).at("seed").get<std::uint64_t>(), 42u);
+  EXPECT_EQ(read_json(dir / "s.json").at("seed").get<std::uint64_t>(), 42u);
 }
 
 TEST(Run, MalformedSceneExitsWithCodeTwoNamingFileAndPointer) {

@@ -39,6 +39,14 @@ TrackedCuboid standing_box(double x, double y, double yaw_rad, const Eigen::Vect
   return box;
 }
 
+// An observer of the Panda at home after 300 ticks (2.5 s at 120 Hz) on `box` on the table.
+GraspObserver settled_observer(const RobotModel& model, const TrackedCuboid& box, const ObserverConfig& config = {}) {
+  GraspObserver observer(model, Eigen::Isometry3d::Identity(), home(), config);
+  const Environment env = table_environment();
+  for (int tick = 0; tick < 300; ++tick) observer.update(home(), box, env);
+  return observer;
+}
+
 TEST(Observer, WeightingFunctionsFollowThePaper) {
   const double alpha = 40.0;
   EXPECT_NEAR(f_inc(20.0, alpha), 0.5, 1e-15);
@@ -69,11 +77,9 @@ TEST(Observer, RankingPutsInsideFirstThenCentreDistanceThenHoming) {
 
 TEST(Observer, CandidatesConvergeToFeasibleGraspsOfAStandingBox) {
   const RobotModel model = load_urdf(kPandaUrdf);
-  ObserverConfig config;
-  GraspObserver observer(model, Eigen::Isometry3d::Identity(), home(), config);
+  const ObserverConfig config;
   const TrackedCuboid box = standing_box(0.5, 0.05, 20.0 * M_PI / 180.0, {0.05, 0.05, 0.15});
-  const Environment env = table_environment();
-  for (int tick = 0; tick < 300; ++tick) observer.update(home(), box, env);
+  const GraspObserver observer = settled_observer(model, box, config);
 
   ASSERT_TRUE(observer.best().has_value());
   const GraspCandidate& best = observer.candidates()[static_cast<std::size_t>(*observer.best())];
@@ -113,10 +119,8 @@ TEST(Observer, CandidatesGraspTheUpperQuarterOfABarWhenAsked) {
   const RobotModel model = load_urdf(kPandaUrdf);
   ObserverConfig config;
   config.grasp_height_fraction = 0.25;
-  GraspObserver observer(model, Eigen::Isometry3d::Identity(), home(), config);
   const TrackedCuboid bar = standing_box(0.5, 0.05, 0.0, {0.04, 0.04, 0.2});
-  const Environment env = table_environment();
-  for (int tick = 0; tick < 300; ++tick) observer.update(home(), bar, env);
+  const GraspObserver observer = settled_observer(model, bar, config);
   ASSERT_TRUE(observer.best().has_value());
   const GraspCandidate& best = observer.candidates()[static_cast<std::size_t>(*observer.best())];
   EXPECT_TRUE(best.feasible);
@@ -132,10 +136,8 @@ TEST(Observer, APreferredApproachDirectionKeepsEveryFeasibleCandidateOnItsSide) 
   ObserverConfig config;
   config.approach_direction = Eigen::Vector3d(0.0, -1.0, 0.0);
   config.min_approach_alignment = 0.3;
-  GraspObserver observer(model, Eigen::Isometry3d::Identity(), home(), config);
   const TrackedCuboid box = standing_box(0.5, 0.0, 0.0, {0.05, 0.05, 0.15});
-  const Environment env = table_environment();
-  for (int tick = 0; tick < 300; ++tick) observer.update(home(), box, env);
+  const GraspObserver observer = settled_observer(model, box, config);
   ASSERT_TRUE(observer.best().has_value());
   int feasible = 0;
   for (const GraspCandidate& c : observer.candidates()) {
@@ -145,8 +147,7 @@ TEST(Observer, APreferredApproachDirectionKeepsEveryFeasibleCandidateOnItsSide) 
   }
   EXPECT_GE(feasible, 1);
   // Without the preference the same seed has feasible candidates approaching from elsewhere.
-  GraspObserver free_observer(model, Eigen::Isometry3d::Identity(), home(), ObserverConfig{});
-  for (int tick = 0; tick < 300; ++tick) free_observer.update(home(), box, env);
+  const GraspObserver free_observer = settled_observer(model, box);
   int elsewhere = 0;
   for (const GraspCandidate& c : free_observer.candidates()) {
     elsewhere += c.feasible && c.T_world_tcp.linear().col(2).dot(config.approach_direction) < config.min_approach_alignment;
@@ -156,10 +157,8 @@ TEST(Observer, APreferredApproachDirectionKeepsEveryFeasibleCandidateOnItsSide) 
 
 TEST(Observer, DifferentRandomBasesEndAtDifferentApproachAxes) {
   const RobotModel model = load_urdf(kPandaUrdf);
-  GraspObserver observer(model, Eigen::Isometry3d::Identity(), home());
   const TrackedCuboid box = standing_box(0.5, 0.0, 0.0, {0.06, 0.06, 0.06});
-  const Environment env = table_environment();
-  for (int tick = 0; tick < 300; ++tick) observer.update(home(), box, env);
+  const GraspObserver observer = settled_observer(model, box);
   std::vector<Eigen::Vector3d> approaches;
   for (const GraspCandidate& c : observer.candidates()) {
     if (c.feasible) approaches.push_back(c.T_world_tcp.linear().col(2));

@@ -1040,24 +1040,32 @@ TEST(ShippedScenes, DocumentedMinimalExampleParses) {
   EXPECT_EQ(scene.cameras.at(0).model.K.width, 640);
 }
 
-TEST(ShippedScenes, DocumentedGraspExampleParses) {
-  // The grasping example of docs/scene-format.md with the objects and cameras of its minimal scene.
+// The JSON example under `heading` in docs/scene-format.md, completed with the objects and
+// cameras of the documented minimal scene; null when the heading or either block is missing.
+json documented_example(const std::string& heading) {
   std::ifstream in(source_dir() / "docs/scene-format.md");
   std::stringstream markdown;
   markdown << in.rdbuf();
   const std::string text = markdown.str();
-  const auto json_block_after = [&](const std::string& heading) {
-    const std::size_t at = text.find(heading);
+  const auto json_block_after = [&](const std::string& title) {
+    const std::size_t at = text.find(title);
     if (at == std::string::npos) return json();
     const std::size_t begin = text.find("```json\n", at);
     const std::size_t end = text.find("```", begin + 8);
     return json::parse(text.substr(begin + 8, end - begin - 8));
   };
-  json document = json_block_after("## Grasping (`grasp` and `success`)");
+  json document = json_block_after(heading);
   const json minimal = json_block_after("## A complete minimal scene");
-  ASSERT_TRUE(document.is_object() && minimal.is_object());
+  if (!document.is_object() || !minimal.is_object()) return json();
   document["objects"] = minimal.at("objects");
   document["cameras"] = minimal.at("cameras");
+  return document;
+}
+
+TEST(ShippedScenes, DocumentedGraspExampleParses) {
+  // The grasping example of docs/scene-format.md with the objects and cameras of its minimal scene.
+  const json document = documented_example("## Grasping (`grasp` and `success`)");
+  ASSERT_TRUE(document.is_object());
   const Scene scene = parse_scene(document.dump(), source_dir() / "scenes/grasp_example.json");
   ASSERT_TRUE(scene.robots.at(0).grasp.has_value());
   EXPECT_EQ(scene.robots[0].grasp->object, "can");
@@ -1082,22 +1090,8 @@ TEST(ShippedScenes, YellowCuboidGraspsAGraspableCuboid) {
 
 TEST(ShippedScenes, DocumentedTrackerExampleParses) {
   // The tracker example of docs/scene-format.md with the objects and cameras of its minimal scene.
-  std::ifstream in(source_dir() / "docs/scene-format.md");
-  std::stringstream markdown;
-  markdown << in.rdbuf();
-  const std::string text = markdown.str();
-  const auto json_block_after = [&](const std::string& heading) {
-    const std::size_t at = text.find(heading);
-    if (at == std::string::npos) return json();
-    const std::size_t begin = text.find("```json\n", at);
-    const std::size_t end = text.find("```", begin + 8);
-    return json::parse(text.substr(begin + 8, end - begin - 8));
-  };
-  json document = json_block_after("## Tracker settings (`tracker`)");
-  const json minimal = json_block_after("## A complete minimal scene");
-  ASSERT_TRUE(document.is_object() && minimal.is_object());
-  document["objects"] = minimal.at("objects");
-  document["cameras"] = minimal.at("cameras");
+  const json document = documented_example("## Tracker settings (`tracker`)");
+  ASSERT_TRUE(document.is_object());
   const Scene scene = parse_scene(document.dump(), source_dir() / "scenes/tracker_example.json");
   EXPECT_EQ(scene.tracker.thor_gicp.thor.lt_capacity, 5);
   EXPECT_DOUBLE_EQ(scene.tracker.thor_gicp.voxel_leaf_m, 0.005);
