@@ -69,22 +69,74 @@ bool GraspController::holding() const {
   }
 }
 
-void GraspController::after_lift(double t_s) {
+void GraspController::after_lift(const Environment& environment, double t_s) {
   carry_index_ = 0;
   kin_.update(q_cmd_);
   T_world_tcp_carry_ = kin_.tcp_pose();
-  enter(plan_.carry_to.empty() ? GraspPhase::Hold : GraspPhase::Carry, t_s);
+  if (plan_.carry_to.empty()) {
+    enter(GraspPhase::Hold, t_s);
+    return;
+  }
+  plan_carry_goal(environment);
+  enter(GraspPhase::Carry, t_s);
+}
+
+std::optional<double> GraspController::carry_path_rad(const Eigen::Isometry3d& T_goal, const Environment& environment) {
+  // The carry's own path at a coarser step: straight line, orientation slerped, IK from the last
+  // configuration. Where it runs the arm into the table or a robot, or stays short of the goal (a
+  // joint limit, out of reach), it is unusable.
+  const Eigen::Isometry3d& T_start = T_world_tcp_carry_;
+  const double distance_m = (T_goal.translation() - T_start.translation()).norm();
+  const Eigen::Quaterniond q_start(T_start.linear()), q_goal(T_goal.linear());
+  const double turn_rad = q_start.angularDistance(q_goal);
+  const int steps = std::clamp(static_cast<int>(std::ceil(std::max(distance_m / 0.01, turn_rad / 0.05))), 1, 60);
+  Eigen::VectorXd q = q_cmd_;
+  double path_rad = 0.0;
+  PoseIkResult r{q, 0.0, 0.0};
+  for (int i = 1; i <= steps; ++i) {
+    const double s = static_cast<double>(i) / steps;
+    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+    T.translation() = T_start.translation() + s * (T_goal.translation() - T_start.translation());
+    T.linear() = q_start.slerp(s, q_goal).toRotationMatrix();
+    r = solve_tcp_pose(kin_, q, T, config_.ik);
+    if (motion_.collides(r.q, nullptr, environment)) return std::nullopt;
+    path_rad += (r.q - q).norm();
+    q = r.q;
+  }
+  if (r.position_error_m > 0.5 * config_.carry_tolerance_m || r.rotation_error_rad > config_.carry_turn_tolerance_rad) {
+    return std::nullopt;
+  }
+  return path_rad;
+}
+
+void GraspController::plan_carry_goal(const Environment& environment) {
+  // A cuboid at pose G is the same cuboid at G * S for each of its symmetries S, and the tracked
+  // box frame may be any of them: put the hand where the joint path there is shortest.
+  carry_symmetry_.setIdentity();
+  std::optional<double> best_rad;
+  for (const Eigen::Matrix3d& S : cuboid_symmetries(held_size_m_, config_.symmetry_tolerance_m)) {
+    Eigen::Isometry3d G = plan_.carry_to[carry_index_];
+    G.linear() = G.linear() * S;
+    const std::optional<double> path_rad = carry_path_rad(G * T_tcp_object_->inverse(), environment);
+    if (path_rad && (!best_rad || *path_rad < *best_rad)) {
+      best_rad = path_rad;
+      carry_symmetry_ = S;
+    }
+  }
 }
 
 void GraspController::carry(const GraspInput& in, double dt_s) {
   // The TCP pose that puts the object at the current carry pose; the command moves towards it at
-  // the carry speed (orientation interpolated along), IK from the last command.
-  const Eigen::Isometry3d T_goal = plan_.carry_to[carry_index_] * T_tcp_object_->inverse();
+  // the carry speed and turn rate (orientation interpolated along), IK from the last command.
+  Eigen::Isometry3d G = plan_.carry_to[carry_index_];
+  G.linear() = G.linear() * carry_symmetry_;
+  const Eigen::Isometry3d T_goal = G * T_tcp_object_->inverse();
   const Eigen::Vector3d d = T_goal.translation() - T_world_tcp_carry_.translation();
-  const double step = config_.carry_speed_mps * dt_s;
-  const double s = d.norm() > step ? step / d.norm() : 1.0;
-  T_world_tcp_carry_.translation() += s * d;
   const Eigen::Quaterniond q_now(T_world_tcp_carry_.linear()), q_goal(T_goal.linear());
+  const double turn_rad = q_now.angularDistance(q_goal);
+  const double s = std::min({1.0, config_.carry_speed_mps * dt_s / std::max(d.norm(), 1e-12),
+                             config_.carry_turn_rate_rad_s * dt_s / std::max(turn_rad, 1e-12)});
+  T_world_tcp_carry_.translation() += s * d;
   T_world_tcp_carry_.linear() = q_now.slerp(s, q_goal).toRotationMatrix();
   q_cmd_ = solve_tcp_pose(kin_, q_cmd_, T_world_tcp_carry_, config_.ik).q;
   // Reached when the commanded pose is there and the measured TCP too, or, where the arm cannot
@@ -99,6 +151,7 @@ void GraspController::carry(const GraspInput& in, double dt_s) {
   carry_arrived_s_ = -1.0;
   if (carry_index_ + 1 < plan_.carry_to.size()) {
     ++carry_index_;
+    plan_carry_goal(in.environment);
     return;
   }
   enter(plan_.give ? GraspPhase::Present : GraspPhase::Hold, in.t_s);
@@ -129,6 +182,8 @@ void GraspController::give_up_candidate(double t_s) {
   // The way to the followed candidate collides (stalled after the detour, or its final approach
   // keeps running into the object): re-seed it. When that keeps happening the object cannot be
   // reached without collision.
+  const GraspCandidate& given_up = observer_.candidates()[static_cast<std::size_t>(*chosen_)];
+  if (last_object_) taboo_.push_back({last_object_->T_world_box.inverse() * given_up.T_world_tcp, t_s});
   observer_.reseed(*chosen_, q_cmd_);
   chosen_.reset();
   detour_.clear();
@@ -139,10 +194,25 @@ void GraspController::give_up_candidate(double t_s) {
   }
 }
 
-void GraspController::choose_candidate() {
+bool GraspController::taboo(const GraspCandidate& candidate) const {
+  if (taboo_.empty() || !last_object_) return false;
+  const Eigen::Isometry3d T_box_tcp = last_object_->T_world_box.inverse() * candidate.T_world_tcp;
+  const double cos_max = std::cos(config_.taboo_angle_rad);
+  for (const TabooGrasp& g : taboo_) {
+    if ((T_box_tcp.translation() - g.T_box_tcp.translation()).norm() < config_.taboo_radius_m &&
+        T_box_tcp.linear().col(2).dot(g.T_box_tcp.linear().col(2)) > cos_max) {
+      return true;
+    }
+  }
+  return false;
+}
+
+void GraspController::choose_candidate(double t_s) {
   const std::vector<GraspCandidate>& c = observer_.candidates();
   const auto at = [&](int i) -> const GraspCandidate& { return c[static_cast<std::size_t>(i)]; };
-  const auto usable = [&](int i) { return at(i).feasible && at(i).inside; };
+  // Grasps given up lately are left alone for a while (the observer tends to settle on them again).
+  std::erase_if(taboo_, [&](const TabooGrasp& g) { return t_s - g.t_s > config_.taboo_s; });
+  const auto usable = [&](int i) { return at(i).feasible && at(i).inside && !taboo(at(i)); };
   // A followed candidate that was re-seeded is a new candidate: drop it at once.
   if (chosen_ && at(*chosen_).age < chosen_age_) chosen_.reset();
   // The followed candidate survives short lapses (tracking noise flickers feasibility).
@@ -150,7 +220,13 @@ void GraspController::choose_candidate() {
     unusable_ticks_ = usable(*chosen_) ? 0 : unusable_ticks_ + 1;
     if (unusable_ticks_ > config_.chosen_patience_ticks) chosen_.reset();
   }
-  const std::optional<int> best = observer_.best();
+  std::optional<int> best = observer_.best();
+  if (best && taboo(at(*best))) {
+    best.reset();
+    for (int i = 0; i < static_cast<int>(c.size()); ++i) {
+      if (usable(i) && (!best || ranks_before(at(i), at(*best), config_.observer.ranking_tie_m))) best = i;
+    }
+  }
   if (!best) return;
   // Hysteresis: a settled candidate takes over only when clearly nearer the centre, and never
   // during the final approach (the hand is at the object: a new target would sweep it across).
@@ -181,24 +257,28 @@ std::vector<Eigen::VectorXd> GraspController::pregrasp_path(const GraspCandidate
 }
 
 std::vector<Eigen::VectorXd> GraspController::detour_above(const TrackedCuboid& object) {
-  // The stand-off pose raised until the TCP is detour_clearance_m above the object's highest
-  // corner, and configurations on the vertical line down from there to the stand-off (each solved
-  // from the one below): T then reaches the stand-off from straight above, over whatever blocked
-  // the direct line.
+  // First the hand straight up from where it stalled (detour_lift_) until the TCP is
+  // detour_clearance_m above the object's highest corner; then the stand-off pose raised as high,
+  // and configurations on the vertical line down from there to the stand-off (each solved from the
+  // one below): T then reaches the stand-off from straight above, over whatever blocked the direct line.
   Eigen::Isometry3d T = T_world_tcp_target_;
   T.translation() -= config_.pregrasp_distance_m * T_world_tcp_target_.linear().col(2);
   const Eigen::Matrix3d& R = object.T_world_box.linear();
-  const double top_z = object.T_world_box.translation().z() + 0.5 * (R.row(2).cwiseAbs().dot(object.size_m));
+  const double clear_z = object.T_world_box.translation().z() + 0.5 * (R.row(2).cwiseAbs().dot(object.size_m)) +
+                         config_.detour_clearance_m;
   const double z_pre = T.translation().z();
-  const double rise_m = std::max(0.0, top_z + config_.detour_clearance_m - z_pre);
+  const double rise_m = std::max(0.0, clear_z - z_pre);
   const int n = std::max(1, config_.pregrasp_waypoints - 1);
-  std::vector<Eigen::VectorXd> path(static_cast<std::size_t>(n));
+  std::vector<Eigen::VectorXd> path(static_cast<std::size_t>(n) + 1);
   Eigen::VectorXd q = via_.front();
   for (int i = n - 1; i >= 0; --i) {
     T.translation().z() = z_pre + rise_m * (n - i) / n;
     q = solve_tcp_pose(kin_, q, T, config_.ik).q;
-    path[static_cast<std::size_t>(i)] = q;
+    path[static_cast<std::size_t>(i) + 1] = q;
   }
+  Eigen::Isometry3d T_lift = detour_lift_.T_world_tcp;
+  T_lift.translation().z() = std::max(T_lift.translation().z(), clear_z);
+  path.front() = solve_tcp_pose(kin_, detour_lift_.q, T_lift, config_.ik).q;
   return path;
 }
 
@@ -263,7 +343,7 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
       }
       // Observe: one step of every candidate, re-cost, rank; follow the chosen one.
       observer_.update(q_cmd_, *in.object, in.environment);
-      choose_candidate();
+      choose_candidate(t);
       if (!chosen_) {
         if (no_grasp_since_s_ < 0.0) no_grasp_since_s_ = t;
         if (t - no_grasp_since_s_ > config_.no_grasp_timeout_s) {
@@ -327,6 +407,8 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
         stall_since_s_ = t;
       } else if (m.backstep && t - stall_since_s_ > config_.stall_s) {
         if (detour_.empty()) {
+          kin_.update(q_cmd_);
+          detour_lift_ = {q_cmd_, kin_.tcp_pose()};
           detour_ = detour_above(*in.object);
           ++detours_;
         } else {
@@ -376,10 +458,13 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
       kin_.update(in.q);
       tcp_z_grasp_m_ = kin_.tcp_pose().translation().z();
       object_z_grasp_m_ = last_object_ ? last_object_->T_world_box.translation().z() : 0.0;
-      if (last_object_) T_tcp_grasp_object_ = kin_.tcp_pose().inverse() * last_object_->T_world_box;
-      // The kinematic map starts with the grasp (the taker of a hand-over waits for the release):
-      // verify then judges the tracker's pose, registered from the map's guess.
-      if (!plan_.take) T_tcp_object_ = T_tcp_grasp_object_;
+      if (last_object_) {
+        T_tcp_grasp_object_ = kin_.tcp_pose().inverse() * last_object_->T_world_box;
+        held_size_m_ = last_object_->size_m;
+      }
+      // The kinematic map starts with the grasp: verify then judges the tracker's pose, registered
+      // from the map's guess. A hand-over taker's map guides the tracker once the giver lets go.
+      T_tcp_object_ = T_tcp_grasp_object_;
       lift_height_m_ = 0.0;
       enter(plan_.take ? GraspPhase::TakeOver : GraspPhase::Verify, t);
       break;
@@ -392,9 +477,8 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
         break;
       }
       if (!in.partner_released) break;
-      T_tcp_object_ = T_tcp_grasp_object_;
       if (!time_lifted_s_) time_lifted_s_ = t;
-      after_lift(t);
+      after_lift(in.environment, t);
       break;
     }
     case GraspPhase::Verify:
@@ -448,7 +532,7 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
         enter(GraspPhase::Lift, t);
       } else if (phase_ == GraspPhase::Lift) {
         if (!time_lifted_s_) time_lifted_s_ = t;
-        after_lift(t);
+        after_lift(in.environment, t);
       }
       break;
     }

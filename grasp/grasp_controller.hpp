@@ -48,6 +48,9 @@ struct GraspConfig {
   int pregrasp_waypoints = 4;              ///< configurations on the TCP's straight line from the stand-off to the grasp
   int max_blocked_approaches = 2;          ///< final approaches ending in a backstep before the candidate is re-seeded
   int max_blocked_candidates = 6;          ///< candidates given up because the way to them collides; more: failure collision
+  double taboo_s = 5.0;                    ///< a candidate given up keeps grasps like it from being followed this long
+  double taboo_radius_m = 0.03;            ///< ... like it: TCP this near in the object's frame
+  double taboo_angle_rad = 0.5;            ///< ... and approach axis within this angle
   double stall_s = 2.0;                    ///< backstepping without getting nearer q* for this long: stalled
   double stall_progress_rad = 0.05;        ///< ... nearer meaning by at least this (joint-space norm)
   double detour_clearance_m = 0.1;         ///< stalled: T goes through the stand-off raised to this far above the object's top
@@ -75,7 +78,10 @@ struct GraspConfig {
   double lost_backoff_s = 1.0;             ///< lost this long while approaching: back off towards home (the hand may be what hides the object)
   double no_grasp_timeout_s = 8.0;         ///< no feasible candidate this long: failure no_feasible_grasp
   double carry_speed_mps = 0.1;            ///< TCP speed while carrying the object through the plan's poses
+  double carry_turn_rate_rad_s = 1.0;      ///< TCP turn rate while carrying
   double carry_tolerance_m = 0.01;         ///< a carry pose counts as reached within this distance
+  double carry_turn_tolerance_rad = 0.05;  ///< a planned carry path must end this near the pose's orientation
+  double symmetry_tolerance_m = 0.005;     ///< edges of the held cuboid this near in length are interchangeable at a carry pose
   double carry_settle_s = 1.0;             ///< ... or this long after the command got there (the arm cannot get nearer)
   double present_settle_s = 0.5;           ///< hand-over: held still this long before the partner may take it
   double release_s = 0.8;                  ///< hand-over: time given to the opening fingers
@@ -146,12 +152,15 @@ class GraspController {
  private:
   void enter(GraspPhase phase, double t_s);
   void retry(GraspFailure reason, double t_s);
-  void choose_candidate();
+  void choose_candidate(double t_s);
+  bool taboo(const GraspCandidate& candidate) const;
   std::vector<Eigen::VectorXd> pregrasp_path(const GraspCandidate& candidate);
   std::vector<Eigen::VectorXd> detour_above(const TrackedCuboid& object);
   Eigen::VectorXd lift_target(double height_m);
   void carry(const GraspInput& in, double dt_s);
-  void after_lift(double t_s);
+  void plan_carry_goal(const Environment& environment);
+  std::optional<double> carry_path_rad(const Eigen::Isometry3d& T_goal, const Environment& environment);
+  void after_lift(const Environment& environment, double t_s);
 
   GraspConfig config_;
   GraspObserver observer_;
@@ -171,9 +180,18 @@ class GraspController {
   double stall_gap_rad_ = 0.0;
   double stall_since_s_ = 0.0;
   std::vector<Eigen::VectorXd> detour_;   // T's extra configurations above the object, while stalled (else empty)
+  struct {
+    Eigen::VectorXd q;
+    Eigen::Isometry3d T_world_tcp = Eigen::Isometry3d::Identity();
+  } detour_lift_;                         // where the detour started: the hand rises from here first
   int detours_ = 0;
   int blocked_candidates_ = 0;   // candidates given up because the way to them collided
   void give_up_candidate(double t_s);
+  struct TabooGrasp {
+    Eigen::Isometry3d T_box_tcp;   // the given-up candidate's TCP in the tracked box's frame
+    double t_s;                    // when it was given up
+  };
+  std::vector<TabooGrasp> taboo_;
   Eigen::VectorXd q_star_, q_pre_;
   std::vector<Eigen::VectorXd> via_;                                     // the pre-grasp path of the target
   Eigen::Isometry3d T_world_tcp_target_ = Eigen::Isometry3d::Identity();  // the grasp pose being approached
@@ -189,6 +207,8 @@ class GraspController {
   double tcp_z_grasp_m_ = 0.0, object_z_grasp_m_ = 0.0;
   Eigen::Isometry3d T_tcp_grasp_object_ = Eigen::Isometry3d::Identity();
   std::optional<Eigen::Isometry3d> T_tcp_object_;
+  Eigen::Vector3d held_size_m_ = Eigen::Vector3d::Zero();   // the tracked cuboid's size at the grasp
+  Eigen::Matrix3d carry_symmetry_ = Eigen::Matrix3d::Identity();  // the cuboid symmetry the current carry pose is reached in
   bool started_ = false;
   GraspPlan plan_;
   std::size_t carry_index_ = 0;

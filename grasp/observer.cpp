@@ -1,6 +1,7 @@
 #include "grasp/observer.hpp"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 
 namespace thorgrasp::grasp {
@@ -77,6 +78,25 @@ Eigen::Vector3d grasp_point(const TrackedCuboid& object, double height_fraction)
   R.row(2).cwiseAbs().maxCoeff(&k);
   const double up = R(2, k) >= 0.0 ? 1.0 : -1.0;   // the axis direction that points up
   return object.T_world_box.translation() + height_fraction * object.size_m[k] * up * R.col(k);
+}
+
+std::vector<Eigen::Matrix3d> cuboid_symmetries(const Eigen::Vector3d& size_m, double tolerance_m) {
+  // Signed permutation matrices with determinant +1 whose permutation keeps every edge length.
+  std::vector<Eigen::Matrix3d> out;
+  std::array<int, 3> perm{0, 1, 2};
+  do {
+    bool keeps = true;
+    for (int i = 0; i < 3; ++i) keeps = keeps && std::abs(size_m[i] - size_m[perm[i]]) <= tolerance_m;
+    if (!keeps) continue;
+    for (int signs = 0; signs < 8; ++signs) {
+      Eigen::Matrix3d S = Eigen::Matrix3d::Zero();
+      for (int i = 0; i < 3; ++i) S(i, perm[i]) = (signs >> i) & 1 ? -1.0 : 1.0;
+      if (S.determinant() < 0.0) continue;
+      if (S.isIdentity()) out.insert(out.begin(), S);
+      else out.push_back(S);
+    }
+  } while (std::next_permutation(perm.begin(), perm.end()));
+  return out;
 }
 
 bool ranks_before(const GraspCandidate& a, const GraspCandidate& b, double tie_m) {

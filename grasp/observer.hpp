@@ -98,6 +98,12 @@ struct GraspCandidate {
 /// bottom face, 0.5: the top face).
 Eigen::Vector3d grasp_point(const TrackedCuboid& object, double height_fraction);
 
+/// The rotations (in the cuboid's own frame) that map a cuboid of edge lengths size_m onto itself:
+/// the identity and the half turns about its axes, and the axis permutations between edges equal
+/// within tolerance_m (quarter turns of a square bar, the 24 rotations of a cube). The poses T and
+/// T * S, S among them, describe the same cuboid. The identity comes first.
+std::vector<Eigen::Matrix3d> cuboid_symmetries(const Eigen::Vector3d& size_m, double tolerance_m);
+
 /// Which links belong to the hand (moved by every arm joint, but not the last arm link itself):
 /// the hand, its TCP frame and the fingers. Indexed like RobotModel::links.
 std::vector<bool> hand_links(const Kinematics& kin);

@@ -140,6 +140,24 @@ TEST(Run, ApproachesThatKeepCollidingEndInFailureCollision) {
   EXPECT_GE(summary.at("detours").get<int>(), 1);
 }
 
+TEST(Run, HandOverCarriesTheBarToTheGoalInAnotherOfItsSymmetries) {
+  // handover, seed 3 randomized: the taker's grasp leaves its wrist near a joint limit, and carrying
+  // the bar down to the goal with the hand turned as at the take-over runs joint 6 into its limit
+  // (the bar ended 4.9 cm off the goal). The square bar at the goal is the same cuboid turned about
+  // its axes; the taker carries it into the symmetry whose path is reachable, and places it.
+  const fs::path dir = fresh_dir("handover");
+  const std::string scene = std::string(THORGRASP_SOURCE_DIR) + "/scenes/handover.json";
+  const Result r = run("run " + scene + " --seed 3 --randomize --quiet --summary " + (dir / "s.json").string(), dir);
+  ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
+  const auto summary = read_json(dir / "s.json");
+  EXPECT_TRUE(summary.at("success").get<bool>()) << summary.dump(2);
+  EXPECT_LE(summary.at("goal_error_m").get<double>(), 0.03);
+  EXPECT_EQ(summary.at("robots").at(0).at("phase"), "done");
+  EXPECT_EQ(summary.at("robots").at(1).at("phase"), "hold");
+  // The taker's kinematic map guides the tracker from the take-over on: no jump when the giver lets go.
+  EXPECT_LT(summary.at("tracking").at("position_error_m").at("max").get<double>(), 0.03);
+}
+
 TEST(Run, SeedOverridesTheSceneSeed) {
   const fs::path dir = fresh_dir("seed");
   const std::string scene = std::string(THORGRASP_SOURCE_DIR) + "/scenes/pringles_push.json";

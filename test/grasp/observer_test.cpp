@@ -115,6 +115,40 @@ TEST(Observer, GraspPointMovesAlongTheAxisNearestVerticalTowardsTheTop) {
   EXPECT_NEAR(std::abs(up.normalized().dot(lying.T_world_box.linear().col(2))), 1.0, 1e-12);
 }
 
+TEST(Observer, CuboidSymmetriesAreTheRotationsMappingTheBoxOntoItself) {
+  // A generic box has 4 (identity and the half turns), a square bar 8, a cube 24; each is a
+  // rotation that maps the set of the box's corners onto itself, and no two are the same.
+  const auto corners = [](const Eigen::Vector3d& size) {
+    std::vector<Eigen::Vector3d> out;
+    for (int i = 0; i < 8; ++i) {
+      out.emplace_back((i & 1 ? 0.5 : -0.5) * size.x(), (i & 2 ? 0.5 : -0.5) * size.y(), (i & 4 ? 0.5 : -0.5) * size.z());
+    }
+    return out;
+  };
+  const std::vector<std::pair<Eigen::Vector3d, std::size_t>> rows = {{{0.05, 0.08, 0.2}, 4},
+                                                                       {{0.04, 0.04, 0.2}, 8},
+                                                                       {{0.041, 0.2, 0.04}, 8},
+                                                                       {{0.06, 0.06, 0.06}, 24}};
+  for (const auto& [size, count] : rows) {
+    const std::vector<Eigen::Matrix3d> symmetries = cuboid_symmetries(size, 0.002);
+    ASSERT_EQ(symmetries.size(), count) << size.transpose();
+    EXPECT_TRUE(symmetries.front().isIdentity());
+    for (std::size_t a = 0; a < symmetries.size(); ++a) {
+      const Eigen::Matrix3d& S = symmetries[a];
+      EXPECT_NEAR(S.determinant(), 1.0, 1e-12);
+      EXPECT_TRUE((S * S.transpose()).isIdentity(1e-12));
+      for (const Eigen::Vector3d& c : corners(size)) {
+        double nearest_m = 1e9;
+        for (const Eigen::Vector3d& d : corners(size)) nearest_m = std::min(nearest_m, (S * c - d).norm());
+        EXPECT_LT(nearest_m, 0.002 + 1e-12) << size.transpose();
+      }
+      for (std::size_t b = 0; b < a; ++b) EXPECT_FALSE(S.isApprox(symmetries[b])) << a << " " << b;
+    }
+  }
+  // Outside the tolerance the near-square bar is a generic box.
+  EXPECT_EQ(cuboid_symmetries({0.041, 0.2, 0.04}, 0.0005).size(), 4u);
+}
+
 TEST(Observer, CandidatesGraspTheUpperQuarterOfABarWhenAsked) {
   const RobotModel model = load_urdf(kPandaUrdf);
   ObserverConfig config;
