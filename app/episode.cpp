@@ -452,7 +452,8 @@ json run_episode(const physics::Scene& scene, const EpisodeOptions& options) {
       } else if (partner_failure != grasp::GraspFailure::None) {
         failure = partner_failure;
       } else if (g.phase() == grasp::GraspPhase::Hold) {
-        failure = grasp::GraspFailure::Dropped;
+        // Held to the end: short of the lift or off the goal; else the object left the hand.
+        failure = held && *held == target ? grasp::GraspFailure::OffGoal : grasp::GraspFailure::Dropped;
       } else {
         failure = grasp::GraspFailure::Timeout;
       }

@@ -35,6 +35,7 @@ const char* failure_name(GraspFailure failure) {
     case GraspFailure::Missed: return "missed";
     case GraspFailure::Dropped: return "dropped";
     case GraspFailure::Disturbed: return "disturbed";
+    case GraspFailure::OffGoal: return "off_goal";
     case GraspFailure::Timeout: return "timeout";
   }
   return "?";
@@ -182,8 +183,6 @@ void GraspController::give_up_candidate(double t_s) {
   // The way to the followed candidate collides (stalled after the detour, or its final approach
   // keeps running into the object): re-seed it. When that keeps happening the object cannot be
   // reached without collision.
-  const GraspCandidate& given_up = observer_.candidates()[static_cast<std::size_t>(*chosen_)];
-  if (last_object_) taboo_.push_back({last_object_->T_world_box.inverse() * given_up.T_world_tcp, t_s});
   observer_.reseed(*chosen_, q_cmd_);
   chosen_.reset();
   detour_.clear();
@@ -194,25 +193,10 @@ void GraspController::give_up_candidate(double t_s) {
   }
 }
 
-bool GraspController::taboo(const GraspCandidate& candidate) const {
-  if (taboo_.empty() || !last_object_) return false;
-  const Eigen::Isometry3d T_box_tcp = last_object_->T_world_box.inverse() * candidate.T_world_tcp;
-  const double cos_max = std::cos(config_.taboo_angle_rad);
-  for (const TabooGrasp& g : taboo_) {
-    if ((T_box_tcp.translation() - g.T_box_tcp.translation()).norm() < config_.taboo_radius_m &&
-        T_box_tcp.linear().col(2).dot(g.T_box_tcp.linear().col(2)) > cos_max) {
-      return true;
-    }
-  }
-  return false;
-}
-
-void GraspController::choose_candidate(double t_s) {
+void GraspController::choose_candidate() {
   const std::vector<GraspCandidate>& c = observer_.candidates();
   const auto at = [&](int i) -> const GraspCandidate& { return c[static_cast<std::size_t>(i)]; };
-  // Grasps given up lately are left alone for a while (the observer tends to settle on them again).
-  std::erase_if(taboo_, [&](const TabooGrasp& g) { return t_s - g.t_s > config_.taboo_s; });
-  const auto usable = [&](int i) { return at(i).feasible && at(i).inside && !taboo(at(i)); };
+  const auto usable = [&](int i) { return at(i).feasible && at(i).inside; };
   // A followed candidate that was re-seeded is a new candidate: drop it at once.
   if (chosen_ && at(*chosen_).age < chosen_age_) chosen_.reset();
   // The followed candidate survives short lapses (tracking noise flickers feasibility).
@@ -220,13 +204,7 @@ void GraspController::choose_candidate(double t_s) {
     unusable_ticks_ = usable(*chosen_) ? 0 : unusable_ticks_ + 1;
     if (unusable_ticks_ > config_.chosen_patience_ticks) chosen_.reset();
   }
-  std::optional<int> best = observer_.best();
-  if (best && taboo(at(*best))) {
-    best.reset();
-    for (int i = 0; i < static_cast<int>(c.size()); ++i) {
-      if (usable(i) && (!best || ranks_before(at(i), at(*best), config_.observer.ranking_tie_m))) best = i;
-    }
-  }
+  const std::optional<int> best = observer_.best();
   if (!best) return;
   // Hysteresis: a settled candidate takes over only when clearly nearer the centre, and never
   // during the final approach (the hand is at the object: a new target would sweep it across).
@@ -343,7 +321,7 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
       }
       // Observe: one step of every candidate, re-cost, rank; follow the chosen one.
       observer_.update(q_cmd_, *in.object, in.environment);
-      choose_candidate(t);
+      choose_candidate();
       if (!chosen_) {
         if (no_grasp_since_s_ < 0.0) no_grasp_since_s_ = t;
         if (t - no_grasp_since_s_ > config_.no_grasp_timeout_s) {
@@ -388,7 +366,10 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
       // Arc length of T up to q_pre: where the final segment starts.
       double s_pre = 0.0;
       for (std::size_t k = 0; k <= detour_.size(); ++k) s_pre += (T[k + 1] - T[k]).norm();
-      const bool final_segment = at.s >= s_pre - motion_.config().tau_rad;
+      // On the final segment: nearest T there, and on T (after a change of candidate the arm can be
+      // nearest the new final segment while still far from it; it gets there at the full speed).
+      const bool final_segment = at.s >= s_pre - motion_.config().tau_rad &&
+                                 (polyline_at(T, at.s) - q_cmd_).norm() < config_.pregrasp_on_path_rad;
       const double speed = final_segment ? config_.pregrasp_speed_fraction : 1.0;
       // Hand-over taker while the giver still moves the object: go only as far as the stand-off;
       // the final approach waits until the object is held still at the hand-over pose.

@@ -34,7 +34,8 @@ enum class GraspPhase {
 const char* phase_name(GraspPhase phase);
 
 /// Why a grasp did not succeed (the summary's fixed set of reasons).
-enum class GraspFailure { None, TrackingLost, NoFeasibleGrasp, Collision, Missed, Dropped, Disturbed, Timeout };
+/// OffGoal is judged by the app (held at the end, but not where the task wanted it).
+enum class GraspFailure { None, TrackingLost, NoFeasibleGrasp, Collision, Missed, Dropped, Disturbed, OffGoal, Timeout };
 const char* failure_name(GraspFailure failure);
 
 /// Every setting of the grasp (defaults used in the experiments; docs/grasping.md explains them).
@@ -45,12 +46,10 @@ struct GraspConfig {
   double control_rate_hz = 120.0;          ///< ticks of observer + controller per second
   double pregrasp_distance_m = 0.08;       ///< pre-grasp stand-off of the TCP back along the approach axis
   double pregrasp_speed_fraction = 0.35;   ///< share of the motion speed for pre-grasp -> grasp
+  double pregrasp_on_path_rad = 0.1;       ///< pre-grasp speed only this near T's final segment (joint-space norm)
   int pregrasp_waypoints = 4;              ///< configurations on the TCP's straight line from the stand-off to the grasp
   int max_blocked_approaches = 2;          ///< final approaches ending in a backstep before the candidate is re-seeded
   int max_blocked_candidates = 6;          ///< candidates given up because the way to them collides; more: failure collision
-  double taboo_s = 5.0;                    ///< a candidate given up keeps grasps like it from being followed this long
-  double taboo_radius_m = 0.03;            ///< ... like it: TCP this near in the object's frame
-  double taboo_angle_rad = 0.5;            ///< ... and approach axis within this angle
   double stall_s = 2.0;                    ///< backstepping without getting nearer q* for this long: stalled
   double stall_progress_rad = 0.05;        ///< ... nearer meaning by at least this (joint-space norm)
   double detour_clearance_m = 0.1;         ///< stalled: T goes through the stand-off raised to this far above the object's top
@@ -152,8 +151,7 @@ class GraspController {
  private:
   void enter(GraspPhase phase, double t_s);
   void retry(GraspFailure reason, double t_s);
-  void choose_candidate(double t_s);
-  bool taboo(const GraspCandidate& candidate) const;
+  void choose_candidate();
   std::vector<Eigen::VectorXd> pregrasp_path(const GraspCandidate& candidate);
   std::vector<Eigen::VectorXd> detour_above(const TrackedCuboid& object);
   Eigen::VectorXd lift_target(double height_m);
@@ -187,11 +185,6 @@ class GraspController {
   int detours_ = 0;
   int blocked_candidates_ = 0;   // candidates given up because the way to them collided
   void give_up_candidate(double t_s);
-  struct TabooGrasp {
-    Eigen::Isometry3d T_box_tcp;   // the given-up candidate's TCP in the tracked box's frame
-    double t_s;                    // when it was given up
-  };
-  std::vector<TabooGrasp> taboo_;
   Eigen::VectorXd q_star_, q_pre_;
   std::vector<Eigen::VectorXd> via_;                                     // the pre-grasp path of the target
   Eigen::Isometry3d T_world_tcp_target_ = Eigen::Isometry3d::Identity();  // the grasp pose being approached

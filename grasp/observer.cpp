@@ -293,7 +293,11 @@ void GraspObserver::evaluate(GraspCandidate& c, const TrackedCuboid& object, con
     }
   }
   c.closing_extent_m = c.closing_axis >= 0 ? object.size_m[c.closing_axis] : 0.0;
-  const bool spans = c.closing_axis >= 0 && c.closing_extent_m <= config_.max_opening_m + config_.opening_tolerance_m;
+  // The open fingers must pass both sides: the extent plus twice the TCP's offset from the centre
+  // along that axis fits the opening (an off-centre hand runs one finger into the object).
+  const double offset_m = c.closing_axis >= 0 ? std::abs(p_box[c.closing_axis]) : 0.0;
+  const bool spans = c.closing_axis >= 0 &&
+                     c.closing_extent_m + 2.0 * offset_m <= config_.max_opening_m + config_.opening_tolerance_m;
 
   const bool within_limits = ((c.q - q_lower_).array() >= -1e-9).all() && ((q_upper_ - c.q).array() >= -1e-9).all();
   const bool approach_ok = config_.approach_direction.isZero() ||

@@ -345,8 +345,6 @@ std::vector<BadScene> bad_scenes() {
        "/grasp/ik/iterations", "expected an integer in [1, 1000], got 0"},
       {"ControlRateTooHigh", R"([{"op": "add", "path": "/grasp", "value": {"control_rate_hz": 2000}}])",
        "/grasp/control_rate_hz", "expected a number in (0, 1000], got 2000"},
-      {"TabooAngleBeyondHalfTurn", R"([{"op": "add", "path": "/grasp", "value": {"taboo_angle_rad": 4}}])",
-       "/grasp/taboo_angle_rad", "expected a number in [0, 3.141592653589793], got 4"},
       {"ZeroCarryTurnRate", R"([{"op": "add", "path": "/grasp", "value": {"carry_turn_rate_rad_s": 0}}])",
        "/grasp/carry_turn_rate_rad_s", "expected a number > 0, got 0"},
       {"NegativeMaxRetries", R"([{"op": "add", "path": "/grasp", "value": {"max_retries": -1}}])",
@@ -655,7 +653,7 @@ TEST_F(SceneFiles, GraspSettingsFromJsonReachTheScene) {
   document["robots"][0]["grasp"] = {{"object", "box"}};
   document["grasp"] = json::parse(R"({
     "control_rate_hz": 60, "lift_m": 0.15, "gripper_open_m": 0.07, "gripper_closed_m": 0.01, "max_retries": 3,
-    "carry_turn_rate_rad_s": 0.5, "symmetry_tolerance_m": 0.0, "taboo_s": 3, "taboo_angle_rad": 0.3,
+    "carry_turn_rate_rad_s": 0.5, "symmetry_tolerance_m": 0.0,"pregrasp_on_path_rad": 0.2,
     "observer": {"candidates": 4, "alpha_ticks": 20, "lambda_random": 5, "margin_hand_m": -0.001,
                  "reseed_age_ticks": 100, "min_approach_down": 0.5},
     "motion": {"tau_rad": 0.03, "speed_radps": 0.4, "margin_table_m": 0.0},
@@ -676,9 +674,7 @@ TEST_F(SceneFiles, GraspSettingsFromJsonReachTheScene) {
   EXPECT_EQ(scene.grasp.max_retries, 3);
   EXPECT_DOUBLE_EQ(scene.grasp.carry_turn_rate_rad_s, 0.5);
   EXPECT_DOUBLE_EQ(scene.grasp.symmetry_tolerance_m, 0.0);
-  EXPECT_DOUBLE_EQ(scene.grasp.taboo_s, 3.0);
-  EXPECT_DOUBLE_EQ(scene.grasp.taboo_angle_rad, 0.3);
-  EXPECT_DOUBLE_EQ(scene.grasp.taboo_radius_m, defaults.taboo_radius_m);
+  EXPECT_DOUBLE_EQ(scene.grasp.pregrasp_on_path_rad, 0.2);
   EXPECT_DOUBLE_EQ(scene.grasp.carry_turn_tolerance_rad, defaults.carry_turn_tolerance_rad);
   EXPECT_DOUBLE_EQ(scene.grasp.pregrasp_distance_m, defaults.pregrasp_distance_m);
   EXPECT_EQ(scene.grasp.observer.candidates, 4);
