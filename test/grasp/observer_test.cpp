@@ -115,6 +115,29 @@ TEST(Observer, GraspPointMovesAlongTheAxisNearestVerticalTowardsTheTop) {
   EXPECT_NEAR(std::abs(up.normalized().dot(lying.T_world_box.linear().col(2))), 1.0, 1e-12);
 }
 
+TEST(Observer, AnOffCentreHandIsInfeasibleWhenOneFingerWouldHitTheObject) {
+  // A 7 cm wide bar in an 8 cm gripper (+6 mm tolerance): the TCP may sit up to 8 mm off the centre
+  // along the closing axis before the extent plus twice the offset exceeds the opening.
+  const RobotModel model = load_urdf(kPandaUrdf);
+  const TrackedCuboid bar = standing_box(0.5, 0.0, 0.3, {0.07, 0.07, 0.2});
+  GraspObserver observer = settled_observer(model, bar);
+  ASSERT_TRUE(observer.best().has_value());
+  GraspCandidate c = observer.candidates()[static_cast<std::size_t>(*observer.best())];
+  ASSERT_TRUE(c.feasible);
+  const Eigen::Vector3d e_close = c.T_world_tcp.linear().col(1);
+  const Environment env = table_environment();
+  for (const auto& [offset_m, feasible] : std::vector<std::pair<double, bool>>{{0.004, true}, {0.012, false}}) {
+    // The same configuration against the bar moved along the closing axis: the hand is off-centre.
+    TrackedCuboid moved = bar;
+    moved.T_world_box.translation() += offset_m * e_close;
+    GraspCandidate off = c;
+    observer.evaluate(off, moved, env);
+    EXPECT_TRUE(off.inside) << offset_m;
+    EXPECT_GE(off.min_distance_m, -observer.config().max_penetration_m) << offset_m;
+    EXPECT_EQ(off.feasible, feasible) << offset_m;
+  }
+}
+
 TEST(Observer, CuboidSymmetriesAreTheRotationsMappingTheBoxOntoItself) {
   // A generic box has 4 (identity and the half turns), a square bar 8, a cube 24; each is a
   // rotation that maps the set of the box's corners onto itself, and no two are the same.
