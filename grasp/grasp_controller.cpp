@@ -72,87 +72,95 @@ bool GraspController::holding() const {
 
 void GraspController::after_lift(const Environment& environment, double t_s) {
   carry_index_ = 0;
-  kin_.update(q_cmd_);
-  T_world_tcp_carry_ = kin_.tcp_pose();
   if (plan_.carry_to.empty()) {
     enter(GraspPhase::Hold, t_s);
     return;
   }
-  plan_carry_goal(environment);
+  plan_carry(environment);
   enter(GraspPhase::Carry, t_s);
 }
 
-std::optional<double> GraspController::carry_path_rad(const Eigen::Isometry3d& T_goal, const Environment& environment) {
-  // The carry's own path at a coarser step: straight line, orientation slerped, IK from the last
-  // configuration. Where it runs the arm into the table or a robot, or stays short of the goal (a
-  // joint limit, out of reach), it is unusable.
-  const Eigen::Isometry3d& T_start = T_world_tcp_carry_;
-  const double distance_m = (T_goal.translation() - T_start.translation()).norm();
+GraspController::CarryPath GraspController::carry_path(const Eigen::Isometry3d& T_world_goal, bool object_line,
+                                                        const Environment& environment) {
+  // A straight line from where the command holds the object to the goal pose, orientation
+  // slerped, at steps of at most 1 cm and 0.05 rad, of the object's centre (object_line; the TCP
+  // follows as T_world_object(s) * T_tcp_object^-1) or of the TCP; each step solved from the
+  // previous configuration. The path ends before the first step that misses its pose (a joint
+  // limit, out of reach) or runs the arm into the table or another robot.
+  CarryPath path;
+  kin_.update(q_cmd_);
+  const Eigen::Isometry3d T_object_tcp = object_line ? T_tcp_object_->inverse() : Eigen::Isometry3d::Identity();
+  const Eigen::Isometry3d T_start = kin_.tcp_pose() * T_object_tcp.inverse();
+  const Eigen::Isometry3d T_goal = object_line ? T_world_goal : T_world_goal * T_tcp_object_->inverse();
+  path.distance_m = (T_goal.translation() - T_start.translation()).norm();
   const Eigen::Quaterniond q_start(T_start.linear()), q_goal(T_goal.linear());
-  const double turn_rad = q_start.angularDistance(q_goal);
-  const int steps = std::clamp(static_cast<int>(std::ceil(std::max(distance_m / 0.01, turn_rad / 0.05))), 1, 60);
-  Eigen::VectorXd q = q_cmd_;
-  double path_rad = 0.0;
-  PoseIkResult r{q, 0.0, 0.0};
-  for (int i = 1; i <= steps; ++i) {
-    const double s = static_cast<double>(i) / steps;
+  path.turn_rad = q_start.angularDistance(q_goal);
+  path.steps = std::clamp(static_cast<int>(std::ceil(std::max(path.distance_m / 0.01, path.turn_rad / 0.05))), 1, 200);
+  path.q.push_back(q_cmd_);
+  for (int i = 1; i <= path.steps; ++i) {
+    const double s = static_cast<double>(i) / path.steps;
     Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
     T.translation() = T_start.translation() + s * (T_goal.translation() - T_start.translation());
     T.linear() = q_start.slerp(s, q_goal).toRotationMatrix();
-    r = solve_tcp_pose(kin_, q, T, config_.ik);
-    if (motion_.collides(r.q, nullptr, environment)) return std::nullopt;
-    path_rad += (r.q - q).norm();
-    q = r.q;
+    const PoseIkResult r = solve_tcp_pose(kin_, path.q.back(), T * T_object_tcp, config_.ik);
+    if (r.position_error_m > 0.5 * config_.carry_tolerance_m || r.rotation_error_rad > config_.carry_turn_tolerance_rad ||
+        motion_.collides(r.q, nullptr, environment)) {
+      break;
+    }
+    path.joint_rad += (r.q - path.q.back()).norm();
+    path.q.push_back(r.q);
   }
-  if (r.position_error_m > 0.5 * config_.carry_tolerance_m || r.rotation_error_rad > config_.carry_turn_tolerance_rad) {
-    return std::nullopt;
-  }
-  return path_rad;
+  return path;
 }
 
-void GraspController::plan_carry_goal(const Environment& environment) {
+void GraspController::plan_carry(const Environment& environment) {
   // A cuboid at pose G is the same cuboid at G * S for each of its symmetries S, and the tracked
-  // box frame may be any of them: put the hand where the joint path there is shortest.
-  carry_symmetry_.setIdentity();
-  std::optional<double> best_rad;
+  // box frame may be any of them. For each, a straight line of the object and one of the TCP; of
+  // the paths that get there, the one that moves the joints least; if none does, the one that gets
+  // farthest (the object then ends off the goal, held).
+  std::optional<CarryPath> best;
   for (const Eigen::Matrix3d& S : cuboid_symmetries(held_size_m_, config_.symmetry_tolerance_m)) {
     Eigen::Isometry3d G = plan_.carry_to[carry_index_];
     G.linear() = G.linear() * S;
-    const std::optional<double> path_rad = carry_path_rad(G * T_tcp_object_->inverse(), environment);
-    if (path_rad && (!best_rad || *path_rad < *best_rad)) {
-      best_rad = path_rad;
-      carry_symmetry_ = S;
+    for (const bool object_line : {true, false}) {
+      CarryPath path = carry_path(G, object_line, environment);
+      const bool better = !best || (path.complete() && (!best->complete() || path.joint_rad < best->joint_rad)) ||
+                          (!path.complete() && !best->complete() && path.q.size() > best->q.size());
+      if (better) best = std::move(path);
     }
   }
+  carry_ = std::move(*best);
+  carry_s_ = 0.0;
+  carry_arrived_s_ = -1.0;
 }
 
 void GraspController::carry(const GraspInput& in, double dt_s) {
-  // The TCP pose that puts the object at the current carry pose; the command moves towards it at
-  // the carry speed and turn rate (orientation interpolated along), IK from the last command.
-  Eigen::Isometry3d G = plan_.carry_to[carry_index_];
-  G.linear() = G.linear() * carry_symmetry_;
-  const Eigen::Isometry3d T_goal = G * T_tcp_object_->inverse();
-  const Eigen::Vector3d d = T_goal.translation() - T_world_tcp_carry_.translation();
-  const Eigen::Quaterniond q_now(T_world_tcp_carry_.linear()), q_goal(T_goal.linear());
-  const double turn_rad = q_now.angularDistance(q_goal);
-  const double s = std::min({1.0, config_.carry_speed_mps * dt_s / std::max(d.norm(), 1e-12),
-                             config_.carry_turn_rate_rad_s * dt_s / std::max(turn_rad, 1e-12)});
-  T_world_tcp_carry_.translation() += s * d;
-  T_world_tcp_carry_.linear() = q_now.slerp(s, q_goal).toRotationMatrix();
-  q_cmd_ = solve_tcp_pose(kin_, q_cmd_, T_world_tcp_carry_, config_.ik).q;
-  // Reached when the commanded pose is there and the measured TCP too, or, where the arm cannot
-  // get nearer (IK at a limit), once the commanded pose has been there for carry_settle_s.
+  // Along the planned path at the carry speed and turn rate (the path's share s of the straight
+  // line), interpolating the planned configurations.
+  const double ds = std::min(config_.carry_speed_mps * dt_s / std::max(carry_.distance_m, 1e-12),
+                             config_.carry_turn_rate_rad_s * dt_s / std::max(carry_.turn_rad, 1e-12));
+  const double s_end = static_cast<double>(carry_.q.size() - 1) / carry_.steps;   // where the path ends (1 if complete)
+  carry_s_ = std::min(s_end, carry_s_ + ds);
+  const double at = carry_s_ * carry_.steps;
+  const std::size_t i = std::min(static_cast<std::size_t>(at), carry_.q.size() - 1);
+  const std::size_t j = std::min(i + 1, carry_.q.size() - 1);
+  q_cmd_ = carry_.q[i] + (at - static_cast<double>(i)) * (carry_.q[j] - carry_.q[i]);
+  // Reached when the command is at the path's end and the measured TCP too, or, where the arm
+  // cannot get nearer, once the command has been there for carry_settle_s.
+  if (carry_s_ < s_end) {
+    carry_arrived_s_ = -1.0;
+    return;
+  }
+  if (carry_arrived_s_ < 0.0) carry_arrived_s_ = in.t_s;
+  kin_.update(carry_.q.back());
+  const Eigen::Vector3d p_end = kin_.tcp_pose().translation();
   kin_.update(in.q);
-  if (s < 1.0) carry_arrived_s_ = -1.0;
-  else if (carry_arrived_s_ < 0.0) carry_arrived_s_ = in.t_s;
-  const bool reached =
-      s >= 1.0 && ((kin_.tcp_pose().translation() - T_goal.translation()).norm() < config_.carry_tolerance_m ||
-                   in.t_s - carry_arrived_s_ > config_.carry_settle_s);
+  const bool reached = (kin_.tcp_pose().translation() - p_end).norm() < config_.carry_tolerance_m ||
+                       in.t_s - carry_arrived_s_ > config_.carry_settle_s;
   if (!reached) return;
-  carry_arrived_s_ = -1.0;
   if (carry_index_ + 1 < plan_.carry_to.size()) {
     ++carry_index_;
-    plan_carry_goal(in.environment);
+    plan_carry(in.environment);
     return;
   }
   enter(plan_.give ? GraspPhase::Present : GraspPhase::Hold, in.t_s);
@@ -373,7 +381,9 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
       const double speed = final_segment ? config_.pregrasp_speed_fraction : 1.0;
       // Hand-over taker while the giver still moves the object: go only as far as the stand-off;
       // the final approach waits until the object is held still at the hand-over pose.
-      const bool wait_at_standoff = plan_.take && !in.partner_presenting;
+      // Once the giver has let go (the object fell in the hand-over, say), the taker picks it up
+      // wherever it is, like any grasp.
+      const bool wait_at_standoff = plan_.take && !in.partner_released && !in.partner_presenting;
       const MotionStep m = wait_at_standoff
                                ? motion_.step(q_cmd_, q_pre_, detour_, &*in.object, in.environment, dt_s)   // T = q0 -> [detour] -> q_pre
                                : motion_.step(q_cmd_, q_star_, via, &*in.object, in.environment, speed * dt_s);
@@ -447,7 +457,7 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
       // from the map's guess. A hand-over taker's map guides the tracker once the giver lets go.
       T_tcp_object_ = T_tcp_grasp_object_;
       lift_height_m_ = 0.0;
-      enter(plan_.take ? GraspPhase::TakeOver : GraspPhase::Verify, t);
+      enter(plan_.take && !in.partner_released ? GraspPhase::TakeOver : GraspPhase::Verify, t);
       break;
     }
     case GraspPhase::TakeOver: {

@@ -76,8 +76,8 @@ struct GraspConfig {
   double lost_timeout_s = 4.0;             ///< tracking lost this long: failure tracking_lost
   double lost_backoff_s = 1.0;             ///< lost this long while approaching: back off towards home (the hand may be what hides the object)
   double no_grasp_timeout_s = 8.0;         ///< no feasible candidate this long: failure no_feasible_grasp
-  double carry_speed_mps = 0.1;            ///< TCP speed while carrying the object through the plan's poses
-  double carry_turn_rate_rad_s = 1.0;      ///< TCP turn rate while carrying
+  double carry_speed_mps = 0.1;            ///< the object's speed while carried through the plan's poses
+  double carry_turn_rate_rad_s = 1.0;      ///< the object's turn rate while carried
   double carry_tolerance_m = 0.01;         ///< a carry pose counts as reached within this distance
   double carry_turn_tolerance_rad = 0.05;  ///< a planned carry path must end this near the pose's orientation
   double symmetry_tolerance_m = 0.005;     ///< edges of the held cuboid this near in length are interchangeable at a carry pose
@@ -156,8 +156,17 @@ class GraspController {
   std::vector<Eigen::VectorXd> detour_above(const TrackedCuboid& object);
   Eigen::VectorXd lift_target(double height_m);
   void carry(const GraspInput& in, double dt_s);
-  void plan_carry_goal(const Environment& environment);
-  std::optional<double> carry_path_rad(const Eigen::Isometry3d& T_goal, const Environment& environment);
+  /// A carry segment planned at its start: configurations at equal steps of a straight line (and
+  /// slerp) of the object or the TCP to the goal pose, as far as they are reachable and collision free.
+  struct CarryPath {
+    std::vector<Eigen::VectorXd> q;   // q[0]: the command at the start; q[k]: step k of `steps`
+    int steps = 1;
+    double distance_m = 0.0, turn_rad = 0.0;   // of the whole straight line
+    double joint_rad = 0.0;                    // joint-space length of q
+    bool complete() const { return static_cast<int>(q.size()) == steps + 1; }
+  };
+  CarryPath carry_path(const Eigen::Isometry3d& T_world_goal, bool object_line, const Environment& environment);
+  void plan_carry(const Environment& environment);
   void after_lift(const Environment& environment, double t_s);
 
   GraspConfig config_;
@@ -201,13 +210,13 @@ class GraspController {
   Eigen::Isometry3d T_tcp_grasp_object_ = Eigen::Isometry3d::Identity();
   std::optional<Eigen::Isometry3d> T_tcp_object_;
   Eigen::Vector3d held_size_m_ = Eigen::Vector3d::Zero();   // the tracked cuboid's size at the grasp
-  Eigen::Matrix3d carry_symmetry_ = Eigen::Matrix3d::Identity();  // the cuboid symmetry the current carry pose is reached in
   bool started_ = false;
   GraspPlan plan_;
   std::size_t carry_index_ = 0;
   double carry_arrived_s_ = -1.0;   // when the carry command reached the current pose
   bool backed_off_ = false;  // hand-over giver: at the stand-off after letting go
-  Eigen::Isometry3d T_world_tcp_carry_ = Eigen::Isometry3d::Identity();  // commanded TCP while carrying
+  CarryPath carry_;        // the current carry segment's plan
+  double carry_s_ = 0.0;   // the command's share of it
   double lift_height_m_ = 0.0;
   int retries_ = 0;
   std::optional<double> time_lifted_s_;
