@@ -113,6 +113,37 @@ GraspController::CarryPath GraspController::carry_path(const Eigen::Isometry3d& 
   return path;
 }
 
+GraspController::CarryPath GraspController::joint_carry_path(const Eigen::Isometry3d& T_world_goal,
+                                                              const Environment& environment) {
+  // The joint-space line from the command to an IK solution of the goal (solved from the command,
+  // else from home), at steps of at most 0.02 rad, as far as it is collision free.
+  CarryPath path;
+  kin_.update(q_cmd_);
+  const Eigen::Isometry3d T_start = kin_.tcp_pose() * *T_tcp_object_;
+  path.distance_m = (T_world_goal.translation() - T_start.translation()).norm();
+  path.turn_rad = Eigen::Quaterniond(T_start.linear()).angularDistance(Eigen::Quaterniond(T_world_goal.linear()));
+  path.q.push_back(q_cmd_);
+  PoseIkConfig ik = config_.ik;
+  ik.iterations = 100;
+  std::optional<Eigen::VectorXd> q_goal;
+  for (const Eigen::VectorXd* start : {&q_cmd_, &q_home_}) {
+    const PoseIkResult r = solve_tcp_pose(kin_, *start, T_world_goal * T_tcp_object_->inverse(), ik);
+    if (r.position_error_m <= 0.5 * config_.carry_tolerance_m && r.rotation_error_rad <= config_.carry_turn_tolerance_rad) {
+      q_goal = r.q;
+      break;
+    }
+  }
+  if (!q_goal) return path;
+  path.steps = std::clamp(static_cast<int>(std::ceil((*q_goal - q_cmd_).norm() / 0.02)), 1, 400);
+  for (int i = 1; i <= path.steps; ++i) {
+    const Eigen::VectorXd q = q_cmd_ + (static_cast<double>(i) / path.steps) * (*q_goal - q_cmd_);
+    if (motion_.collides(q, nullptr, environment)) break;
+    path.joint_rad += (q - path.q.back()).norm();
+    path.q.push_back(q);
+  }
+  return path;
+}
+
 void GraspController::plan_carry(const Environment& environment) {
   // A cuboid at pose G is the same cuboid at G * S for each of its symmetries S, and the tracked
   // box frame may be any of them. For each, a straight line of the object and one of the TCP; of
@@ -129,6 +160,15 @@ void GraspController::plan_carry(const Environment& environment) {
       if (better) best = std::move(path);
     }
   }
+  // No straight line gets there: the joint-space line to an IK solution of the goal (the object
+  // then moves on an arc).
+  for (const Eigen::Matrix3d& S : cuboid_symmetries(held_size_m_, config_.symmetry_tolerance_m)) {
+    if (best->complete()) break;
+    Eigen::Isometry3d G = plan_.carry_to[carry_index_];
+    G.linear() = G.linear() * S;
+    CarryPath path = joint_carry_path(G, environment);
+    if (path.complete()) best = std::move(path);
+  }
   carry_ = std::move(*best);
   carry_s_ = 0.0;
   carry_arrived_s_ = -1.0;
@@ -137,8 +177,10 @@ void GraspController::plan_carry(const Environment& environment) {
 void GraspController::carry(const GraspInput& in, double dt_s) {
   // Along the planned path at the carry speed and turn rate (the path's share s of the straight
   // line), interpolating the planned configurations.
-  const double ds = std::min(config_.carry_speed_mps * dt_s / std::max(carry_.distance_m, 1e-12),
-                             config_.carry_turn_rate_rad_s * dt_s / std::max(carry_.turn_rad, 1e-12));
+  const double full_joint_rad = carry_.joint_rad * carry_.steps / std::max<double>(1.0, static_cast<double>(carry_.q.size() - 1));
+  const double ds = std::min({config_.carry_speed_mps * dt_s / std::max(carry_.distance_m, 1e-12),
+                              config_.carry_turn_rate_rad_s * dt_s / std::max(carry_.turn_rad, 1e-12),
+                              motion_.config().speed_radps * dt_s / std::max(full_joint_rad, 1e-12)});
   const double s_end = static_cast<double>(carry_.q.size() - 1) / carry_.steps;   // where the path ends (1 if complete)
   carry_s_ = std::min(s_end, carry_s_ + ds);
   const double at = carry_s_ * carry_.steps;

@@ -166,6 +166,7 @@ class GraspController {
     bool complete() const { return static_cast<int>(q.size()) == steps + 1; }
   };
   CarryPath carry_path(const Eigen::Isometry3d& T_world_goal, bool object_line, const Environment& environment);
+  CarryPath joint_carry_path(const Eigen::Isometry3d& T_world_goal, const Environment& environment);
   void plan_carry(const Environment& environment);
   void after_lift(const Environment& environment, double t_s);
 

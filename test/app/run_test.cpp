@@ -102,12 +102,13 @@ TEST(Run, YellowCuboidIsGraspedAndLiftedInClosedLoop) {
 }
 
 TEST(Run, AStalledApproachDetoursOverTheCanAndGraspsIt) {
-  // pringles_push, seed 3 randomized: the push leaves the can where the joint-space line to the
-  // chosen grasp sweeps the hand through it, and the candidate does not change. Backstepping alone
-  // oscillates at the obstacle; the stall detection sends T over the can, and the grasp succeeds.
+  // pringles_push, seed 16 randomized: after the push the joint-space line to the chosen grasp
+  // runs a finger onto the can's top edge, and the candidate does not change. Backstepping alone
+  // oscillates at the obstacle; the stall detection lifts the hand and sends T over the can, and
+  // the grasp succeeds.
   const fs::path dir = fresh_dir("detour");
   const std::string scene = std::string(THORGRASP_SOURCE_DIR) + "/scenes/pringles_push.json";
-  const Result r = run("run " + scene + " --seed 3 --randomize --duration 15 --quiet --summary " + (dir / "s.json").string(), dir);
+  const Result r = run("run " + scene + " --seed 16 --randomize --duration 15 --quiet --summary " + (dir / "s.json").string(), dir);
   ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
   const auto summary = read_json(dir / "s.json");
   EXPECT_GE(summary.at("detours").get<int>(), 1);
@@ -117,18 +118,19 @@ TEST(Run, AStalledApproachDetoursOverTheCanAndGraspsIt) {
 }
 
 TEST(Run, ApproachesThatKeepCollidingEndInFailureCollision) {
-  // pringles_push, seed 16 randomized: the way to the chosen grasps of the pushed can runs into
-  // its top edge, and the detour does not clear it (with the default settings: a timeout). With no blocked candidate allowed, the first one
-  // given up ends the episode with the reason `collision`.
+  // pringles_push, seed 8 randomized: the final approach to the first chosen grasp of the pushed
+  // can ends in a backstep once (with the default settings the candidate is kept and the can is
+  // lifted at 11.7 s). With one blocked approach giving the candidate up and no given-up candidate
+  // allowed, the episode ends with the reason `collision`.
   const fs::path dir = fresh_dir("collision");
   nlohmann::json scene = read_json(fs::path(THORGRASP_SOURCE_DIR) / "scenes/pringles_push.json");
   // Mesh paths in the scene are relative to its folder.
   scene["objects"][0]["shape"]["mesh"]["file"] = std::string(THORGRASP_SOURCE_DIR) + "/assets/objects/pringles_can.obj";
   scene["robots"][0]["urdf"] = std::string(THORGRASP_SOURCE_DIR) + "/assets/panda/panda.urdf";
-  scene["grasp"] = {{"max_blocked_candidates", 0}};
+  scene["grasp"] = {{"max_blocked_candidates", 0}, {"max_blocked_approaches", 1}};
   const fs::path scene_file = dir / "pringles_blocked.json";
   std::ofstream(scene_file) << scene.dump(2);
-  const Result r = run("run " + scene_file.string() + " --seed 16 --randomize --duration 15 --quiet --summary " +
+  const Result r = run("run " + scene_file.string() + " --seed 8 --randomize --duration 15 --quiet --summary " +
                            (dir / "s.json").string(),
                        dir);
   ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
@@ -137,7 +139,7 @@ TEST(Run, ApproachesThatKeepCollidingEndInFailureCollision) {
   EXPECT_EQ(summary.at("failure"), "collision") << summary.dump(2);
   EXPECT_EQ(summary.at("robots").at(0).at("failure"), "collision");
   EXPECT_EQ(summary.at("robots").at(0).at("phase"), "failed");
-  EXPECT_GE(summary.at("detours").get<int>(), 1);
+  EXPECT_GE(summary.at("backsteps").get<int>(), 1);
 }
 
 TEST(Run, HandOverCarriesTheBarToTheGoalInAnotherOfItsSymmetries) {
