@@ -62,7 +62,7 @@ struct ObserverConfig {
   double max_opening_m = 0.08;         ///< the gripper's largest opening
   double opening_tolerance_m = 0.006;  ///< tracked extents this much above the opening still fit (measurement noise)
   double max_penetration_m = 0.002;    ///< deeper collisions make a candidate infeasible
-  int reseed_age_ticks = 240;          ///< a candidate infeasible this many ticks in a row is re-seeded
+  int reseed_age_ticks = 240;          ///< an infeasible candidate this old is re-seeded
   double min_approach_down = 0.0;      ///< random bases: approach axis . (-z_world) >= this (no approach from below)
   double grasp_height_fraction = 0.0;  ///< the grasp point: see grasp_point()
   Eigen::Vector3d approach_direction = Eigen::Vector3d::Zero();  ///< preferred approach axis (world, unit); zero: none
@@ -80,7 +80,6 @@ struct GraspCandidate {
   Eigen::VectorXd q;                 ///< arm configuration
   double cost = 0.0;                 ///< weighted sum of squared task maps at q
   int age = 0;                       ///< ticks since it was seeded
-  int infeasible_ticks = 0;          ///< consecutive ticks it has been infeasible
   double damping = 1e-2;             ///< its Levenberg-Marquardt damping mu
   Eigen::Matrix3d R_random = Eigen::Matrix3d::Identity();  ///< columns v1 (closing), v2, v3 (approach)
   // Evaluated at q against the newest tracked cuboid:
