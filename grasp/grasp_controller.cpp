@@ -416,10 +416,7 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
       // Arc length of T up to q_pre: where the final segment starts.
       double s_pre = 0.0;
       for (std::size_t k = 0; k <= detour_.size(); ++k) s_pre += (T[k + 1] - T[k]).norm();
-      // On the final segment: nearest T there, and on T (after a change of candidate the arm can be
-      // nearest the new final segment while still far from it; it gets there at the full speed).
-      const bool final_segment = at.s >= s_pre - motion_.config().tau_rad &&
-                                 (polyline_at(T, at.s) - q_cmd_).norm() < config_.pregrasp_on_path_rad;
+      const bool final_segment = at.s >= s_pre - motion_.config().tau_rad;
       const double speed = final_segment ? config_.pregrasp_speed_fraction : 1.0;
       // Hand-over taker while the giver still moves the object: go only as far as the stand-off;
       // the final approach waits until the object is held still at the hand-over pose.

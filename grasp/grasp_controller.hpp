@@ -46,7 +46,6 @@ struct GraspConfig {
   double control_rate_hz = 120.0;          ///< ticks of observer + controller per second
   double pregrasp_distance_m = 0.08;       ///< pre-grasp stand-off of the TCP back along the approach axis
   double pregrasp_speed_fraction = 0.35;   ///< share of the motion speed for pre-grasp -> grasp
-  double pregrasp_on_path_rad = 0.1;       ///< pre-grasp speed only this near T's final segment (joint-space norm)
   int pregrasp_waypoints = 4;              ///< configurations on the TCP's straight line from the stand-off to the grasp
   int max_blocked_approaches = 2;          ///< final approaches ending in a backstep before the candidate is re-seeded
   int max_blocked_candidates = 6;          ///< candidates given up because the way to them collides; more: failure collision

@@ -834,7 +834,6 @@ void read_grasp_settings(const Node& node, grasp::GraspConfig& config) {
                    {{"control_rate_hz", &G::control_rate_hz, Range::interval(0.0, true, 1000.0, false)},
                     {"pregrasp_distance_m", &G::pregrasp_distance_m, non_negative},
                     {"pregrasp_speed_fraction", &G::pregrasp_speed_fraction, Range::interval(0.0, true, 1.0, false)},
-                    {"pregrasp_on_path_rad", &G::pregrasp_on_path_rad, positive},
                     {"grasp_position_tolerance_m", &G::grasp_position_tolerance_m, positive},
                     {"switch_improvement_m", &G::switch_improvement_m, non_negative},
                     {"gripper_open_m", &G::gripper_open_m, non_negative},
