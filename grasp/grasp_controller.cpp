@@ -80,6 +80,10 @@ void GraspController::after_lift(const Environment& environment, double t_s) {
   enter(GraspPhase::Carry, t_s);
 }
 
+bool GraspController::carry_reaches(const PoseIkResult& r) const {
+  return r.position_error_m <= 0.5 * config_.carry_tolerance_m && r.rotation_error_rad <= config_.carry_turn_tolerance_rad;
+}
+
 GraspController::CarryPath GraspController::carry_path(const Eigen::Isometry3d& T_world_goal, bool object_line,
                                                         const Environment& environment) {
   // A straight line from where the command holds the object to the goal pose, orientation
@@ -103,10 +107,7 @@ GraspController::CarryPath GraspController::carry_path(const Eigen::Isometry3d& 
     T.translation() = T_start.translation() + s * (T_goal.translation() - T_start.translation());
     T.linear() = q_start.slerp(s, q_goal).toRotationMatrix();
     const PoseIkResult r = solve_tcp_pose(kin_, path.q.back(), T * T_object_tcp, config_.ik);
-    if (r.position_error_m > 0.5 * config_.carry_tolerance_m || r.rotation_error_rad > config_.carry_turn_tolerance_rad ||
-        motion_.collides(r.q, nullptr, environment)) {
-      break;
-    }
+    if (!carry_reaches(r) || motion_.collides(r.q, nullptr, environment)) break;
     path.joint_rad += (r.q - path.q.back()).norm();
     path.q.push_back(r.q);
   }
@@ -128,7 +129,7 @@ GraspController::CarryPath GraspController::joint_carry_path(const Eigen::Isomet
   std::optional<Eigen::VectorXd> q_goal;
   for (const Eigen::VectorXd* start : {&q_cmd_, &q_home_}) {
     const PoseIkResult r = solve_tcp_pose(kin_, *start, T_world_goal * T_tcp_object_->inverse(), ik);
-    if (r.position_error_m <= 0.5 * config_.carry_tolerance_m && r.rotation_error_rad <= config_.carry_turn_tolerance_rad) {
+    if (carry_reaches(r)) {
       q_goal = r.q;
       break;
     }
@@ -149,10 +150,14 @@ void GraspController::plan_carry(const Environment& environment) {
   // box frame may be any of them. For each, a straight line of the object and one of the TCP; of
   // the paths that get there, the one that moves the joints least; if none does, the one that gets
   // farthest (the object then ends off the goal, held).
-  std::optional<CarryPath> best;
+  std::vector<Eigen::Isometry3d> goals;
   for (const Eigen::Matrix3d& S : cuboid_symmetries(held_size_m_, config_.symmetry_tolerance_m)) {
     Eigen::Isometry3d G = plan_.carry_to[carry_index_];
     G.linear() = G.linear() * S;
+    goals.push_back(G);
+  }
+  std::optional<CarryPath> best;
+  for (const Eigen::Isometry3d& G : goals) {
     for (const bool object_line : {true, false}) {
       CarryPath path = carry_path(G, object_line, environment);
       const bool better = !best || (path.complete() && (!best->complete() || path.joint_rad < best->joint_rad)) ||
@@ -162,10 +167,8 @@ void GraspController::plan_carry(const Environment& environment) {
   }
   // No straight line gets there: the joint-space line to an IK solution of the goal (the object
   // then moves on an arc).
-  for (const Eigen::Matrix3d& S : cuboid_symmetries(held_size_m_, config_.symmetry_tolerance_m)) {
+  for (const Eigen::Isometry3d& G : goals) {
     if (best->complete()) break;
-    Eigen::Isometry3d G = plan_.carry_to[carry_index_];
-    G.linear() = G.linear() * S;
     CarryPath path = joint_carry_path(G, environment);
     if (path.complete()) best = std::move(path);
   }
@@ -285,7 +288,7 @@ std::vector<Eigen::VectorXd> GraspController::pregrasp_path(const GraspCandidate
 }
 
 std::vector<Eigen::VectorXd> GraspController::detour_above(const TrackedCuboid& object) {
-  // First the hand straight up from where it stalled (detour_lift_) until the TCP is
+  // First the hand straight up from where it stalled (q_detour_start_) until the TCP is
   // detour_clearance_m above the object's highest corner; then the stand-off pose raised as high,
   // and configurations on the vertical line down from there to the stand-off (each solved from the
   // one below): T then reaches the stand-off from straight above, over whatever blocked the direct line.
@@ -304,9 +307,10 @@ std::vector<Eigen::VectorXd> GraspController::detour_above(const TrackedCuboid& 
     q = solve_tcp_pose(kin_, q, T, config_.ik).q;
     path[static_cast<std::size_t>(i) + 1] = q;
   }
-  Eigen::Isometry3d T_lift = detour_lift_.T_world_tcp;
+  kin_.update(q_detour_start_);
+  Eigen::Isometry3d T_lift = kin_.tcp_pose();
   T_lift.translation().z() = std::max(T_lift.translation().z(), clear_z);
-  path.front() = solve_tcp_pose(kin_, detour_lift_.q, T_lift, config_.ik).q;
+  path.front() = solve_tcp_pose(kin_, q_detour_start_, T_lift, config_.ik).q;
   return path;
 }
 
@@ -437,8 +441,7 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
         stall_since_s_ = t;
       } else if (m.backstep && t - stall_since_s_ > config_.stall_s) {
         if (detour_.empty()) {
-          kin_.update(q_cmd_);
-          detour_lift_ = {q_cmd_, kin_.tcp_pose()};
+          q_detour_start_ = q_cmd_;
           detour_ = detour_above(*in.object);
           ++detours_;
         } else {

@@ -166,6 +166,7 @@ class GraspController {
   };
   CarryPath carry_path(const Eigen::Isometry3d& T_world_goal, bool object_line, const Environment& environment);
   CarryPath joint_carry_path(const Eigen::Isometry3d& T_world_goal, const Environment& environment);
+  bool carry_reaches(const PoseIkResult& r) const;   // a carry step's IK is on its pose
   void plan_carry(const Environment& environment);
   void after_lift(const Environment& environment, double t_s);
 
@@ -187,10 +188,7 @@ class GraspController {
   double stall_gap_rad_ = 0.0;
   double stall_since_s_ = 0.0;
   std::vector<Eigen::VectorXd> detour_;   // T's extra configurations above the object, while stalled (else empty)
-  struct {
-    Eigen::VectorXd q;
-    Eigen::Isometry3d T_world_tcp = Eigen::Isometry3d::Identity();
-  } detour_lift_;                         // where the detour started: the hand rises from here first
+  Eigen::VectorXd q_detour_start_;        // where the detour started: the hand rises from there first
   int detours_ = 0;
   int blocked_candidates_ = 0;   // candidates given up because the way to them collided
   void give_up_candidate(double t_s);

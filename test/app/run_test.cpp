@@ -40,6 +40,16 @@ fs::path fresh_dir(const std::string& name) {
   return dir;
 }
 
+// `thorgrasp run` of scene_file with `args` in a fresh folder `dir_name`: the summary it wrote.
+void run_scene(const std::string& dir_name, const fs::path& scene_file, const std::string& args, nlohmann::json& summary) {
+  const fs::path dir = fresh_dir(dir_name);
+  const Result r = run("run " + scene_file.string() + " " + args + " --quiet --summary " + (dir / "s.json").string(), dir);
+  ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
+  summary = read_json(dir / "s.json");
+}
+
+const fs::path kScenes = fs::path(THORGRASP_SOURCE_DIR) / "scenes";
+
 TEST(Run, WritesVideoLogAndSummaryMatchingDurationAndRate) {
   const fs::path dir = fresh_dir("video");
   const std::string scene = std::string(THORGRASP_SOURCE_DIR) + "/scenes/pringles_push.json";
@@ -87,11 +97,8 @@ TEST(Run, WritesVideoLogAndSummaryMatchingDurationAndRate) {
 
 TEST(Run, YellowCuboidIsGraspedAndLiftedInClosedLoop) {
   // The whole loop: detection, tracking, observer, backstepping, gripper, lift; judged from ground truth.
-  const fs::path dir = fresh_dir("grasp");
-  const std::string scene = std::string(THORGRASP_SOURCE_DIR) + "/scenes/yellow_cuboid.json";
-  const Result r = run("run " + scene + " --duration 9 --quiet --summary " + (dir / "s.json").string(), dir);
-  ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
-  const auto summary = read_json(dir / "s.json");
+  nlohmann::json summary;
+  ASSERT_NO_FATAL_FAILURE(run_scene("grasp", kScenes / "yellow_cuboid.json", "--duration 9", summary));
   EXPECT_TRUE(summary.at("success").get<bool>()) << summary.dump(2);
   EXPECT_TRUE(summary.at("failure").is_null()) << summary.at("failure");
   EXPECT_GE(summary.at("target_lift_m").get<double>(), 0.10);
@@ -106,11 +113,8 @@ TEST(Run, AStalledApproachDetoursOverTheCanAndGraspsIt) {
   // runs a finger onto the can's top edge, and the candidate does not change. Backstepping alone
   // oscillates at the obstacle; the stall detection lifts the hand and sends T over the can, and
   // the grasp succeeds.
-  const fs::path dir = fresh_dir("detour");
-  const std::string scene = std::string(THORGRASP_SOURCE_DIR) + "/scenes/pringles_push.json";
-  const Result r = run("run " + scene + " --seed 16 --randomize --duration 15 --quiet --summary " + (dir / "s.json").string(), dir);
-  ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
-  const auto summary = read_json(dir / "s.json");
+  nlohmann::json summary;
+  ASSERT_NO_FATAL_FAILURE(run_scene("detour", kScenes / "pringles_push.json", "--seed 16 --randomize --duration 15", summary));
   EXPECT_GE(summary.at("detours").get<int>(), 1);
   EXPECT_GE(summary.at("backsteps").get<int>(), 1);
   EXPECT_TRUE(summary.at("success").get<bool>()) << summary.dump(2);
@@ -147,11 +151,8 @@ TEST(Run, HandOverCarriesTheBarToTheGoalInAnotherOfItsSymmetries) {
   // the bar down to the goal with the hand turned as at the take-over runs joint 6 into its limit
   // (the bar ended 4.9 cm off the goal). The square bar at the goal is the same cuboid turned about
   // its axes; the taker carries it into the symmetry whose path is reachable, and places it.
-  const fs::path dir = fresh_dir("handover");
-  const std::string scene = std::string(THORGRASP_SOURCE_DIR) + "/scenes/handover.json";
-  const Result r = run("run " + scene + " --seed 3 --randomize --quiet --summary " + (dir / "s.json").string(), dir);
-  ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
-  const auto summary = read_json(dir / "s.json");
+  nlohmann::json summary;
+  ASSERT_NO_FATAL_FAILURE(run_scene("handover", kScenes / "handover.json", "--seed 3 --randomize", summary));
   EXPECT_TRUE(summary.at("success").get<bool>()) << summary.dump(2);
   EXPECT_LE(summary.at("goal_error_m").get<double>(), 0.03);
   EXPECT_EQ(summary.at("robots").at(0).at("phase"), "done");
@@ -161,11 +162,9 @@ TEST(Run, HandOverCarriesTheBarToTheGoalInAnotherOfItsSymmetries) {
 }
 
 TEST(Run, SeedOverridesTheSceneSeed) {
-  const fs::path dir = fresh_dir("seed");
-  const std::string scene = std::string(THORGRASP_SOURCE_DIR) + "/scenes/pringles_push.json";
-  const Result r = run("run " + scene + " --duration 0.1 --quiet --seed 42 --summary " + (dir / "s.json").string(), dir);
-  ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
-  EXPECT_EQ(read_json(dir / "s.json").at("seed").get<std::uint64_t>(), 42u);
+  nlohmann::json summary;
+  ASSERT_NO_FATAL_FAILURE(run_scene("seed", kScenes / "pringles_push.json", "--duration 0.1 --seed 42", summary));
+  EXPECT_EQ(summary.at("seed").get<std::uint64_t>(), 42u);
 }
 
 TEST(Run, MalformedSceneExitsWithCodeTwoNamingFileAndPointer) {
