@@ -147,6 +147,9 @@ json run_episode(const physics::Scene& scene, const EpisodeOptions& options) {
     grasp::GraspConfig config = scene.grasp;
     config.observer.seed = scene.seed * 0x9E3779B97F4A7C15ull + 101 + r;
     config.observer.grasp_height_fraction = scene.robots[r].grasp->height_fraction;
+    if (scene.robots[r].grasp->min_approach_alignment) {
+      config.observer.min_approach_alignment = *scene.robots[r].grasp->min_approach_alignment;
+    }
     // In a hand-over each robot grasps from its own side, approaching towards the partner's base,
     // so the other half of the object stays free for the partner's hand.
     const std::string& partner = !scene.robots[r].grasp->give_to.empty() ? scene.robots[r].grasp->give_to
@@ -466,8 +469,8 @@ json run_episode(const physics::Scene& scene, const EpisodeOptions& options) {
     summary["failure"] = success ? json(nullptr) : json(grasp::failure_name(failure));
     summary["target_lift_m"] = lift_m;
     if (!goals.empty()) summary["goal_error_m"] = goal_error_m;
-    const Stats ms = stats(control_ms);
-    summary["control_ms_per_tick"] = {{"median", ms.median}, {"p95", ms.p95}};
+    // In a scene that carries, the max is the tick that plans a carry segment (plan_carry).
+    summary["control_ms_per_tick"] = to_json(stats(control_ms));
     summary["control_rate_hz"] = 1.0 / control_dt;
     summary["robots"] = json::array();
     for (const ControlledRobot& c : controlled) {

@@ -246,6 +246,20 @@ void GraspController::give_up_candidate(double t_s) {
   }
 }
 
+int nearest_good_candidate(const std::vector<GraspCandidate>& candidates, int best, const Eigen::VectorXd& q,
+                           double window_m) {
+  const double limit_m = candidates[static_cast<std::size_t>(best)].centre_distance_m + window_m;
+  int chosen = best;
+  double chosen_gap = (candidates[static_cast<std::size_t>(best)].q - q).squaredNorm();
+  for (int i = 0; i < static_cast<int>(candidates.size()); ++i) {
+    const GraspCandidate& c = candidates[static_cast<std::size_t>(i)];
+    if (!(c.feasible && c.inside) || c.centre_distance_m > limit_m) continue;
+    const double gap = (c.q - q).squaredNorm();
+    if (gap < chosen_gap) chosen = i, chosen_gap = gap;
+  }
+  return chosen;
+}
+
 void GraspController::choose_candidate() {
   const std::vector<GraspCandidate>& c = observer_.candidates();
   const auto at = [&](int i) -> const GraspCandidate& { return c[static_cast<std::size_t>(i)]; };
@@ -265,8 +279,17 @@ void GraspController::choose_candidate() {
   if (!chosen_ || (settled && usable(*chosen_) &&
                    at(*best).centre_distance_m < at(*chosen_).centre_distance_m - config_.switch_improvement_m) ||
       (!usable(*chosen_) && unusable_ticks_ > config_.chosen_patience_ticks / 2)) {
-    chosen_ = best;
+    chosen_ = nearest_good_candidate(c, *best, q_cmd_, config_.posture_window_m);
     unusable_ticks_ = 0;
+  } else if (phase_ != GraspPhase::PreGrasp && usable(*chosen_)) {
+    // About as good a grasp in a settled posture much nearer the arm (the arm was dragged away,
+    // say): take it, rather than going round to the far posture.
+    const int nearer = nearest_good_candidate(c, *best, q_cmd_, config_.posture_window_m);
+    if (nearer != *chosen_ && at(nearer).age >= config_.observer.alpha_ticks &&
+        (at(nearer).q - q_cmd_).norm() < (at(*chosen_).q - q_cmd_).norm() - config_.switch_posture_rad) {
+      chosen_ = nearer;
+      unusable_ticks_ = 0;
+    }
   }
   chosen_age_ = chosen_ ? at(*chosen_).age : 0;
 }
@@ -570,9 +593,11 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
       break;
     }
     case GraspPhase::Release: {
-      // Open, give the fingers time, then back off along the approach axis.
+      // Open until each finger is release_gap_m off the object (at most release_s), then back off
+      // along the approach axis.
       gripper_cmd_m_ = config_.gripper_open_m;
-      if (t - phase_start_s_ < config_.release_s) break;
+      const bool open = in.gripper_width_m >= std::min(grasp_width_m_ + 2.0 * config_.release_gap_m, config_.gripper_open_m);
+      if (!open && t - phase_start_s_ < config_.release_s) break;
       T_tcp_object_.reset();
       kin_.update(q_cmd_);
       Eigen::Isometry3d T_back = kin_.tcp_pose();
@@ -585,7 +610,7 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
       // Back off to the stand-off, then home, at the motion's speed limits.
       gripper_cmd_m_ = config_.gripper_open_m;
       const Eigen::VectorXd& goal = backed_off_ ? q_home_ : q_pre_;
-      q_cmd_ = motion_.limited_step(q_cmd_, goal, (backed_off_ ? 1.0 : config_.pregrasp_speed_fraction) * dt_s);
+      q_cmd_ = motion_.limited_step(q_cmd_, goal, dt_s);
       if ((q_cmd_ - goal).norm() < motion_.config().arrived_rad) {
         if (backed_off_) enter(GraspPhase::Done, t);
         backed_off_ = true;

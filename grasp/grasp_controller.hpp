@@ -56,6 +56,8 @@ struct GraspConfig {
   double retarget_rad = 0.1;               ///< ... or turns more
   double grasp_position_tolerance_m = 0.01;   ///< TCP this near the candidate's TCP: close
   double switch_improvement_m = 0.02;      ///< another candidate must be this much nearer the centre to take over
+  double posture_window_m = 0.005;         ///< candidates this much farther from the grasp point than the best count as about as good
+  double switch_posture_rad = 1.0;         ///< an about as good candidate this much nearer the command in joint space takes over
   int chosen_patience_ticks = 30;          ///< the followed candidate may be unusable this long before it is dropped
   double gripper_open_m = 0.08;            ///< width while approaching
   double gripper_closed_m = 0.0;           ///< commanded width when closing (the motor is force-limited)
@@ -82,7 +84,8 @@ struct GraspConfig {
   double symmetry_tolerance_m = 0.005;     ///< edges of the held cuboid this near in length are interchangeable at a carry pose
   double carry_settle_s = 1.0;             ///< ... or this long after the command got there (the arm cannot get nearer)
   double present_settle_s = 0.5;           ///< hand-over: held still this long before the partner may take it
-  double release_s = 0.8;                  ///< hand-over: time given to the opening fingers
+  double release_s = 0.8;                  ///< hand-over: the most time given to the opening fingers
+  double release_gap_m = 0.01;             ///< ... they are open once each finger is this far off the held width
   int max_retries = 8;                     ///< more retries: failure (the last reason)
 };
 
@@ -114,6 +117,13 @@ struct GraspOutput {
   bool backstep = false;
   std::string blocking;   ///< what a backstep avoided ("<link> - object|table|robot")
 };
+
+/// The candidate to follow when the controller picks a new one: of the usable (feasible and
+/// inside) candidates at most window_m farther from the grasp point than `best`, the one nearest q
+/// in joint space. Another arm posture of about the same grasp can be radians away, and T from
+/// home would send the arm round through home to reach it.
+int nearest_good_candidate(const std::vector<GraspCandidate>& candidates, int best, const Eigen::VectorXd& q,
+                           double window_m);
 
 class GraspController {
  public:

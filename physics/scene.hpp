@@ -110,6 +110,10 @@ struct GraspTask {
   /// axis nearest vertical by this share of that extent (-0.5 bottom .. 0.5 top). A hand-over
   /// gives from one half and takes at the other, so the hands do not meet.
   double height_fraction = 0.0;
+  /// This robot's min_approach_alignment (see grasp::ObserverConfig), replacing the scene-wide
+  /// value of grasp.observer; absent: that value. Lets a taker come at the object from its partner's
+  /// opposite side while the giver keeps the half-space.
+  std::optional<double> min_approach_alignment;
 };
 
 /// One robot: a URDF, where it stands, and how it starts.

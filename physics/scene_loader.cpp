@@ -836,6 +836,8 @@ void read_grasp_settings(const Node& node, grasp::GraspConfig& config) {
                     {"pregrasp_speed_fraction", &G::pregrasp_speed_fraction, Range::interval(0.0, true, 1.0, false)},
                     {"grasp_position_tolerance_m", &G::grasp_position_tolerance_m, positive},
                     {"switch_improvement_m", &G::switch_improvement_m, non_negative},
+                    {"switch_posture_rad", &G::switch_posture_rad, non_negative},
+                    {"posture_window_m", &G::posture_window_m, non_negative},
                     {"gripper_open_m", &G::gripper_open_m, non_negative},
                     {"gripper_closed_m", &G::gripper_closed_m, non_negative},
                     {"close_min_s", &G::close_min_s, non_negative},
@@ -865,6 +867,7 @@ void read_grasp_settings(const Node& node, grasp::GraspConfig& config) {
                     {"carry_settle_s", &G::carry_settle_s, non_negative},
                     {"present_settle_s", &G::present_settle_s, non_negative},
                     {"release_s", &G::release_s, non_negative},
+                    {"release_gap_m", &G::release_gap_m, non_negative},
                     {"retarget_m", &G::retarget_m, positive},
                     {"retarget_rad", &G::retarget_rad, positive}},
                    {{"max_retries", &G::max_retries, 0, 1000},
@@ -1513,7 +1516,7 @@ Scene read_scene(const Node& root, const std::filesystem::path& file) {
       robot_names.add(scene.robots.back().name, entry.at("name"));
       // The grasp task names an object of the scene; a robot is scripted or grasps, not both.
       if (const auto task = entry.find("grasp")) {
-        task->expect_keys({"object", "carry_to", "give_to", "take_from", "height_fraction"});
+        task->expect_keys({"object", "carry_to", "give_to", "take_from", "height_fraction", "min_approach_alignment"});
         if (entry.has("script")) task->fail("expected either \"script\" or \"grasp\" for a robot, got both");
         GraspTask grasp_task;
         grasp_task.object = reference(task->at("object"), object_names.names(), "an object");
@@ -1524,6 +1527,11 @@ Scene read_scene(const Node& root, const std::filesystem::path& file) {
         task->read("take_from", grasp_task.take_from);
         task->read("height_fraction", grasp_task.height_fraction,
                    Range::interval(-0.5, false, 0.5, false, "from the bottom (-0.5) to the top (0.5) of the object"));
+        if (task->has("min_approach_alignment")) {
+          double alignment = 0.0;
+          task->read("min_approach_alignment", alignment, Range::interval(-1.0, false, 0.9, false));
+          grasp_task.min_approach_alignment = alignment;
+        }
         if (!grasp_task.give_to.empty() && grasp_task.carry_to.empty()) {
           task->at("give_to").fail("expected a \"carry_to\" list whose last pose is where the object is handed over");
         }

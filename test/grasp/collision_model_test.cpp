@@ -15,10 +15,14 @@
 #include <memory>
 #include <random>
 
+#include "grasp_test_support.hpp"
+
 namespace thorgrasp::grasp {
 namespace {
 
-const std::filesystem::path kPandaUrdf = std::filesystem::path(THORGRASP_SOURCE_DIR) / "assets/panda/panda.urdf";
+using test_support::kPandaUrdf;
+using test_support::random_pose;
+using test_support::random_q;
 using Eigen::Isometry3d;
 using Eigen::Vector3d;
 
@@ -89,20 +93,6 @@ Shape random_shape(Shape::Kind kind, std::mt19937_64& rng) {
   s.half_length_m = size(rng) * 1.2;
   s.half_extents_m = Vector3d(size(rng), size(rng), size(rng));
   return s;
-}
-
-Isometry3d random_pose(std::mt19937_64& rng, double max_offset_m) {
-  std::uniform_real_distribution<double> u(-1.0, 1.0);
-  Isometry3d T = Isometry3d::Identity();
-  T.linear() = Eigen::Quaterniond(u(rng), u(rng), u(rng), u(rng)).normalized().toRotationMatrix();
-  T.translation() = max_offset_m * Vector3d(u(rng), u(rng), u(rng));
-  return T;
-}
-
-Eigen::VectorXd random_q(const RobotModel& m, std::mt19937_64& rng) {
-  Eigen::VectorXd q(m.dof());
-  for (int i = 0; i < m.dof(); ++i) q[i] = std::uniform_real_distribution<double>(m.lower_limits()[i], m.upper_limits()[i])(rng);
-  return q;
 }
 
 const char* name(Shape::Kind k) {

@@ -6,27 +6,14 @@
 #include <random>
 #include <string>
 
+#include "grasp_test_support.hpp"
+
 namespace thorgrasp::grasp {
 namespace {
 
-const std::filesystem::path kPandaUrdf = std::filesystem::path(THORGRASP_SOURCE_DIR) / "assets/panda/panda.urdf";
-
-Eigen::VectorXd random_q(const RobotModel& m, std::mt19937_64& rng) {
-  Eigen::VectorXd q(m.dof());
-  for (int i = 0; i < m.dof(); ++i) {
-    std::uniform_real_distribution<double> u(m.lower_limits()[i], m.upper_limits()[i]);
-    q[i] = u(rng);
-  }
-  return q;
-}
-
-Eigen::Isometry3d random_pose(std::mt19937_64& rng, double max_offset_m) {
-  std::uniform_real_distribution<double> u(-1.0, 1.0);
-  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-  T.linear() = Eigen::Quaterniond(u(rng), u(rng), u(rng), u(rng)).normalized().toRotationMatrix();
-  T.translation() = max_offset_m * Eigen::Vector3d(u(rng), u(rng), u(rng));
-  return T;
-}
+using test_support::kPandaUrdf;
+using test_support::random_q;
+using test_support::random_pose;
 
 // Rotation vector of R (axis * angle), the log map of SO(3).
 Eigen::Vector3d log_so3(const Eigen::Matrix3d& R) {

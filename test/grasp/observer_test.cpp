@@ -9,10 +9,12 @@
 #include "grasp/grasp_controller.hpp"
 #include "grasp/ik.hpp"
 
+#include "grasp_test_support.hpp"
+
 namespace thorgrasp::grasp {
 namespace {
 
-const std::filesystem::path kPandaUrdf = std::filesystem::path(THORGRASP_SOURCE_DIR) / "assets/panda/panda.urdf";
+using test_support::kPandaUrdf;
 
 Eigen::VectorXd home() {
   Eigen::VectorXd q(7);
@@ -73,6 +75,30 @@ TEST(Observer, RankingPutsInsideFirstThenCentreDistanceThenHoming) {
   EXPECT_TRUE(ranks_before(near, near_high_home));
   near_low_home.centre_distance_m = 0.0115;
   EXPECT_TRUE(ranks_before(near, near_low_home));
+}
+
+TEST(GraspChoice, ANewChoiceIsTheNearestPostureOfAboutTheBestGrasp) {
+  // Hand-made candidates in a 2-joint space; the command is at the origin.
+  const auto candidate = [](double centre_m, double q0, bool feasible = true, bool inside = true) {
+    GraspCandidate c;
+    c.q = Eigen::Vector2d(q0, 0.0);
+    c.centre_distance_m = centre_m, c.feasible = feasible, c.inside = inside;
+    return c;
+  };
+  const Eigen::VectorXd q = Eigen::Vector2d::Zero();
+  std::vector<GraspCandidate> c = {candidate(0.001, 3.0),           // the best, the far posture
+                                   candidate(0.015, 0.5),           // within the 2 cm window, nearer
+                                   candidate(0.025, 0.1),           // nearest, but 2.4 cm worse
+                                   candidate(0.002, 0.05, false),   // nearest, infeasible
+                                   candidate(0.002, 0.05, true, false)};   // nearest, TCP outside
+  EXPECT_EQ(nearest_good_candidate(c, 0, q, 0.02), 1);
+  EXPECT_EQ(nearest_good_candidate(c, 0, q, 0.03), 2);
+  // No window: the best, even where a posture of the same quality is nearer.
+  c[1].centre_distance_m = 0.0015;
+  EXPECT_EQ(nearest_good_candidate(c, 0, q, 0.0), 0);
+  // The best itself when it is the nearest.
+  c[0].q = Eigen::Vector2d(0.01, 0.0);
+  EXPECT_EQ(nearest_good_candidate(c, 0, q, 0.03), 0);
 }
 
 TEST(Observer, CandidatesConvergeToFeasibleGraspsOfAStandingBox) {

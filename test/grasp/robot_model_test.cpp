@@ -6,10 +6,13 @@
 #include <fstream>
 #include <random>
 
+#include "grasp_test_support.hpp"
+
 namespace thorgrasp::grasp {
 namespace {
 
-const std::filesystem::path kPandaUrdf = std::filesystem::path(THORGRASP_SOURCE_DIR) / "assets/panda/panda.urdf";
+using test_support::kPandaUrdf;
+using test_support::random_q;
 
 // The Panda's modified (Craig) DH chain, written independently of the URDF.
 Eigen::Isometry3d dh_flange(const Eigen::VectorXd& q) {
@@ -22,15 +25,6 @@ Eigen::Isometry3d dh_flange(const Eigen::VectorXd& q) {
         Eigen::AngleAxisd(q[i], Eigen::Vector3d::UnitZ()) * Eigen::Translation3d(0, 0, d[i]);
   }
   return T * Eigen::Translation3d(0, 0, 0.107);
-}
-
-Eigen::VectorXd random_q(const RobotModel& m, std::mt19937_64& rng) {
-  Eigen::VectorXd q(m.dof());
-  for (int i = 0; i < m.dof(); ++i) {
-    std::uniform_real_distribution<double> u(m.lower_limits()[i], m.upper_limits()[i]);
-    q[i] = u(rng);
-  }
-  return q;
 }
 
 TEST(RobotModel, PandaHasSevenArmJointsWithDatasheetLimits) {

@@ -366,12 +366,17 @@ std::vector<BadScene> bad_scenes() {
       {"GraspTaskUnknownKey",
        R"([{"op": "remove", "path": "/robots/0/script"},
            {"op": "add", "path": "/robots/0/grasp", "value": {"object": "can", "lift_m": 0.1}}])",
-       "/robots/0/grasp/lift_m", "unknown key \"lift_m\"; allowed keys: object, carry_to, give_to, take_from, height_fraction"},
+       "/robots/0/grasp/lift_m", "unknown key \"lift_m\"; allowed keys: object, carry_to, give_to, take_from, height_fraction, "
+       "min_approach_alignment"},
       {"GraspHeightBeyondTheObject",
        R"([{"op": "remove", "path": "/robots/0/script"},
            {"op": "add", "path": "/robots/0/grasp", "value": {"object": "can", "height_fraction": 0.7}}])",
        "/robots/0/grasp/height_fraction",
        "expected a number in [-0.5, 0.5] (from the bottom (-0.5) to the top (0.5) of the object), got 0.7"},
+      {"GraspTaskApproachAlignmentBeyondOne",
+       R"([{"op": "remove", "path": "/robots/0/script"},
+           {"op": "add", "path": "/robots/0/grasp", "value": {"object": "can", "min_approach_alignment": 1.5}}])",
+       "/robots/0/grasp/min_approach_alignment", "expected a number in [-1, 0.9], got 1.5"},
       {"RobotWithScriptAndGrasp", R"([{"op": "add", "path": "/robots/0/grasp", "value": {"object": "can"}}])",
        "/robots/0/grasp", "expected either \"script\" or \"grasp\" for a robot, got both"},
       {"NegativeSuccessLift", R"([{"op": "add", "path": "/success", "value": {"lift_m": -0.1}}])",
@@ -650,10 +655,11 @@ TEST_F(SceneFiles, GraspSettingsDefaultToTheControllersStructs) {
 TEST_F(SceneFiles, GraspSettingsFromJsonReachTheScene) {
   json document = base();
   document["robots"][0].erase("script");
-  document["robots"][0]["grasp"] = {{"object", "box"}};
+  document["robots"][0]["grasp"] = {{"object", "box"}, {"min_approach_alignment", 0.6}};
   document["grasp"] = json::parse(R"({
     "control_rate_hz": 60, "lift_m": 0.15, "gripper_open_m": 0.07, "gripper_closed_m": 0.01, "max_retries": 3,
     "carry_turn_rate_rad_s": 0.5, "symmetry_tolerance_m": 0.0, "carry_turn_tolerance_rad": 0.1,
+    "release_gap_m": 0.02, "switch_posture_rad": 0.5, "posture_window_m": 0.0,
     "observer": {"candidates": 4, "alpha_ticks": 20, "lambda_random": 5, "margin_hand_m": -0.001,
                  "reseed_age_ticks": 100, "min_approach_down": 0.5},
     "motion": {"tau_rad": 0.03, "speed_radps": 0.4, "margin_table_m": 0.0},
@@ -665,6 +671,7 @@ TEST_F(SceneFiles, GraspSettingsFromJsonReachTheScene) {
   // The task names the object; given settings are taken, the others keep their defaults.
   ASSERT_TRUE(scene.robots[0].grasp.has_value());
   EXPECT_EQ(scene.robots[0].grasp->object, "box");
+  EXPECT_EQ(scene.robots[0].grasp->min_approach_alignment, 0.6);
   EXPECT_TRUE(scene.robots[0].script.empty());
   const grasp::GraspConfig defaults;
   EXPECT_DOUBLE_EQ(scene.grasp.control_rate_hz, 60.0);
@@ -675,6 +682,9 @@ TEST_F(SceneFiles, GraspSettingsFromJsonReachTheScene) {
   EXPECT_DOUBLE_EQ(scene.grasp.carry_turn_rate_rad_s, 0.5);
   EXPECT_DOUBLE_EQ(scene.grasp.symmetry_tolerance_m, 0.0);
   EXPECT_DOUBLE_EQ(scene.grasp.carry_turn_tolerance_rad, 0.1);
+  EXPECT_DOUBLE_EQ(scene.grasp.release_gap_m, 0.02);
+  EXPECT_DOUBLE_EQ(scene.grasp.switch_posture_rad, 0.5);
+  EXPECT_DOUBLE_EQ(scene.grasp.posture_window_m, 0.0);
   EXPECT_DOUBLE_EQ(scene.grasp.carry_tolerance_m, defaults.carry_tolerance_m);
   EXPECT_DOUBLE_EQ(scene.grasp.pregrasp_distance_m, defaults.pregrasp_distance_m);
   EXPECT_EQ(scene.grasp.observer.candidates, 4);
