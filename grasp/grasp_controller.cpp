@@ -238,6 +238,7 @@ void GraspController::give_up_candidate(double t_s) {
   // reached without collision.
   observer_.reseed(*chosen_, q_cmd_);
   chosen_.reset();
+  given_up_s_ = t_s;
   detour_.clear();
   blocked_approaches_ = 0;
   if (++blocked_candidates_ > config_.max_blocked_candidates) {
@@ -260,7 +261,7 @@ int nearest_good_candidate(const std::vector<GraspCandidate>& candidates, int be
   return chosen;
 }
 
-void GraspController::choose_candidate() {
+void GraspController::choose_candidate(double t_s) {
   const std::vector<GraspCandidate>& c = observer_.candidates();
   const auto at = [&](int i) -> const GraspCandidate& { return c[static_cast<std::size_t>(i)]; };
   const auto usable = [&](int i) { return at(i).feasible && at(i).inside; };
@@ -273,15 +274,18 @@ void GraspController::choose_candidate() {
   }
   const std::optional<int> best = observer_.best();
   if (!best) return;
+  const bool recently_given_up = t_s - given_up_s_ < config_.stall_s;
   // Hysteresis: a settled candidate takes over only when clearly nearer the centre, and never
   // during the final approach (the hand is at the object: a new target would sweep it across).
   const bool settled = at(*best).age >= config_.observer.alpha_ticks && phase_ != GraspPhase::PreGrasp;
   if (!chosen_ || (settled && usable(*chosen_) &&
                    at(*best).centre_distance_m < at(*chosen_).centre_distance_m - config_.switch_improvement_m) ||
       (!usable(*chosen_) && unusable_ticks_ > config_.chosen_patience_ticks / 2)) {
-    chosen_ = nearest_good_candidate(c, *best, q_cmd_, config_.posture_window_m);
+    // Just after a give-up the nearest posture is mostly the given-up grasp again (re-seeded at
+    // the arm): then the best.
+    chosen_ = recently_given_up ? *best : nearest_good_candidate(c, *best, q_cmd_, config_.posture_window_m);
     unusable_ticks_ = 0;
-  } else if (phase_ != GraspPhase::PreGrasp && usable(*chosen_)) {
+  } else if (phase_ != GraspPhase::PreGrasp && !recently_given_up && usable(*chosen_)) {
     // About as good a grasp in a settled posture much nearer the arm (the arm was dragged away,
     // say): take it, rather than going round to the far posture.
     const int nearer = nearest_good_candidate(c, *best, q_cmd_, config_.posture_window_m);
@@ -398,7 +402,7 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
       }
       // Observe: one step of every candidate, re-cost, rank; follow the chosen one.
       observer_.update(q_cmd_, *in.object, in.environment);
-      choose_candidate();
+      choose_candidate(t);
       if (!chosen_) {
         if (no_grasp_since_s_ < 0.0) no_grasp_since_s_ = t;
         if (t - no_grasp_since_s_ > config_.no_grasp_timeout_s) {

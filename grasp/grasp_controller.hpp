@@ -160,7 +160,7 @@ class GraspController {
  private:
   void enter(GraspPhase phase, double t_s);
   void retry(GraspFailure reason, double t_s);
-  void choose_candidate();
+  void choose_candidate(double t_s);
   std::vector<Eigen::VectorXd> pregrasp_path(const GraspCandidate& candidate);
   std::vector<Eigen::VectorXd> detour_above(const TrackedCuboid& object);
   Eigen::VectorXd lift_target(double height_m);
@@ -201,6 +201,7 @@ class GraspController {
   Eigen::VectorXd q_detour_start_;        // where the detour started: the hand rises from there first
   int detours_ = 0;
   int blocked_candidates_ = 0;   // candidates given up because the way to them collided
+  double given_up_s_ = -1e9;     // when the last one was given up
   void give_up_candidate(double t_s);
   Eigen::VectorXd q_star_, q_pre_;
   std::vector<Eigen::VectorXd> via_;                                     // the pre-grasp path of the target
