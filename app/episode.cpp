@@ -469,7 +469,7 @@ json run_episode(const physics::Scene& scene, const EpisodeOptions& options) {
     summary["failure"] = success ? json(nullptr) : json(grasp::failure_name(failure));
     summary["target_lift_m"] = lift_m;
     if (!goals.empty()) summary["goal_error_m"] = goal_error_m;
-    // In a scene that carries, the max is the tick that plans a carry segment (plan_carry).
+    // In a scene that carries, the max is usually the tick that plans a carry segment (plan_carry).
     summary["control_ms_per_tick"] = to_json(stats(control_ms));
     summary["control_rate_hz"] = 1.0 / control_dt;
     summary["robots"] = json::array();

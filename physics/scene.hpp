@@ -111,8 +111,8 @@ struct GraspTask {
   /// gives from one half and takes at the other, so the hands do not meet.
   double height_fraction = 0.0;
   /// This robot's min_approach_alignment (see grasp::ObserverConfig), replacing the scene-wide
-  /// value of grasp.observer; absent: that value. Lets a taker come at the object from its partner's
-  /// opposite side while the giver keeps the half-space.
+  /// value of grasp.observer; absent: that value. Lets a hand-over taker approach straight towards
+  /// its partner while the giver keeps the half-space.
   std::optional<double> min_approach_alignment;
 };
 
