@@ -307,7 +307,7 @@ json run_episode(const physics::Scene& scene, const EpisodeOptions& options) {
           const grasp::GraspController& g = *c.controller;
           std::vector<CandidateMarker> markers;
           for (const grasp::GraspCandidate& candidate : g.observer().candidates()) {
-            markers.push_back({candidate.T_world_tcp, candidate.feasible && candidate.inside});
+            markers.push_back({candidate.T_world_tcp, candidate.usable()});
           }
           const bool approaching = c.last.phase == grasp::GraspPhase::Approach || c.last.phase == grasp::GraspPhase::PreGrasp;
           if (approaching) {

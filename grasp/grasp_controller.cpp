@@ -254,7 +254,7 @@ int nearest_good_candidate(const std::vector<GraspCandidate>& candidates, int be
   double chosen_gap = (candidates[static_cast<std::size_t>(best)].q - q).squaredNorm();
   for (int i = 0; i < static_cast<int>(candidates.size()); ++i) {
     const GraspCandidate& c = candidates[static_cast<std::size_t>(i)];
-    if (!(c.feasible && c.inside) || c.centre_distance_m > limit_m) continue;
+    if (!c.usable() || c.centre_distance_m > limit_m) continue;
     const double gap = (c.q - q).squaredNorm();
     if (gap < chosen_gap) chosen = i, chosen_gap = gap;
   }
@@ -264,7 +264,7 @@ int nearest_good_candidate(const std::vector<GraspCandidate>& candidates, int be
 void GraspController::choose_candidate(double t_s) {
   const std::vector<GraspCandidate>& c = observer_.candidates();
   const auto at = [&](int i) -> const GraspCandidate& { return c[static_cast<std::size_t>(i)]; };
-  const auto usable = [&](int i) { return at(i).feasible && at(i).inside; };
+  const auto usable = [&](int i) { return at(i).usable(); };
   // A followed candidate that was re-seeded is a new candidate: drop it at once.
   if (chosen_ && at(*chosen_).age < chosen_age_) chosen_.reset();
   // The followed candidate survives short lapses (tracking noise flickers feasibility).
@@ -489,7 +489,7 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
       // At the grasp configuration, with the measured TCP there too: close.
       kin_.update(in.q);
       const double tcp_error_m = (kin_.tcp_pose().translation() - T_world_tcp_target_.translation()).norm();
-      const bool usable = candidate.feasible && candidate.inside;
+      const bool usable = candidate.usable();
       if (phase_ == GraspPhase::PreGrasp && usable && m.arrived && tcp_error_m < config_.grasp_position_tolerance_m) {
         extent_m_ = candidate.closing_extent_m;
         gripper_cmd_m_ = config_.gripper_closed_m;

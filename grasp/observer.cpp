@@ -100,8 +100,8 @@ std::vector<Eigen::Matrix3d> cuboid_symmetries(const Eigen::Vector3d& size_m, do
 }
 
 bool ranks_before(const GraspCandidate& a, const GraspCandidate& b, double tie_m) {
-  const bool a_ok = a.feasible && a.inside;
-  const bool b_ok = b.feasible && b.inside;
+  const bool a_ok = a.usable();
+  const bool b_ok = b.usable();
   if (a_ok != b_ok) return a_ok;
   if (std::abs(a.centre_distance_m - b.centre_distance_m) > tie_m) return a.centre_distance_m < b.centre_distance_m;
   return a.home_cost < b.home_cost;
@@ -321,7 +321,7 @@ void GraspObserver::update(const Eigen::VectorXd& q_t, const TrackedCuboid& obje
   best_.reset();
   for (int i = 0; i < static_cast<int>(candidates_.size()); ++i) {
     const GraspCandidate& c = candidates_[static_cast<std::size_t>(i)];
-    if (!(c.feasible && c.inside)) continue;
+    if (!c.usable()) continue;
     if (!best_ || ranks_before(c, candidates_[static_cast<std::size_t>(*best_)], config_.ranking_tie_m)) best_ = i;
   }
 }

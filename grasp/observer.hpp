@@ -91,6 +91,8 @@ struct GraspCandidate {
   double closing_extent_m = 0.0;     ///< the cuboid's extent along that axis
   double min_distance_m = 0.0;       ///< nearest robot shape to the object, table or other robots
   bool feasible = false;             ///< inside, graspable extent, collision free, within limits
+  /// Feasible and TCP inside: the ranking's and the controller's requirement.
+  bool usable() const { return feasible && inside; }
 };
 
 /// The point the position task pulls the TCP to: the cuboid centre moved along the cuboid axis

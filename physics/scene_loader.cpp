@@ -118,6 +118,8 @@ struct Range {
   static Range positive() { return interval(0.0, true, std::numeric_limits<double>::infinity(), false); }
   static Range non_negative() { return interval(0.0, false, std::numeric_limits<double>::infinity(), false); }
   static Range unit() { return interval(0.0, false, 1.0, false); }
+  /// A threshold on the dot product of unit vectors that some direction can still meet.
+  static Range alignment() { return interval(-1.0, false, 0.9, false); }
   static Range above(double bound, std::string why) {
     return interval(bound, true, std::numeric_limits<double>::infinity(), false, std::move(why));
   }
@@ -905,8 +907,8 @@ void read_grasp_settings(const Node& node, grasp::GraspConfig& config) {
                       {"max_opening_m", &O::max_opening_m, positive},
                       {"opening_tolerance_m", &O::opening_tolerance_m, non_negative},
                       {"max_penetration_m", &O::max_penetration_m, non_negative},
-                      {"min_approach_down", &O::min_approach_down, Range::interval(-1.0, false, 0.9, false)},
-                      {"min_approach_alignment", &O::min_approach_alignment, Range::interval(-1.0, false, 0.9, false)}},
+                      {"min_approach_down", &O::min_approach_down, Range::alignment()},
+                      {"min_approach_alignment", &O::min_approach_alignment, Range::alignment()}},
                      {{"candidates", &O::candidates, 1, 1000}, {"reseed_age_ticks", &O::reseed_age_ticks, 1, 1000000}});
   }
   if (const auto motion = node.find("motion")) {
@@ -1529,7 +1531,7 @@ Scene read_scene(const Node& root, const std::filesystem::path& file) {
                    Range::interval(-0.5, false, 0.5, false, "from the bottom (-0.5) to the top (0.5) of the object"));
         if (task->has("min_approach_alignment")) {
           double alignment = 0.0;
-          task->read("min_approach_alignment", alignment, Range::interval(-1.0, false, 0.9, false));
+          task->read("min_approach_alignment", alignment, Range::alignment());
           grasp_task.min_approach_alignment = alignment;
         }
         if (!grasp_task.give_to.empty() && grasp_task.carry_to.empty()) {
