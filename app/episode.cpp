@@ -164,7 +164,13 @@ json run_episode(const physics::Scene& scene, const EpisodeOptions& options) {
                                                                        to_vector(scene.robots[r].q_home_rad), config),
                           {}});
     const physics::GraspTask& task = *scene.robots[r].grasp;
-    controlled.back().controller->set_plan({task.carry_to, !task.give_to.empty(), !task.take_from.empty()});
+    grasp::GraspPlan plan{task.carry_to, !task.give_to.empty(), !task.take_from.empty(), std::nullopt};
+    // A taker knows where its partner will present the object: the end of the partner's carry.
+    if (const std::optional<std::size_t> giver = task.take_from.empty() ? std::nullopt : scene.find_robot(task.take_from)) {
+      const std::vector<Eigen::Isometry3d>& giver_carry = scene.robots[*giver].grasp->carry_to;
+      if (!giver_carry.empty()) plan.meet_at = giver_carry.back();
+    }
+    controlled.back().controller->set_plan(std::move(plan));
   }
   // The controller of a robot by name (hand-over partners), and the one whose result counts: the
   // taker of a hand-over, else the first.
@@ -355,7 +361,8 @@ json run_episode(const physics::Scene& scene, const EpisodeOptions& options) {
         // Hand-over signals between the partners (what they would tell each other over the network).
         const physics::GraspTask& task = *scene.robots[c.robot].grasp;
         if (const grasp::GraspController* giver = task.take_from.empty() ? nullptr : controller_of(task.take_from)) {
-          input.partner_coming = giver->phase() == grasp::GraspPhase::Carry || giver->phase() == grasp::GraspPhase::Present;
+          input.partner_coming = giver->phase() == grasp::GraspPhase::Lift || giver->phase() == grasp::GraspPhase::Carry ||
+                                 giver->phase() == grasp::GraspPhase::Present;
           input.partner_presenting = giver->phase() == grasp::GraspPhase::Present &&
                                      t - giver->phase_start_s() > giver->config().present_settle_s;
           // Released once the giver's open fingers are off the object: carrying it away earlier

@@ -347,6 +347,16 @@ Eigen::VectorXd GraspController::lift_target(double height_m) {
   return solve_tcp_pose(kin_, q_cmd_, T, config_.ik).q;
 }
 
+Eigen::VectorXd GraspController::tcp_speed_limited(const Eigen::VectorXd& q_next, double speed_mps, double dt_s) {
+  // Over one tick the TCP's displacement is linear in the joint step.
+  kin_.update(q_cmd_);
+  const Eigen::Vector3d p_from = kin_.tcp_pose().translation();
+  kin_.update(q_next);
+  const double moved_m = (kin_.tcp_pose().translation() - p_from).norm();
+  const double max_m = speed_mps * dt_s;
+  return moved_m > max_m ? Eigen::VectorXd(q_cmd_ + (max_m / moved_m) * (q_next - q_cmd_)) : q_next;
+}
+
 std::optional<Eigen::Isometry3d> GraspController::kinematic_map(const Eigen::VectorXd& q) {
   if (!T_tcp_object_) return std::nullopt;
   kin_.update(q);
@@ -396,12 +406,20 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
         // Hold still until the tracker has the object again; if that takes long, the hand itself
         // may hide the object from the camera: back off slowly towards home.
         if (t - lost_since_s_ > config_.lost_backoff_s) {
-          q_cmd_ = motion_.limited_step(q_cmd_, q_home_, config_.pregrasp_speed_fraction * dt_s);
+          q_cmd_ = tcp_speed_limited(motion_.limited_step(q_cmd_, q_home_, dt_s), config_.pregrasp_speed_mps, dt_s);
         }
         break;
       }
-      // Observe: one step of every candidate, re-cost, rank; follow the chosen one.
-      observer_.update(q_cmd_, *in.object, in.environment);
+      // Hand-over taker while the giver still moves the object: go only as far as the stand-off;
+      // the final approach waits until the object is held still at the hand-over pose.
+      // Once the giver has let go (the object fell in the hand-over, say), the taker picks it up
+      // wherever it is, like any grasp.
+      const bool wait_at_standoff = plan_.take && !in.partner_released && !in.partner_presenting;
+      // Observe: one step of every candidate, re-cost, rank; follow the chosen one. While the
+      // partner brings the object, the grasp is planned where it will be presented.
+      const TrackedCuboid observed =
+          wait_at_standoff && plan_.meet_at ? TrackedCuboid{*plan_.meet_at, in.object->size_m} : *in.object;
+      observer_.update(q_cmd_, observed, in.environment);
       choose_candidate(t);
       if (!chosen_) {
         if (no_grasp_since_s_ < 0.0) no_grasp_since_s_ = t;
@@ -430,7 +448,7 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
         q_star_ = candidate.q;
         T_world_tcp_target_ = candidate.T_world_tcp;
         via_ = pregrasp_path(candidate);
-        if (!detour_.empty()) detour_ = detour_above(*in.object);
+        if (!detour_.empty()) detour_ = detour_above(observed);
       }
       q_pre_ = via_.front();
 
@@ -448,16 +466,11 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
       double s_pre = 0.0;
       for (std::size_t k = 0; k <= detour_.size(); ++k) s_pre += (T[k + 1] - T[k]).norm();
       const bool final_segment = at.s >= s_pre - motion_.config().tau_rad;
-      const double speed = final_segment ? config_.pregrasp_speed_fraction : 1.0;
-      // Hand-over taker while the giver still moves the object: go only as far as the stand-off;
-      // the final approach waits until the object is held still at the hand-over pose.
-      // Once the giver has let go (the object fell in the hand-over, say), the taker picks it up
-      // wherever it is, like any grasp.
-      const bool wait_at_standoff = plan_.take && !in.partner_released && !in.partner_presenting;
       const MotionStep m = wait_at_standoff
                                ? motion_.step(q_cmd_, q_pre_, detour_, &*in.object, in.environment, dt_s)   // T = q0 -> [detour] -> q_pre
-                               : motion_.step(q_cmd_, q_star_, via, &*in.object, in.environment, speed * dt_s);
-      q_cmd_ = m.q_next;
+                               : motion_.step(q_cmd_, q_star_, via, &*in.object, in.environment, dt_s);
+      // The final approach at the pre-grasp TCP speed (within the joint limits of the step).
+      q_cmd_ = final_segment && !wait_at_standoff ? tcp_speed_limited(m.q_next, config_.pregrasp_speed_mps, dt_s) : m.q_next;
       out.backstep = m.backstep;
       out.blocking = m.blocking;
       // Stalled: backstepping at the same place, T blocked and q* not moving (the backstep limit
@@ -469,7 +482,7 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
       } else if (m.backstep && t - stall_since_s_ > config_.stall_s) {
         if (detour_.empty()) {
           q_detour_start_ = q_cmd_;
-          detour_ = detour_above(*in.object);
+          detour_ = detour_above(observed);
           ++detours_;
         } else {
           give_up_candidate(t);

@@ -45,7 +45,7 @@ struct GraspConfig {
   PoseIkConfig ik;
   double control_rate_hz = 120.0;          ///< ticks of observer + controller per second
   double pregrasp_distance_m = 0.08;       ///< pre-grasp stand-off of the TCP back along the approach axis
-  double pregrasp_speed_fraction = 0.35;   ///< share of the motion speed for pre-grasp -> grasp
+  double pregrasp_speed_mps = 0.08;        ///< TCP speed limit for pre-grasp -> grasp (and the lost back-off)
   int pregrasp_waypoints = 4;              ///< configurations on the TCP's straight line from the stand-off to the grasp
   int max_blocked_approaches = 2;          ///< final approaches ending in a backstep before the candidate is re-seeded
   int max_blocked_candidates = 6;          ///< candidates given up because the way to them collides; more: failure collision
@@ -77,7 +77,7 @@ struct GraspConfig {
   double lost_timeout_s = 4.0;             ///< tracking lost this long: failure tracking_lost
   double lost_backoff_s = 1.0;             ///< lost this long while approaching: back off towards home (the hand may be what hides the object)
   double no_grasp_timeout_s = 8.0;         ///< no feasible candidate this long: failure no_feasible_grasp
-  double carry_speed_mps = 0.1;            ///< the object's speed while carried through the plan's poses
+  double carry_speed_mps = 0.15;           ///< the object's speed while carried through the plan's poses
   double carry_turn_rate_rad_s = 1.0;      ///< the object's turn rate while carried
   double carry_tolerance_m = 0.01;         ///< a carry pose counts as reached within this distance
   double carry_turn_tolerance_rad = 0.05;  ///< a planned carry path must end this near the pose's orientation
@@ -94,6 +94,11 @@ struct GraspPlan {
   std::vector<Eigen::Isometry3d> carry_to;  ///< object poses (world) to carry it through after the lift
   bool give = false;  ///< at the last carry_to pose, present the object and let go once the partner holds it
   bool take = false;  ///< wait until a partner presents the object; grasp it from the partner's hand
+  /// Hand-over taker: the object pose (world) at which the partner will present it (the partner's
+  /// last carry_to pose). While the partner still carries the object there, the candidates are
+  /// computed for the tracked cuboid placed at this pose, so the arm goes straight to the stand-off
+  /// of the grasp it will make, instead of following the moving object.
+  std::optional<Eigen::Isometry3d> meet_at;
 };
 
 /// One tick's input.
@@ -164,6 +169,8 @@ class GraspController {
   std::vector<Eigen::VectorXd> pregrasp_path(const GraspCandidate& candidate);
   std::vector<Eigen::VectorXd> detour_above(const TrackedCuboid& object);
   Eigen::VectorXd lift_target(double height_m);
+  /// The step from the command to q_next, shortened so that the TCP moves at most speed_mps * dt_s.
+  Eigen::VectorXd tcp_speed_limited(const Eigen::VectorXd& q_next, double speed_mps, double dt_s);
   void carry(const GraspInput& in, double dt_s);
   /// A carry segment planned at its start: configurations at equal steps of a straight line (and
   /// slerp) of the object or the TCP to the goal pose, as far as they are reachable and collision free.

@@ -835,7 +835,7 @@ void read_grasp_settings(const Node& node, grasp::GraspConfig& config) {
   read_settings<G>(node, config,
                    {{"control_rate_hz", &G::control_rate_hz, Range::interval(0.0, true, 1000.0, false)},
                     {"pregrasp_distance_m", &G::pregrasp_distance_m, non_negative},
-                    {"pregrasp_speed_fraction", &G::pregrasp_speed_fraction, Range::interval(0.0, true, 1.0, false)},
+                    {"pregrasp_speed_mps", &G::pregrasp_speed_mps, Range::positive()},
                     {"grasp_position_tolerance_m", &G::grasp_position_tolerance_m, positive},
                     {"switch_improvement_m", &G::switch_improvement_m, non_negative},
                     {"switch_posture_rad", &G::switch_posture_rad, non_negative},

@@ -16,6 +16,11 @@ namespace thorgrasp::physics {
 namespace {
 constexpr double kMargin_m = 0.001;       // collision margin of every shape
 constexpr double kFingerSpeed_mps = 0.05;  // how fast the gripper target moves (per finger)
+// The gripper target leads the fingers by at most this: closed on an object, the force-limited
+// motor still squeezes with its full force (the lead asks for more than its speed clamp), and an
+// open command moves the fingers at once, as a real gripper does, instead of first winding the
+// target back from where it ran on to while the fingers stood on the object.
+constexpr double kFingerLead_m = 0.002;
 constexpr double kArmMotorGain = 0.1;      // fraction of the position error corrected per step
 constexpr double kMinLinkMass_kg = 1e-3;   // massless URDF links (frames) get this
 constexpr double kMinInertia_kgm2 = 1e-6;
@@ -446,6 +451,8 @@ void World::step() {
     if (robot.finger_motor) {
       const double step_m = kFingerSpeed_mps * dt;
       robot.finger_ramped_m += std::clamp(robot.finger_target_m - robot.finger_ramped_m, -step_m, step_m);
+      const double finger_m = robot.finger_position_m();
+      robot.finger_ramped_m = std::clamp(robot.finger_ramped_m, finger_m - kFingerLead_m, finger_m + kFingerLead_m);
       robot.finger_motor->setPositionTarget(robot.finger_ramped_m, 1.0);
       robot.finger_motor->setVelocityTarget(0.0, 1.0);
     }

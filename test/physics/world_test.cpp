@@ -228,6 +228,30 @@ TEST(World, ClosingGripperHoldsABoxAndReportsItsWidth) {
   EXPECT_LT(std::abs(offset.y()), 0.003);
 }
 
+TEST(World, AGripperClosedOnABoxOpensAtItsFingerSpeedAtOnce) {
+  // Closed on a 5 cm box for a second (the command, 0, lies 2.5 cm inside the box per finger),
+  // then told to open: the fingers leave the box at once, each at the gripper's 0.05 m/s, so
+  // 0.2 s later the width is 5 cm + 2 x 0.05 m/s x 0.2 s = 7 cm.
+  Scene scene = scene_with_panda();
+  scene.physics.gravity_mps2 = Eigen::Vector3d::Zero();
+  World probe(scene);
+  ObjectSpec box;
+  box.name = "box";
+  box.shape = ShapeSpec::box({0.05, 0.05, 0.05});
+  box.mass_kg = 0.1;
+  box.T_world_object = probe.robot_state(0).T_world_tcp;
+  scene.objects.push_back(box);
+  World world(scene);
+  const Eigen::VectorXd q = world.robot_state(0).q_rad;
+  world.command(0, RobotCommand{q, 0.0});
+  run_for(world, 1.5);
+  const double closed_m = world.robot_state(0).gripper_width_m;
+  ASSERT_NEAR(closed_m, 0.05, 0.003);
+  world.command(0, RobotCommand{q, 0.08});
+  run_for(world, 0.2);
+  EXPECT_NEAR(world.robot_state(0).gripper_width_m, closed_m + 2.0 * 0.05 * 0.2, 0.005);
+}
+
 TEST(World, TwoRobotsStandWhereTheirBasesArePlaced) {
   Scene scene = scene_with_panda();
   RobotSpec second = scene.robots[0];
