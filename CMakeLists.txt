@@ -18,6 +18,7 @@ if(THORGRASP_SANITIZE)
 endif()
 
 # ---- Third-party dependencies (Debian 12 packages, see setup.sh) ----
+find_package(Threads REQUIRED)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs videoio dnn)
 set(OpenGL_GL_PREFERENCE GLVND)

@@ -476,8 +476,13 @@ json run_episode(const physics::Scene& scene, const EpisodeOptions& options) {
     summary["failure"] = success ? json(nullptr) : json(grasp::failure_name(failure));
     summary["target_lift_m"] = lift_m;
     if (!goals.empty()) summary["goal_error_m"] = goal_error_m;
-    // In a scene that carries, the max is usually the tick that plans a carry segment (plan_carry).
     summary["control_ms_per_tick"] = to_json(stats(control_ms));
+    // Carry segments are planned beside the control loop (not part of a tick): their wall time.
+    std::vector<double> carry_plan_ms;
+    for (const ControlledRobot& c : controlled) {
+      carry_plan_ms.insert(carry_plan_ms.end(), c.controller->carry_plan_ms().begin(), c.controller->carry_plan_ms().end());
+    }
+    if (!carry_plan_ms.empty()) summary["carry_plan_ms"] = to_json(stats(carry_plan_ms));
     summary["control_rate_hz"] = 1.0 / control_dt;
     summary["robots"] = json::array();
     for (const ControlledRobot& c : controlled) {

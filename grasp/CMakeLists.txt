@@ -2,6 +2,7 @@
 # urdfdom is a private dependency of the one file that reads robot descriptions.
 add_library(thorgrasp_grasp
   backstepping.cpp
+  carry_plan.cpp
   collision_model.cpp
   grasp_controller.cpp
   ik.cpp
@@ -11,5 +12,5 @@ add_library(thorgrasp_grasp
 )
 target_include_directories(thorgrasp_grasp PUBLIC "${PROJECT_SOURCE_DIR}")
 target_link_libraries(thorgrasp_grasp
-  PUBLIC Eigen3::Eigen
+  PUBLIC Eigen3::Eigen Threads::Threads
   PRIVATE urdfdom::urdfdom_model thorgrasp_warnings)

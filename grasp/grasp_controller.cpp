@@ -72,114 +72,40 @@ bool GraspController::holding() const {
 
 void GraspController::after_lift(const Environment& environment, double t_s) {
   carry_index_ = 0;
+  carry_replans_ = 0;
   if (plan_.carry_to.empty()) {
     enter(GraspPhase::Hold, t_s);
     return;
   }
-  plan_carry(environment);
+  request_carry_plan(environment, t_s);
   enter(GraspPhase::Carry, t_s);
 }
 
-bool GraspController::carry_reaches(const PoseIkResult& r) const {
-  return r.position_error_m <= 0.5 * config_.carry_tolerance_m && r.rotation_error_rad <= config_.carry_turn_tolerance_rad;
-}
-
-GraspController::CarryPath GraspController::carry_path(const Eigen::Isometry3d& T_world_goal, bool object_line,
-                                                        const Environment& environment) {
-  // A straight line from where the command holds the object to the goal pose, orientation
-  // slerped, at steps of at most 1 cm and 0.05 rad, of the object's centre (object_line; the TCP
-  // follows as T_world_object(s) * T_tcp_object^-1) or of the TCP; each step solved from the
-  // previous configuration. The path ends before the first step that misses its pose (a joint
-  // limit, out of reach) or runs the arm into the table or another robot.
-  CarryPath path;
-  kin_.update(q_cmd_);
-  const Eigen::Isometry3d T_object_tcp = object_line ? T_tcp_object_->inverse() : Eigen::Isometry3d::Identity();
-  const Eigen::Isometry3d T_start = kin_.tcp_pose() * T_object_tcp.inverse();
-  const Eigen::Isometry3d T_goal = object_line ? T_world_goal : T_world_goal * T_tcp_object_->inverse();
-  path.distance_m = (T_goal.translation() - T_start.translation()).norm();
-  const Eigen::Quaterniond q_start(T_start.linear()), q_goal(T_goal.linear());
-  path.turn_rad = q_start.angularDistance(q_goal);
-  path.steps = std::clamp(static_cast<int>(std::ceil(std::max(path.distance_m / 0.01, path.turn_rad / 0.05))), 1, 200);
-  path.q.push_back(q_cmd_);
-  for (int i = 1; i <= path.steps; ++i) {
-    const double s = static_cast<double>(i) / path.steps;
-    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-    T.translation() = T_start.translation() + s * (T_goal.translation() - T_start.translation());
-    T.linear() = q_start.slerp(s, q_goal).toRotationMatrix();
-    const PoseIkResult r = solve_tcp_pose(kin_, path.q.back(), T * T_object_tcp, config_.ik);
-    if (!carry_reaches(r) || motion_.collides(r.q, nullptr, environment)) break;
-    path.joint_rad += (r.q - path.q.back()).norm();
-    path.q.push_back(r.q);
+void GraspController::request_carry_plan(const Environment& environment, double t_s) {
+  // The plan is computed beside the control loop, from copies of what it needs, and taken up
+  // carry_plan_s later (blocking only if it is not done by then): the control tick stays short,
+  // and the result does not depend on how fast the computation ran.
+  CarryRequest request{kin_, motion_, q_cmd_, q_home_, *T_tcp_object_, held_size_m_, plan_.carry_to[carry_index_],
+                       environment.table, {}, {}, config_.ik, config_.carry_tolerance_m,
+                       config_.carry_turn_tolerance_rad, config_.symmetry_tolerance_m};
+  for (const OtherRobot& other : environment.robots) {
+    request.robot_collision.push_back(*other.collision);
+    request.robot_kinematics.push_back(*other.kinematics);
   }
-  return path;
-}
-
-GraspController::CarryPath GraspController::joint_carry_path(const Eigen::Isometry3d& T_world_goal,
-                                                              const Environment& environment) {
-  // The joint-space line from the command to an IK solution of the goal (solved from the command,
-  // else from home), at steps of at most 0.02 rad, as far as it is collision free.
-  CarryPath path;
-  kin_.update(q_cmd_);
-  const Eigen::Isometry3d T_start = kin_.tcp_pose() * *T_tcp_object_;
-  path.distance_m = (T_world_goal.translation() - T_start.translation()).norm();
-  path.turn_rad = Eigen::Quaterniond(T_start.linear()).angularDistance(Eigen::Quaterniond(T_world_goal.linear()));
-  path.q.push_back(q_cmd_);
-  PoseIkConfig ik = config_.ik;
-  ik.iterations = 100;
-  std::optional<Eigen::VectorXd> q_goal;
-  for (const Eigen::VectorXd* start : {&q_cmd_, &q_home_}) {
-    const PoseIkResult r = solve_tcp_pose(kin_, *start, T_world_goal * T_tcp_object_->inverse(), ik);
-    if (carry_reaches(r)) {
-      q_goal = r.q;
-      break;
-    }
-  }
-  if (!q_goal) return path;
-  path.steps = std::clamp(static_cast<int>(std::ceil((*q_goal - q_cmd_).norm() / 0.02)), 1, 400);
-  for (int i = 1; i <= path.steps; ++i) {
-    const Eigen::VectorXd q = q_cmd_ + (static_cast<double>(i) / path.steps) * (*q_goal - q_cmd_);
-    if (motion_.collides(q, nullptr, environment)) break;
-    path.joint_rad += (q - path.q.back()).norm();
-    path.q.push_back(q);
-  }
-  return path;
-}
-
-void GraspController::plan_carry(const Environment& environment) {
-  // A cuboid at pose G is the same cuboid at G * S for each of its symmetries S, and the tracked
-  // box frame may be any of them. For each, a straight line of the object and one of the TCP; of
-  // the paths that get there, the one that moves the joints least; if none does, the one that gets
-  // farthest (the object then ends off the goal, held).
-  std::vector<Eigen::Isometry3d> goals;
-  for (const Eigen::Matrix3d& S : cuboid_symmetries(held_size_m_, config_.symmetry_tolerance_m)) {
-    Eigen::Isometry3d G = plan_.carry_to[carry_index_];
-    G.linear() = G.linear() * S;
-    goals.push_back(G);
-  }
-  std::optional<CarryPath> best;
-  for (const Eigen::Isometry3d& G : goals) {
-    for (const bool object_line : {true, false}) {
-      CarryPath path = carry_path(G, object_line, environment);
-      const bool better = !best || (path.complete() && (!best->complete() || path.joint_rad < best->joint_rad)) ||
-                          (!path.complete() && !best->complete() && path.q.size() > best->q.size());
-      if (better) best = std::move(path);
-    }
-  }
-  // No straight line gets there: the joint-space line to an IK solution of the goal (the object
-  // then moves on an arc).
-  for (const Eigen::Isometry3d& G : goals) {
-    if (best->complete()) break;
-    CarryPath path = joint_carry_path(G, environment);
-    if (path.complete()) best = std::move(path);
-  }
-  carry_ = std::move(*best);
-  carry_s_ = 0.0;
-  carry_arrived_s_ = -1.0;
+  carry_plan_ = std::async(std::launch::async, plan_carry, std::move(request));
+  carry_plan_due_s_ = t_s + config_.carry_plan_s;
 }
 
 void GraspController::carry(const GraspInput& in, double dt_s) {
-  // Along the planned path at the carry speed and turn rate (the path's share s of the straight
-  // line), interpolating the planned configurations.
+  // Holding still until the segment's plan is due; then along the planned path at the carry speed
+  // and turn rate (the path's share s of the straight line), interpolating the planned configurations.
+  if (carry_plan_.valid()) {
+    if (in.t_s < carry_plan_due_s_) return;
+    carry_ = carry_plan_.get();
+    carry_plan_ms_.push_back(carry_.plan_ms);
+    carry_s_ = 0.0;
+    carry_arrived_s_ = -1.0;
+  }
   const double full_joint_rad = carry_.joint_rad * carry_.steps / std::max<double>(1.0, static_cast<double>(carry_.q.size() - 1));
   const double ds = std::min({config_.carry_speed_mps * dt_s / std::max(carry_.distance_m, 1e-12),
                               config_.carry_turn_rate_rad_s * dt_s / std::max(carry_.turn_rad, 1e-12),
@@ -203,9 +129,19 @@ void GraspController::carry(const GraspInput& in, double dt_s) {
   const bool reached = (kin_.tcp_pose().translation() - p_end).norm() < config_.carry_tolerance_m ||
                        in.t_s - carry_arrived_s_ > config_.carry_settle_s;
   if (!reached) return;
+  // A plan that ends short of its pose may have been blocked by something that moves on (the
+  // giver's hand at its stand-off, going home): wait carry_settle_s at its end, then plan the
+  // same pose again from there, at most carry_replans times.
+  if (!carry_.complete() && carry_replans_ < config_.carry_replans) {
+    if (in.t_s - carry_arrived_s_ <= config_.carry_settle_s) return;
+    ++carry_replans_;
+    request_carry_plan(in.environment, in.t_s);
+    return;
+  }
+  carry_replans_ = 0;
   if (carry_index_ + 1 < plan_.carry_to.size()) {
     ++carry_index_;
-    plan_carry(in.environment);
+    request_carry_plan(in.environment, in.t_s);
     return;
   }
   enter(plan_.give ? GraspPhase::Present : GraspPhase::Hold, in.t_s);

@@ -5,11 +5,13 @@
 // has: joint angles, the gripper width and the tracked cuboid (nullopt while the tracker is lost).
 
 #include <Eigen/Geometry>
+#include <future>
 #include <optional>
 #include <string>
 #include <vector>
 
 #include "grasp/backstepping.hpp"
+#include "grasp/carry_plan.hpp"
 #include "grasp/ik.hpp"
 #include "grasp/observer.hpp"
 
@@ -83,6 +85,8 @@ struct GraspConfig {
   double carry_turn_tolerance_rad = 0.05;  ///< a planned carry path must end this near the pose's orientation
   double symmetry_tolerance_m = 0.005;     ///< edges of the held cuboid this near in length are interchangeable at a carry pose
   double carry_settle_s = 1.0;             ///< ... or this long after the command got there (the arm cannot get nearer)
+  int carry_replans = 2;                   ///< a carry plan that ends short of its pose is planned again this many times, carry_settle_s apart
+  double carry_plan_s = 0.05;              ///< a carry segment's plan is taken up this long after the segment starts (the arm holds still)
   double present_settle_s = 0.5;           ///< hand-over: held still this long before the partner may take it
   double release_s = 0.8;                  ///< hand-over: the most time given to the opening fingers
   double release_gap_m = 0.01;             ///< ... they are open once each finger is this far off the held width
@@ -154,6 +158,7 @@ class GraspController {
   int backsteps() const { return motion_.backsteps(); }
   int detours() const { return detours_; }   ///< stalls that sent T over the object
   std::optional<double> time_lifted_s() const { return time_lifted_s_; }   ///< first time the lift completed
+  const std::vector<double>& carry_plan_ms() const { return carry_plan_ms_; }   ///< wall time of each carry plan
   const GraspObserver& observer() const { return observer_; }
   std::optional<int> chosen() const { return chosen_; }       ///< the candidate being followed
   const Kinematics& kinematics() const { return kin_; }
@@ -172,19 +177,7 @@ class GraspController {
   /// The step from the command to q_next, shortened so that the TCP moves at most speed_mps * dt_s.
   Eigen::VectorXd tcp_speed_limited(const Eigen::VectorXd& q_next, double speed_mps, double dt_s);
   void carry(const GraspInput& in, double dt_s);
-  /// A carry segment planned at its start: configurations at equal steps of a straight line (and
-  /// slerp) of the object or the TCP to the goal pose, as far as they are reachable and collision free.
-  struct CarryPath {
-    std::vector<Eigen::VectorXd> q;   // q[0]: the command at the start; q[k]: step k of `steps`
-    int steps = 1;
-    double distance_m = 0.0, turn_rad = 0.0;   // of the whole straight line
-    double joint_rad = 0.0;                    // joint-space length of q
-    bool complete() const { return static_cast<int>(q.size()) == steps + 1; }
-  };
-  CarryPath carry_path(const Eigen::Isometry3d& T_world_goal, bool object_line, const Environment& environment);
-  CarryPath joint_carry_path(const Eigen::Isometry3d& T_world_goal, const Environment& environment);
-  bool carry_reaches(const PoseIkResult& r) const;   // a carry step's IK is on its pose
-  void plan_carry(const Environment& environment);
+  void request_carry_plan(const Environment& environment, double t_s);
   void after_lift(const Environment& environment, double t_s);
 
   GraspConfig config_;
@@ -232,6 +225,10 @@ class GraspController {
   double carry_arrived_s_ = -1.0;   // when the carry command reached the current pose
   bool backed_off_ = false;  // hand-over giver: at the stand-off after letting go
   CarryPath carry_;        // the current carry segment's plan
+  std::future<CarryPath> carry_plan_;   // the next segment's plan while it is computed
+  double carry_plan_due_s_ = 0.0;       // when it is taken up
+  int carry_replans_ = 0;               // plans of the current pose after the first
+  std::vector<double> carry_plan_ms_;   // how long each plan took to compute
   double carry_s_ = 0.0;   // the command's share of it
   double lift_height_m_ = 0.0;
   int retries_ = 0;

@@ -835,7 +835,7 @@ void read_grasp_settings(const Node& node, grasp::GraspConfig& config) {
   read_settings<G>(node, config,
                    {{"control_rate_hz", &G::control_rate_hz, Range::interval(0.0, true, 1000.0, false)},
                     {"pregrasp_distance_m", &G::pregrasp_distance_m, non_negative},
-                    {"pregrasp_speed_mps", &G::pregrasp_speed_mps, Range::positive()},
+                    {"pregrasp_speed_mps", &G::pregrasp_speed_mps, positive},
                     {"grasp_position_tolerance_m", &G::grasp_position_tolerance_m, positive},
                     {"switch_improvement_m", &G::switch_improvement_m, non_negative},
                     {"switch_posture_rad", &G::switch_posture_rad, non_negative},
@@ -867,6 +867,7 @@ void read_grasp_settings(const Node& node, grasp::GraspConfig& config) {
                     {"carry_turn_tolerance_rad", &G::carry_turn_tolerance_rad, positive},
                     {"symmetry_tolerance_m", &G::symmetry_tolerance_m, non_negative},
                     {"carry_settle_s", &G::carry_settle_s, non_negative},
+                    {"carry_plan_s", &G::carry_plan_s, non_negative},
                     {"present_settle_s", &G::present_settle_s, non_negative},
                     {"release_s", &G::release_s, non_negative},
                     {"release_gap_m", &G::release_gap_m, non_negative},
@@ -876,7 +877,8 @@ void read_grasp_settings(const Node& node, grasp::GraspConfig& config) {
                     {"chosen_patience_ticks", &G::chosen_patience_ticks, 0, 100000},
                     {"pregrasp_waypoints", &G::pregrasp_waypoints, 1, 100},
                     {"max_blocked_approaches", &G::max_blocked_approaches, 1, 1000},
-                    {"max_blocked_candidates", &G::max_blocked_candidates, 0, 100000}},
+                    {"max_blocked_candidates", &G::max_blocked_candidates, 0, 100000},
+                    {"carry_replans", &G::carry_replans, 0, 100}},
                    {"observer", "motion", "ik"});
   if (config.gripper_closed_m > config.gripper_open_m) {
     node.fail("expected gripper_closed_m <= gripper_open_m, got " + format_number(config.gripper_closed_m) + " > " +

@@ -660,6 +660,7 @@ TEST_F(SceneFiles, GraspSettingsFromJsonReachTheScene) {
     "control_rate_hz": 60, "lift_m": 0.15, "gripper_open_m": 0.07, "gripper_closed_m": 0.01, "max_retries": 3,
     "carry_turn_rate_rad_s": 0.5, "symmetry_tolerance_m": 0.0, "carry_turn_tolerance_rad": 0.1,
     "release_gap_m": 0.02, "switch_posture_rad": 0.5, "posture_window_m": 0.0,
+    "pregrasp_speed_mps": 0.05, "carry_plan_s": 0.1, "carry_replans": 0,
     "observer": {"candidates": 4, "alpha_ticks": 20, "lambda_random": 5, "margin_hand_m": -0.001,
                  "reseed_age_ticks": 100, "min_approach_down": 0.5},
     "motion": {"tau_rad": 0.03, "speed_radps": 0.4, "margin_table_m": 0.0},
@@ -685,6 +686,9 @@ TEST_F(SceneFiles, GraspSettingsFromJsonReachTheScene) {
   EXPECT_DOUBLE_EQ(scene.grasp.release_gap_m, 0.02);
   EXPECT_DOUBLE_EQ(scene.grasp.switch_posture_rad, 0.5);
   EXPECT_DOUBLE_EQ(scene.grasp.posture_window_m, 0.0);
+  EXPECT_DOUBLE_EQ(scene.grasp.pregrasp_speed_mps, 0.05);
+  EXPECT_DOUBLE_EQ(scene.grasp.carry_plan_s, 0.1);
+  EXPECT_EQ(scene.grasp.carry_replans, 0);
   EXPECT_DOUBLE_EQ(scene.grasp.carry_tolerance_m, defaults.carry_tolerance_m);
   EXPECT_DOUBLE_EQ(scene.grasp.pregrasp_distance_m, defaults.pregrasp_distance_m);
   EXPECT_EQ(scene.grasp.observer.candidates, 4);
