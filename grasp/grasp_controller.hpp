@@ -225,11 +225,11 @@ class GraspController {
   double carry_arrived_s_ = -1.0;   // when the carry command reached the current pose
   bool backed_off_ = false;  // hand-over giver: at the stand-off after letting go
   CarryPath carry_;        // the current carry segment's plan
+  double carry_s_ = 0.0;   // the command's share of it
   std::future<CarryPath> carry_plan_;   // the next segment's plan while it is computed
   double carry_plan_due_s_ = 0.0;       // when it is taken up
   int carry_replans_ = 0;               // plans of the current pose after the first
   std::vector<double> carry_plan_ms_;   // how long each plan took to compute
-  double carry_s_ = 0.0;   // the command's share of it
   double lift_height_m_ = 0.0;
   int retries_ = 0;
   std::optional<double> time_lifted_s_;
