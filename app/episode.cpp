@@ -144,30 +144,30 @@ json run_episode(const physics::Scene& scene, const EpisodeOptions& options) {
   }
   for (std::size_t r = 0; r < world.robot_count(); ++r) {
     if (!scene.robots[r].grasp) continue;
+    const physics::GraspTask& task = *scene.robots[r].grasp;
     grasp::GraspConfig config = scene.grasp;
     config.observer.seed = scene.seed * 0x9E3779B97F4A7C15ull + 101 + r;
-    config.observer.grasp_height_fraction = scene.robots[r].grasp->height_fraction;
-    if (scene.robots[r].grasp->min_approach_alignment) {
-      config.observer.min_approach_alignment = *scene.robots[r].grasp->min_approach_alignment;
-    }
+    config.observer.grasp_height_fraction = task.height_fraction;
+    if (task.min_approach_alignment) config.observer.min_approach_alignment = *task.min_approach_alignment;
     // In a hand-over each robot grasps from its own side, approaching towards the partner's base,
     // so the other half of the object stays free for the partner's hand.
-    const std::string& partner = !scene.robots[r].grasp->give_to.empty() ? scene.robots[r].grasp->give_to
-                                                                          : scene.robots[r].grasp->take_from;
-    if (const std::optional<std::size_t> other = partner.empty() ? std::nullopt : scene.find_robot(partner)) {
-      Eigen::Vector3d towards =
-          scene.robots[*other].T_world_base.translation() - scene.robots[r].T_world_base.translation();
+    const std::string& partner_name = !task.give_to.empty() ? task.give_to : task.take_from;
+    const physics::RobotSpec* partner = nullptr;
+    if (const std::optional<std::size_t> p = partner_name.empty() ? std::nullopt : scene.find_robot(partner_name)) {
+      partner = &scene.robots[*p];
+    }
+    if (partner) {
+      Eigen::Vector3d towards = partner->T_world_base.translation() - scene.robots[r].T_world_base.translation();
       towards.z() = 0.0;
       if (towards.norm() > 1e-6) config.observer.approach_direction = towards.normalized();
     }
     controlled.push_back({r, std::make_unique<grasp::GraspController>(world.robot_model(r), scene.robots[r].T_world_base,
                                                                        to_vector(scene.robots[r].q_home_rad), config),
                           {}});
-    const physics::GraspTask& task = *scene.robots[r].grasp;
     grasp::GraspPlan plan{task.carry_to, !task.give_to.empty(), !task.take_from.empty(), std::nullopt};
     // A taker knows where its partner will present the object: the end of the partner's carry.
-    if (const std::optional<std::size_t> giver = task.take_from.empty() ? std::nullopt : scene.find_robot(task.take_from)) {
-      const std::vector<Eigen::Isometry3d>& giver_carry = scene.robots[*giver].grasp->carry_to;
+    if (plan.take && partner) {
+      const std::vector<Eigen::Isometry3d>& giver_carry = partner->grasp->carry_to;
       if (!giver_carry.empty()) plan.meet_at = giver_carry.back();
     }
     controlled.back().controller->set_plan(std::move(plan));
