@@ -121,6 +121,32 @@ TEST(World, PushMovesTheCanByAboutThePushPath) {
   EXPECT_GT(T.linear().col(2).z(), std::cos(5.0 * M_PI / 180.0));  // still upright
 }
 
+TEST(World, APhaseTriggerStartsItsEventWhenTheRobotEntersThePhase) {
+  // "During close": the push waits while the controller reports approach, and starts on the step
+  // at which the robot's phase becomes close.
+  Scene scene = scene_with_panda();
+  scene.objects.push_back(pringles_can({0.5, 0.1, 0.115}));
+  PushObject push;
+  push.object = "can";
+  push.direction = {0.0, -1.0, 0.0};
+  push.distance_m = 0.05;
+  push.speed_mps = 0.25;
+  Trigger during_close;
+  during_close.kind = Trigger::Kind::Phase;
+  during_close.phase = "close";
+  during_close.robot = "panda";
+  scene.perturbations.push_back(PerturbationSpec{"shove", during_close, push});
+  World world(scene);
+  world.set_phase(0, "approach");
+  run_for(world, 1.0);
+  EXPECT_EQ(world.events()[0].status, EventState::Status::Waiting);
+  const double close_s = world.time_s();
+  world.set_phase(0, "close");
+  run_for(world, 0.1);
+  ASSERT_NE(world.events()[0].status, EventState::Status::Waiting);
+  EXPECT_NEAR(world.events()[0].start_s, close_s, world.dt_s() + 1e-9);
+}
+
 TEST(World, DisplaceArmMovesTheLinkByAboutTheDisplacementAndTheArmReturns) {
   Scene scene = scene_with_panda();
   DisplaceArm drag;
