@@ -1,14 +1,26 @@
 find_package(benchmark REQUIRED)
 
-# The episode loop, video and benchmarks; main.cpp alone includes CLI11.
+# The steppable episode, its stages and subscribers (log, video, summary), the commands and the
+# benchmarks; main.cpp alone includes CLI11.
 add_library(thorgrasp_app
   bench.cpp
   bench_grasp.cpp
   bench_registration.cpp
   bench_siamese.cpp
   episode.cpp
+  episode_log.cpp
+  episode_model.cpp
+  episode_summary.cpp
+  episode_video.cpp
   metrics.cpp
   plot.cpp
+  run.cpp
+  stage_camera.cpp
+  stage_command.cpp
+  stage_control.cpp
+  stage_observe.cpp
+  stage_physics.cpp
+  stage_track.cpp
   stress.cpp
   target_detection.cpp
   track_eval.cpp

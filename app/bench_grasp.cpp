@@ -56,6 +56,7 @@ void register_grasp_benchmarks(const physics::Scene& scene) {
     const grasp::RobotModel model = grasp::load_urdf(robot.urdf_file);
     const double dt = 1.0 / config.control_rate_hz;
     auto controller = std::make_unique<grasp::GraspController>(model, robot.T_world_base, q_home, config);
+    auto observer = std::make_unique<grasp::GraspObserver>(model, robot.T_world_base, q_home, config.observer);
     grasp::GraspInput input;
     input.q = q_home;
     input.gripper_width_m = 0.08;
@@ -63,12 +64,13 @@ void register_grasp_benchmarks(const physics::Scene& scene) {
     input.environment = table_environment(table);
     int ticks = 0;
     for (auto _ : state) {
-      const grasp::GraspOutput out = controller->step(input, dt);
+      const grasp::GraspOutput out = grasp::grasp_tick(*controller, *observer, input, dt);
       input.q = out.q_target;
       input.t_s += dt;
       if (++ticks % 240 == 0) {
         state.PauseTiming();
         controller = std::make_unique<grasp::GraspController>(model, robot.T_world_base, q_home, config);
+        observer = std::make_unique<grasp::GraspObserver>(model, robot.T_world_base, q_home, config.observer);
         input.q = q_home;
         input.t_s = 0.0;
         state.ResumeTiming();

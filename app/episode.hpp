@@ -1,45 +1,116 @@
 #pragma once
-// One episode of a scene: world -> camera -> (tracker) -> (observer) -> (controller) -> motors,
-// with the video, the per-frame log and the summary.
+// One episode of a scene as a steppable pipeline (MuJoCo's mj_step(m, d) in spirit): a const
+// EpisodeModel and the mutable state of the world, the tracker and each controlled robot.
+//
+//   Episode episode(model);            // reset to t = 0: world built, target detected
+//   episode.subscribe(log);            // log, video, metrics listen to what each stage produced
+//   while (!episode.done()) episode.step();   // one control tick
+//
+// `run`, `track-eval` and `stress` (through `run`) drive this one Episode; docs/design.md,
+// "Anatomy of a tick", lists the stages (app/stages.hpp) and where each lives.
 
-#include <filesystem>
-#include <functional>
-#include <nlohmann/json.hpp>
+#include <memory>
 #include <optional>
+#include <random>
+#include <vector>
 
-#include "app/target_detection.hpp"
-#include "physics/renderer.hpp"
-#include "physics/scene.hpp"
-#include "physics/world.hpp"
+#include "app/episode_model.hpp"
+#include "app/stages.hpp"
 
 namespace thorgrasp::app {
 
-/// One tracking-camera frame of an episode, handed to EpisodeOptions::on_frame (track-eval feeds
-/// it to the trackers it compares, with the same kinematic-map guess the episode's tracker got).
-struct FrameTap {
-  double t_s = 0.0;
-  std::uint64_t frame = 0;                      ///< 0: the frame trackers are initialized with
-  const physics::RenderOutput* camera = nullptr;
-  std::optional<perception::Pose> guess;        ///< the kinematic map while a robot holds the target
-  const physics::World* world = nullptr;        ///< ground truth, for scoring only
-  std::size_t target = 0;
-  const TargetDetection* start = nullptr;       ///< the top-down detection of the target
+/// What one camera frame produced: the image and, with a tracker, the track stage's output.
+struct SensedFrame {
+  CameraFrame camera;
+  std::optional<TrackOutput> track;
 };
 
-/// What `thorgrasp run` was asked to write and how.
-struct EpisodeOptions {
-  std::optional<std::filesystem::path> video;    ///< MP4 (H.264, else MPEG-4) at the tracking camera's rate
-  std::optional<std::filesystem::path> log;      ///< one JSON line per tracking-camera frame
-  std::optional<std::filesystem::path> summary;  ///< the summary JSON
-  std::optional<double> duration_s;              ///< overrides the scene's episode length
-  bool progress = true;                          ///< progress lines on stderr
-  std::string tracker = "thor-gicp";             ///< tracker of the target, or "none"
-  std::optional<std::size_t> target;             ///< the tracked object when no robot has a grasp task (default 0)
-  std::function<void(const FrameTap&)> on_frame;  ///< optional: called with every tracking-camera frame
+/// What one control tick produced, stage by stage.
+struct TickOutput {
+  std::uint64_t tick = 0;                 ///< index of the tick (0: the first after reset)
+  double t_s = 0.0;                       ///< simulated time at its start
+  std::vector<SensedFrame> frames;        ///< tracking-camera frames taken during the tick (at 30 Hz camera / 120 Hz control: 0 or 1)
+  bool controlled = false;                ///< whether the observe and control stages ran (robots with grasp tasks)
+  std::vector<grasp::GraspOutput> control;   ///< per controlled robot (EpisodeModel::controlled order)
+  std::vector<double> physics_us;         ///< wall time of each physics step of the tick
 };
 
-/// Runs the episode; returns the summary (also written to options.summary when set).
-/// Throws std::runtime_error when an output cannot be written.
-nlohmann::json run_episode(const physics::Scene& scene, const EpisodeOptions& options);
+class Episode;
+
+/// Listens to an episode: the JSONL log, the video, the metrics and the summary are subscribers.
+/// Each call happens when the stage's output exists, with the episode in the state it produced
+/// it in (a frame is published before the tick's control runs, as a camera driver would deliver it).
+class EpisodeSubscriber {
+ public:
+  virtual ~EpisodeSubscriber() = default;
+  /// After reset: the world at t = 0, the target detected.
+  virtual void on_reset(const Episode& episode) {}
+  /// After the camera and track stages of a frame.
+  virtual void on_frame(const Episode& episode, const SensedFrame& frame) {}
+  /// After the observe, control and command stages of a tick (before its physics steps).
+  virtual void on_control(const Episode& episode, const TickOutput& tick) {}
+  /// After the whole tick.
+  virtual void on_tick(const Episode& episode, const TickOutput& tick) {}
+};
+
+class Episode {
+ public:
+  /// Builds the state and resets it with the scene's seed. The model must outlive the episode.
+  /// Throws std::runtime_error (naming the file) when a mesh, a URDF or the EGL context fails, or
+  /// when tracking needs a detection camera that the scene does not have.
+  explicit Episode(const EpisodeModel& model);
+  ~Episode();
+  Episode(const Episode&) = delete;
+  Episode& operator=(const Episode&) = delete;
+
+  /// Back to t = 0 with the scene's seed, or with another seed for the camera noise, the detection
+  /// and the observers (the scene's `random` ranges are drawn when the scene is loaded, not here).
+  void reset();
+  void reset(std::uint64_t seed);
+  /// Advances one control tick: steps_per_control physics steps (fewer at the very end).
+  void step();
+  /// Simulated time (s).
+  double time() const;
+  /// Whether the episode's duration has been simulated.
+  bool done() const { return step_ >= model_->total_steps; }
+  std::uint64_t seed() const { return seed_; }
+
+  /// Adds a subscriber (not owned; it must outlive the episode's steps).
+  void subscribe(EpisodeSubscriber& subscriber) { subscribers_.push_back(&subscriber); }
+
+  // ---- read access to the state and to what each stage produced ----
+  const EpisodeModel& model() const { return *model_; }
+  const physics::World& world() const { return *world_; }
+  /// The renderer's own view of the world, for subscribers that render more (the video's overview).
+  physics::WorldView& view() const { return *view_; }
+  const std::string& renderer() const { return renderer_description_; }
+  const TrackerState& tracker() const { return tracker_; }
+  /// What the controllers see now: the tracked cuboid, nullopt while lost (or without a tracker).
+  const std::optional<grasp::TrackedCuboid>& tracked() const { return tracked_; }
+  const std::vector<ControlledRobotState>& robots() const { return robots_; }
+  /// What the last step() produced.
+  const TickOutput& last_tick() const { return tick_; }
+  std::uint64_t frames() const { return frame_; }
+  std::uint64_t physics_steps() const { return step_; }
+
+ private:
+  void sense(TickOutput& tick);
+  void observe_and_control(TickOutput& tick, double t_s);
+
+  const EpisodeModel* model_;
+  std::uint64_t seed_ = 0;
+  std::unique_ptr<physics::Renderer> renderer_;   // the EGL context outlives resets
+  std::string renderer_description_;
+  std::unique_ptr<physics::World> world_;
+  std::unique_ptr<physics::WorldView> view_;
+  std::mt19937_64 camera_rng_;
+  TrackerState tracker_;
+  std::optional<grasp::TrackedCuboid> tracked_;
+  RobotsInView robots_in_view_;
+  std::vector<ControlledRobotState> robots_;
+  std::uint64_t step_ = 0, frame_ = 0, tick_index_ = 0;
+  TickOutput tick_;
+  std::vector<EpisodeSubscriber*> subscribers_;
+};
 
 }  // namespace thorgrasp::app

@@ -7,7 +7,7 @@
 #include <limits>
 
 #include "app/bench.hpp"
-#include "app/episode.hpp"
+#include "app/run.hpp"
 #include "app/stress.hpp"
 #include "app/track_eval.hpp"
 #include "physics/scene.hpp"
@@ -23,7 +23,8 @@ int main(int argc, char** argv) {
 
   // thorgrasp run SCENE [--video] [--log] [--summary] [--seed] [--randomize] [--duration] [--quiet]
   std::string scene_file;
-  app::EpisodeOptions options;
+  app::RunOptions options;
+  std::string tracker = "thor-gicp";
   std::string video, log, summary;
   std::optional<std::uint64_t> seed;
   std::optional<double> duration;
@@ -37,7 +38,7 @@ int main(int argc, char** argv) {
   run->add_option("--seed", seed, "random seed (overrides the scene's)");
   run->add_option("--duration", duration, "episode length in seconds (overrides the scene's)")
       ->check(CLI::PositiveNumber);
-  run->add_option("--tracker", options.tracker, "tracker of the first object: thor-gicp, thor-gicp-pcl, particle or none")
+  run->add_option("--tracker", tracker, "tracker of the first object: thor-gicp, thor-gicp-pcl, particle or none")
       ->capture_default_str();
   run->add_flag("--randomize", randomize, "sample the scene's random ranges with the seed");
   run->add_flag("--quiet,-q", quiet, "no progress on stderr");
@@ -107,6 +108,7 @@ int main(int argc, char** argv) {
       if (!summary.empty()) options.summary = summary;
       options.duration_s = duration;
       options.progress = !quiet;
+      options.tracker = app::parse_tracker(tracker);
       const nlohmann::json result = app::run_episode(scene, options);
       std::cout << result.dump(2) << std::endl;
       return 0;

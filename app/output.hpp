@@ -1,10 +1,13 @@
 #pragma once
-// Output files of the commands: parent folders are created, failures name the file.
+// Output files of the commands (parent folders are created, failures name the file) and the JSON of poses.
 
+#include <Eigen/Geometry>
 #include <filesystem>
 #include <fstream>
 #include <stdexcept>
+#include <nlohmann/json.hpp>
 #include <string>
+#include <vector>
 
 namespace thorgrasp::app {
 
@@ -14,6 +17,15 @@ inline std::ofstream open_output(const std::filesystem::path& file, const std::s
   std::ofstream out(file);
   if (!out) throw std::runtime_error(file.string() + ": cannot write the " + what);
   return out;
+}
+
+/// A vector as a JSON array.
+inline nlohmann::json vec_json(const Eigen::VectorXd& v) { return std::vector<double>(v.data(), v.data() + v.size()); }
+
+/// A pose as {"position": [x, y, z], "quat_wxyz": [w, x, y, z]}.
+inline nlohmann::json pose_json(const Eigen::Isometry3d& T) {
+  const Eigen::Quaterniond q(T.linear());
+  return {{"position", vec_json(T.translation())}, {"quat_wxyz", {q.w(), q.x(), q.y(), q.z()}}};
 }
 
 }  // namespace thorgrasp::app

@@ -7,12 +7,11 @@
 #include <stdexcept>
 
 #include "app/episode.hpp"
+#include "app/episode_summary.hpp"
 #include "app/metrics.hpp"
 #include "app/output.hpp"
 #include "app/plot.hpp"
 #include "app/target_detection.hpp"
-#include "perception/particle_tracker.hpp"
-#include "perception/thor_gicp_tracker.hpp"
 #include "physics/world.hpp"
 #include "physics/world_view.hpp"
 
@@ -32,17 +31,53 @@ struct FrameRecord {
   double ms;
   double visible_fraction;
 };
-}  // namespace
 
-std::unique_ptr<perception::ObjectTracker> make_tracker(const std::string& name, const perception::TrackerConfig& config) {
-  if (name == "thor-gicp" || name == "thor-gicp-pcl") {
-    perception::ThorGicpConfig thor_gicp = config.thor_gicp;
-    if (name == "thor-gicp-pcl") thor_gicp.registration_backend = "pcl";
-    return std::make_unique<perception::ThorGicpTracker>(thor_gicp);
+// Feeds every tracking frame of the episode, with the episode's kinematic-map guess, to each
+// compared tracker and scores it against ground truth.
+class TrackerComparison : public EpisodeSubscriber {
+ public:
+  TrackerComparison(std::vector<std::unique_ptr<perception::ObjectTracker>>& trackers, std::size_t target,
+                    physics::Symmetry symmetry)
+      : trackers_(trackers), symmetry_(symmetry), visibility_(target), records(trackers.size()) {}
+
+  void on_frame(const Episode& episode, const SensedFrame& frame) override {
+    const perception::RgbdFrame& image = frame.camera.render.frame;
+    const TargetDetection& start = *episode.tracker().detection;
+    const double visible = visibility_.fraction(frame.camera);
+    const Eigen::Isometry3d T_true = episode.world().object_pose(episode.model().target);
+    const std::optional<perception::Pose> guess = frame.track ? frame.track->guess : std::nullopt;
+    for (std::size_t k = 0; k < trackers_.size(); ++k) {
+      const auto t0 = Clock::now();
+      perception::TrackResult result;
+      if (frame.camera.index == 0) {
+        trackers_[k]->initialize(image, start.object);
+        result.T_world_object = start.object.T_world_box;
+      } else {
+        result = trackers_[k]->track(image, guess);
+      }
+      const double ms = ms_since(t0);
+      records[k].push_back({frame.camera.t_s, pose_error(result.T_world_object * start.T_detected_true, T_true, symmetry_),
+                            result.lost, frame.camera.index == 0 ? 0.0 : ms, visible});
+    }
+    // Occluded intervals (for the plot): while an occluder is active.
+    occluded.clear();
+    for (const physics::EventState& e : episode.world().events()) {
+      if (e.type == "occluder" && e.start_s >= 0.0) occluded.emplace_back(e.start_s, e.end_s >= 0.0 ? e.end_s : frame.camera.t_s);
+    }
+    frames = frame.camera.index + 1;
   }
-  if (name == "particle") return perception::make_particle_tracker(config.particle);
-  throw std::invalid_argument("unknown tracker '" + name + "' (expected thor-gicp, thor-gicp-pcl or particle)");
-}
+
+ private:
+  std::vector<std::unique_ptr<perception::ObjectTracker>>& trackers_;
+  physics::Symmetry symmetry_;
+  TargetVisibility visibility_;
+
+ public:
+  std::vector<std::vector<FrameRecord>> records;
+  std::vector<std::pair<double, double>> occluded;
+  std::uint64_t frames = 0;
+};
+}  // namespace
 
 json run_track_eval(const physics::Scene& scene, const TrackEvalOptions& options) {
   // The target and the cameras.
@@ -56,52 +91,30 @@ json run_track_eval(const physics::Scene& scene, const TrackEvalOptions& options
   const physics::Symmetry symmetry = scene.objects[target].symmetry;
 
   std::vector<std::unique_ptr<perception::ObjectTracker>> trackers;
-  for (const std::string& name : options.trackers) trackers.push_back(make_tracker(name, scene.tracker));
+  for (const std::string& name : options.trackers) {
+    const TrackerKind kind = parse_tracker(name);
+    if (kind == TrackerKind::None) throw std::invalid_argument("track-eval compares trackers: 'none' is not one");
+    trackers.push_back(make_tracker(kind, scene.tracker));
+  }
 
   // Run the episode (closed loop when the scene has grasp tasks: the robots move as in `run`, the
   // episode's own THOR + G-ICP drives them) and feed every tracking frame, with the same
   // kinematic-map guess, to each compared tracker.
   bool grasping = false;
   for (const physics::RobotSpec& robot : scene.robots) grasping = grasping || robot.grasp.has_value();
-  EpisodeOptions episode;
-  episode.duration_s = options.duration_s;
-  episode.progress = options.progress;
-  episode.tracker = grasping ? "thor-gicp" : "none";
-  episode.target = target;
-  std::vector<std::vector<FrameRecord>> records(trackers.size());
-  std::uint64_t frame = 0;
-  double visible_at_start = 1.0;
-  std::vector<std::pair<double, double>> occluded;
-  json start_error;
-  episode.on_frame = [&](const FrameTap& tap) {
-    const physics::RenderOutput& out = *tap.camera;
-    const double visible = cv::countNonZero(out.segmentation == physics::segment::object(target));
-    if (tap.frame == 0) {
-      visible_at_start = std::max(1.0, visible);
-      start_error = tap.start->error;
-    }
-    const Eigen::Isometry3d T_true = tap.world->object_pose(target);
-    for (std::size_t k = 0; k < trackers.size(); ++k) {
-      const auto t0 = Clock::now();
-      perception::TrackResult result;
-      if (tap.frame == 0) {
-        trackers[k]->initialize(out.frame, tap.start->object);
-        result.T_world_object = tap.start->object.T_world_box;
-      } else {
-        result = trackers[k]->track(out.frame, tap.guess);
-      }
-      const double ms = ms_since(t0);
-      records[k].push_back({tap.t_s, pose_error(result.T_world_object * tap.start->T_detected_true, T_true, symmetry),
-                            result.lost, tap.frame == 0 ? 0.0 : ms, visible / visible_at_start});
-    }
-    // Occluded intervals (for the plot): while an occluder is active.
-    occluded.clear();
-    for (const physics::EventState& e : tap.world->events()) {
-      if (e.type == "occluder" && e.start_s >= 0.0) occluded.emplace_back(e.start_s, e.end_s >= 0.0 ? e.end_s : tap.t_s);
-    }
-    frame = tap.frame + 1;
-  };
-  const json episode_summary = run_episode(scene, episode);
+  const EpisodeModel model = make_episode_model(
+      scene, {options.duration_s, grasping ? TrackerKind::ThorGicp : TrackerKind::None, target, true});
+  Episode episode(model);
+  EpisodeMetrics episode_metrics;
+  episode.subscribe(episode_metrics);
+  TrackerComparison comparison(trackers, target, symmetry);
+  episode.subscribe(comparison);
+  while (!episode.done()) episode.step();
+  const json episode_summary = episode_metrics.summary(episode, 1.0);
+  const std::vector<std::vector<FrameRecord>>& records = comparison.records;
+  const std::vector<std::pair<double, double>>& occluded = comparison.occluded;
+  const std::uint64_t frame = comparison.frames;
+  const json& start_error = episode.tracker().detection->error;
 
   // Summary.
   json summary = {{"scene", scene.file.string()}, {"seed", scene.seed}, {"object", scene.objects[target].name},

@@ -3,14 +3,11 @@
 // scores them against ground truth (the paper's tracking experiments).
 
 #include <filesystem>
-#include <memory>
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
 #include <vector>
 
-#include "perception/tracker.hpp"
-#include "perception/tracker_config.hpp"
 #include "physics/scene.hpp"
 
 namespace thorgrasp::app {
@@ -24,11 +21,6 @@ struct TrackEvalOptions {
   std::optional<double> duration_s;
   bool progress = true;
 };
-
-/// A tracker by name: "thor-gicp", "thor-gicp-pcl" (PCL's GICP as the registration) or "particle",
-/// with the settings `config` gives it (a scene's "tracker" section). Throws std::invalid_argument
-/// for an unknown name.
-std::unique_ptr<perception::ObjectTracker> make_tracker(const std::string& name, const perception::TrackerConfig& config);
 
 /// Runs the evaluation; returns the summary (also written to options.summary when set).
 nlohmann::json run_track_eval(const physics::Scene& scene, const TrackEvalOptions& options);

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <stdexcept>
 
 namespace thorgrasp::grasp {
 
@@ -44,7 +45,6 @@ const char* failure_name(GraspFailure failure) {
 GraspController::GraspController(const RobotModel& model, const Eigen::Isometry3d& T_world_base,
                                  const Eigen::VectorXd& q_home, GraspConfig config)
     : config_(config),
-      observer_(model, T_world_base, q_home, config.observer),
       motion_(model, T_world_base, q_home, config.motion),
       kin_(model, T_world_base),
       q_home_(q_home),
@@ -168,11 +168,11 @@ void GraspController::retry(GraspFailure reason, double t_s) {
   enter(GraspPhase::Approach, t_s);
 }
 
-void GraspController::give_up_candidate(double t_s) {
+void GraspController::give_up_candidate(GraspOutput& out, double t_s) {
   // The way to the followed candidate collides (stalled after the detour, or its final approach
-  // keeps running into the object): re-seed it. When that keeps happening the object cannot be
-  // reached without collision.
-  observer_.reseed(*chosen_, q_cmd_);
+  // keeps running into the object): the observer re-seeds it. When that keeps happening the object
+  // cannot be reached without collision.
+  out.given_up = GiveUp{*chosen_, q_cmd_};
   chosen_.reset();
   given_up_s_ = t_s;
   detour_.clear();
@@ -197,8 +197,8 @@ int nearest_good_candidate(const std::vector<GraspCandidate>& candidates, int be
   return chosen;
 }
 
-void GraspController::choose_candidate(double t_s) {
-  const std::vector<GraspCandidate>& c = observer_.candidates();
+void GraspController::choose_candidate(const GraspObserver& observer, double t_s) {
+  const std::vector<GraspCandidate>& c = observer.candidates();
   const auto at = [&](int i) -> const GraspCandidate& { return c[static_cast<std::size_t>(i)]; };
   const auto usable = [&](int i) { return at(i).usable(); };
   // A followed candidate that was re-seeded is a new candidate: drop it at once.
@@ -208,7 +208,7 @@ void GraspController::choose_candidate(double t_s) {
     unusable_ticks_ = usable(*chosen_) ? 0 : unusable_ticks_ + 1;
     if (unusable_ticks_ > config_.chosen_patience_ticks) chosen_.reset();
   }
-  const std::optional<int> best = observer_.best();
+  const std::optional<int> best = observer.best();
   if (!best) return;
   const bool recently_given_up = t_s - given_up_s_ < config_.stall_s;
   // Hysteresis: a settled candidate takes over only when clearly nearer the centre, and never
@@ -299,9 +299,38 @@ std::optional<Eigen::Isometry3d> GraspController::kinematic_map(const Eigen::Vec
   return kin_.tcp_pose() * *T_tcp_object_;
 }
 
-GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
-  GraspOutput out;
+HandOverMessage GraspController::message() const {
+  HandOverMessage m;
+  m.phase = phase_;
+  if (plan_.give && !plan_.carry_to.empty()) m.present_pose = plan_.carry_to.back();
+  m.presenting = phase_ == GraspPhase::Present && t_s_ - phase_start_s_ > config_.present_settle_s;
+  m.released = let_go();
+  return m;
+}
+
+GraspOutput grasp_tick(GraspController& controller, GraspObserver& observer, const GraspInput& input, double dt_s) {
+  if (const std::optional<Observation> wanted = controller.sense(input, dt_s)) {
+    observer.update(wanted->q_t, wanted->object, input.environment);
+  }
+  GraspOutput out = controller.act(input, observer, dt_s);
+  if (out.given_up) observer.reseed(out.given_up->candidate, out.given_up->q);
+  return out;
+}
+
+namespace {
+// Hand-over taker while the giver still moves the object: it goes only as far as the stand-off;
+// the final approach waits until the object is held still at the hand-over pose. Once the giver
+// has let go (the object fell in the hand-over, say), the taker picks it up wherever it is.
+bool waits_at_standoff(const GraspPlan& plan, const GraspInput& in) {
+  const bool released = in.giver && in.giver->released;
+  const bool presenting = in.giver && in.giver->presenting;
+  return plan.take && !released && !presenting;
+}
+}  // namespace
+
+std::optional<Observation> GraspController::sense(const GraspInput& in, double dt_s) {
   const double t = in.t_s;
+  sensed_ = true;
   if (!started_) {
     q_cmd_ = in.q;
     last_width_m_ = in.gripper_width_m;
@@ -322,14 +351,37 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
   } else if (lost_since_s_ < 0.0) {
     lost_since_s_ = t;
   }
-  const double finger_speed_mps = std::abs(in.gripper_width_m - last_width_m_) / dt_s;
+  finger_speed_mps_ = std::abs(in.gripper_width_m - last_width_m_) / dt_s;
   last_width_m_ = in.gripper_width_m;
+
+  // Looking for a grasp: the observer steps every candidate towards the tracked cuboid. While the
+  // partner brings the object, the grasp is planned where it will be presented.
+  observation_.reset();
+  if ((phase_ == GraspPhase::Approach || phase_ == GraspPhase::PreGrasp) && in.object) {
+    const std::optional<Eigen::Isometry3d> meet_at = in.giver ? in.giver->present_pose : std::nullopt;
+    observation_ = Observation{q_cmd_, waits_at_standoff(plan_, in) && meet_at ? TrackedCuboid{*meet_at, in.object->size_m}
+                                                                                 : *in.object};
+  }
+  return observation_;
+}
+
+GraspOutput GraspController::act(const GraspInput& in, const GraspObserver& observer, double dt_s) {
+  if (!sensed_) throw std::logic_error("GraspController::act() without sense() in the same tick");
+  sensed_ = false;
+  GraspOutput out;
+  const double t = in.t_s;
+  t_s_ = t;
+  const bool partner_coming = in.giver && (in.giver->phase == GraspPhase::Lift || in.giver->phase == GraspPhase::Carry ||
+                                           in.giver->phase == GraspPhase::Present);
+  const bool partner_presenting = in.giver && in.giver->presenting;
+  const bool partner_released = in.giver && in.giver->released;
+  const bool partner_holding = in.taker && in.taker->phase == GraspPhase::TakeOver;
 
   switch (phase_) {
     case GraspPhase::Wait:
       // Hand-over taker: stay home, open, until the partner presents the object.
       gripper_cmd_m_ = config_.gripper_open_m;
-      if (in.partner_coming || in.partner_presenting) enter(GraspPhase::Approach, t);
+      if (partner_coming || partner_presenting) enter(GraspPhase::Approach, t);
       break;
     case GraspPhase::Approach:
     case GraspPhase::PreGrasp: {
@@ -346,17 +398,10 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
         }
         break;
       }
-      // Hand-over taker while the giver still moves the object: go only as far as the stand-off;
-      // the final approach waits until the object is held still at the hand-over pose.
-      // Once the giver has let go (the object fell in the hand-over, say), the taker picks it up
-      // wherever it is, like any grasp.
-      const bool wait_at_standoff = plan_.take && !in.partner_released && !in.partner_presenting;
-      // Observe: one step of every candidate, re-cost, rank; follow the chosen one. While the
-      // partner brings the object, the grasp is planned where it will be presented.
-      const TrackedCuboid observed =
-          wait_at_standoff && plan_.meet_at ? TrackedCuboid{*plan_.meet_at, in.object->size_m} : *in.object;
-      observer_.update(q_cmd_, observed, in.environment);
-      choose_candidate(t);
+      // Follow the chosen one of the candidates the observer stepped towards `observed` this tick.
+      const bool wait_at_standoff = waits_at_standoff(plan_, in);
+      const TrackedCuboid& observed = observation_->object;
+      choose_candidate(observer, t);
       if (!chosen_) {
         if (no_grasp_since_s_ < 0.0) no_grasp_since_s_ = t;
         if (t - no_grasp_since_s_ > config_.no_grasp_timeout_s) {
@@ -373,7 +418,7 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
         stall_since_s_ = t;
       }
       last_chosen_ = chosen_;
-      const GraspCandidate& candidate = observer_.candidates()[static_cast<std::size_t>(*chosen_)];
+      const GraspCandidate& candidate = observer.candidates()[static_cast<std::size_t>(*chosen_)];
       // The target follows the candidate; during pre-grasp it is held (a candidate still settling
       // in its null space would keep moving the end of T) unless the grasp pose itself moved.
       const bool target_moved =
@@ -421,7 +466,7 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
           detour_ = detour_above(observed);
           ++detours_;
         } else {
-          give_up_candidate(t);
+          give_up_candidate(out, t);
         }
         stall_gap_rad_ = gap_rad;
         stall_since_s_ = t;
@@ -430,7 +475,7 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
           final_segment && !m.backstep && !wait_at_standoff ? GraspPhase::PreGrasp : GraspPhase::Approach;
       // A final approach that keeps running into the object: that candidate cannot be executed.
       if (chosen_ && phase_ == GraspPhase::PreGrasp && now == GraspPhase::Approach && ++blocked_approaches_ >= config_.max_blocked_approaches) {
-        give_up_candidate(t);
+        give_up_candidate(out, t);
       }
       if (phase_ == GraspPhase::Failed) break;
       if (now != phase_) enter(now, t);
@@ -450,7 +495,7 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
     case GraspPhase::Close: {
       // Close force-limited until the fingers stop, then judge the width.
       gripper_cmd_m_ = config_.gripper_closed_m;
-      if (finger_speed_mps > config_.finger_stopped_mps || t - phase_start_s_ < config_.close_min_s) {
+      if (finger_speed_mps_ > config_.finger_stopped_mps || t - phase_start_s_ < config_.close_min_s) {
         stopped_since_s_ = -1.0;
         break;
       }
@@ -475,7 +520,7 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
       // from the map's guess. A hand-over taker's map guides the tracker once the giver lets go.
       T_tcp_object_ = T_tcp_grasp_object_;
       lift_height_m_ = 0.0;
-      enter(plan_.take && !in.partner_released ? GraspPhase::TakeOver : GraspPhase::Verify, t);
+      enter(plan_.take && !partner_released ? GraspPhase::TakeOver : GraspPhase::Verify, t);
       break;
     }
     case GraspPhase::TakeOver: {
@@ -485,7 +530,7 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
         retry(GraspFailure::Missed, t);
         break;
       }
-      if (!in.partner_released) break;
+      if (!partner_released) break;
       if (!time_lifted_s_) time_lifted_s_ = t;
       after_lift(in.environment, t);
       break;
@@ -516,7 +561,7 @@ GraspOutput GraspController::step(const GraspInput& in, double dt_s) {
       }
       if (phase_ == GraspPhase::Present) {
         // Held still at the hand-over pose; once the partner has closed on the object, let go.
-        if (in.partner_holding && t - phase_start_s_ > config_.present_settle_s) {
+        if (partner_holding && t - phase_start_s_ > config_.present_settle_s) {
           gripper_cmd_m_ = config_.gripper_open_m;
           enter(GraspPhase::Release, t);
         }

@@ -436,17 +436,18 @@ TEST(CarryPlan, EndsAboveATableInTheWay) {
 }
 
 
-// Ticks of a controller whose arm follows its command exactly, the gripper open, until `until`
-// returns true or `ticks` have passed; `each` sees every tick's output.
+// Ticks of a controller and its observer whose arm follows its command exactly, the gripper open,
+// until `each` returns false or `ticks` have passed; `each` sees every tick's output.
 template <typename Each>
-void run_controller(GraspController& controller, const GraspInput& input_template, int ticks, Each each) {
+void run_controller(GraspController& controller, GraspObserver& observer, const GraspInput& input_template, int ticks,
+                    Each each) {
   const double dt = 1.0 / controller.config().control_rate_hz;
   GraspInput in = input_template;
   in.q = home();
   in.gripper_width_m = 0.08;
   for (int tick = 0; tick < ticks; ++tick) {
     in.t_s = tick * dt;
-    const GraspOutput out = controller.step(in, dt);
+    const GraspOutput out = grasp_tick(controller, observer, in, dt);
     if (!each(out)) return;
     in.q = out.q_target;
   }
@@ -457,6 +458,7 @@ TEST(GraspController, TheFinalApproachMovesTheTcpAtThePreGraspSpeed) {
   // while before it the arm, at its joint speed, moves the TCP faster than that.
   const RobotModel model = load_urdf(kPandaUrdf);
   GraspController controller(model, Eigen::Isometry3d::Identity(), home());
+  GraspObserver observer(model, Eigen::Isometry3d::Identity(), home(), controller.config().observer);
   GraspInput input;
   input.object = standing_box(0.5, 0.05, 0.3, {0.05, 0.05, 0.15});
   input.environment = table_environment();
@@ -467,7 +469,7 @@ TEST(GraspController, TheFinalApproachMovesTheTcpAtThePreGraspSpeed) {
   double approach_max_mps = 0.0, pregrasp_max_mps = 0.0;
   int pregrasp_ticks = 0;
   bool closed = false;
-  run_controller(controller, input, 2000, [&](const GraspOutput& out) {
+  run_controller(controller, observer, input, 2000, [&](const GraspOutput& out) {
     kin.update(out.q_target);
     const double v = (kin.tcp_pose().translation() - p_last).norm() / dt;
     p_last = kin.tcp_pose().translation();
@@ -490,24 +492,26 @@ TEST(GraspController, AHandOverTakerHeadsForTheStandOffAtTheHandOverPose) {
   // stand-off, 8 cm back along the approach axis, without starting the final approach.
   const RobotModel model = load_urdf(kPandaUrdf);
   GraspController controller(model, Eigen::Isometry3d::Identity(), home());
+  GraspObserver observer(model, Eigen::Isometry3d::Identity(), home(), controller.config().observer);
   Eigen::Isometry3d meet = Eigen::Isometry3d::Identity();
   meet.translation() = Eigen::Vector3d(0.5, 0.0, 0.35);
-  controller.set_plan({{}, false, true, meet});
+  controller.set_plan({{}, false, true});
   GraspInput input;
   TrackedCuboid bar = standing_box(0.45, 0.25, 0.0, {0.04, 0.04, 0.2});
   bar.T_world_box.linear() = Eigen::AngleAxisd(M_PI / 2.0, Eigen::Vector3d::UnitX()).toRotationMatrix();   // lying
   bar.T_world_box.translation().z() = 0.02;
   input.object = bar;
   input.environment = table_environment();
-  input.partner_coming = true;
+  // The giver's message: lifting the bar, to be presented at `meet`.
+  input.giver = HandOverMessage{GraspPhase::Lift, meet, false, false};
   GraspOutput last;
-  run_controller(controller, input, 600, [&](const GraspOutput& out) {
+  run_controller(controller, observer, input, 600, [&](const GraspOutput& out) {
     EXPECT_NE(out.phase, GraspPhase::PreGrasp);
     last = out;
     return true;
   });
   ASSERT_TRUE(controller.chosen().has_value());
-  const GraspCandidate& c = controller.observer().candidates()[static_cast<std::size_t>(*controller.chosen())];
+  const GraspCandidate& c = observer.candidates()[static_cast<std::size_t>(*controller.chosen())];
   EXPECT_TRUE(c.usable());
   const Eigen::Vector3d grasp_m = c.T_world_tcp.translation();
   EXPECT_LT((grasp_m - meet.translation()).head<2>().norm(), 0.02);   // on the upright bar's axis

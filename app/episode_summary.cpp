@@ -1,0 +1,180 @@
+#include "app/episode_summary.hpp"
+
+#include <opencv2/core.hpp>
+
+#include "app/metrics.hpp"
+#include "app/output.hpp"
+
+namespace thorgrasp::app {
+
+namespace {
+
+using nlohmann::json;
+
+const char* status_name(physics::EventState::Status s) {
+  switch (s) {
+    case physics::EventState::Status::Waiting: return "waiting";
+    case physics::EventState::Status::Active: return "active";
+    case physics::EventState::Status::Done: return "done";
+  }
+  return "?";
+}
+
+json failure_json(grasp::GraspFailure failure) {
+  return failure == grasp::GraspFailure::None ? json(nullptr) : json(grasp::failure_name(failure));
+}
+
+json optional_json(const std::optional<double>& value) { return value ? json(*value) : json(nullptr); }
+
+}  // namespace
+
+double TargetVisibility::fraction(const CameraFrame& frame) {
+  const double visible_px = cv::countNonZero(frame.render.segmentation == physics::segment::object(target_));
+  if (frame.index == 0) reference_px_ = std::max(1.0, visible_px);
+  return visible_px / reference_px_;
+}
+
+void EpisodeMetrics::on_reset(const Episode& episode) {
+  *this = EpisodeMetrics();
+  visibility_ = TargetVisibility(episode.model().target);
+  z_at_close_ = episode.model().scene.objects.empty() ? 0.0
+                                                      : episode.model().scene.objects[episode.model().target].T_world_object.translation().z();
+}
+
+void EpisodeMetrics::on_frame(const Episode& episode, const SensedFrame& frame) {
+  render_ms_.push_back(frame.camera.render_ms);
+  min_visible_fraction_ = std::min(min_visible_fraction_, visibility_.fraction(frame.camera));
+  // Tracking errors against ground truth, after the detection's fixed offset from the true frame.
+  if (frame.track && frame.camera.index > 0) {
+    const EpisodeModel& m = episode.model();
+    tracker_ms_.push_back(frame.track->ms);
+    const PoseError e = pose_error(frame.track->result.T_world_object * episode.tracker().detection->T_detected_true,
+                                   episode.world().object_pose(m.target), m.scene.objects[m.target].symmetry);
+    position_errors_.push_back(e.position_m);
+    rotation_errors_.push_back(e.rotation_rad);
+    lost_frames_ += frame.track->result.lost ? 1 : 0;
+  }
+}
+
+void EpisodeMetrics::on_control(const Episode& episode, const TickOutput& tick) {
+  const EpisodeModel& m = episode.model();
+  for (std::size_t i = 0; i < tick.control.size(); ++i) {
+    control_ms_.push_back(episode.robots()[i].control_ms);
+    if (i == m.main && tick.control[i].phase == grasp::GraspPhase::Close) {
+      z_at_close_ = episode.world().object_pose(m.target).translation().z();
+    }
+  }
+}
+
+void EpisodeMetrics::on_tick(const Episode&, const TickOutput& tick) {
+  physics_us_.insert(physics_us_.end(), tick.physics_us.begin(), tick.physics_us.end());
+}
+
+json EpisodeMetrics::summary(const Episode& episode, double wall_s) const {
+  const EpisodeModel& m = episode.model();
+  const physics::Scene& scene = m.scene;
+  const physics::World& world = episode.world();
+  json summary = {{"scene", scene.file.string()},
+                  {"scene_name", scene.name},
+                  {"seed", episode.seed()},
+                  {"sim_time_s", world.time_s()},
+                  {"wall_time_s", wall_s},
+                  {"real_time_factor", world.time_s() / wall_s},
+                  {"physics_steps", m.total_steps},
+                  {"physics_dt_s", m.dt_s},
+                  {"camera_frames", episode.frames()},
+                  {"camera_rate_hz", m.tracking().rate_hz},
+                  {"render_ms_per_frame_median", stats(render_ms_).median},
+                  {"physics_us_per_step_median", stats(physics_us_).median},
+                  {"renderer", episode.renderer()}};
+  summary["events"] = json::array();
+  for (const physics::EventState& e : world.events()) {
+    summary["events"].push_back({{"name", e.name},
+                                 {"type", e.type},
+                                 {"status", status_name(e.status)},
+                                 {"start_s", e.start_s < 0 ? json(nullptr) : json(e.start_s)},
+                                 {"end_s", e.end_s < 0 ? json(nullptr) : json(e.end_s)}});
+  }
+  summary["objects"] = json::array();
+  for (std::size_t o = 0; o < scene.objects.size(); ++o) {
+    const Eigen::Isometry3d T_end = world.object_pose(o);
+    const Eigen::Isometry3d& T_start = scene.objects[o].T_world_object;
+    summary["objects"].push_back({{"name", scene.objects[o].name},
+                                  {"final_pose", pose_json(T_end)},
+                                  {"displacement_m", (T_end.translation() - T_start.translation()).norm()}});
+  }
+  if (const perception::ObjectTracker* tracker = episode.tracker().tracker.get()) {
+    const Stats ms = stats(tracker_ms_);
+    summary["tracking"] = {{"tracker", tracker->name()},
+                           {"object", scene.objects[m.target].name},
+                           {"detection_error", episode.tracker().detection->error},
+                           {"position_error_m", to_json(stats(position_errors_))},
+                           {"rotation_error_rad", to_json(stats(rotation_errors_))},
+                           {"lost_frames", lost_frames_},
+                           {"min_visible_fraction", min_visible_fraction_},
+                           {"ms_per_frame", {{"median", ms.median}, {"p95", ms.p95}}}};
+  }
+  if (m.controlled.empty()) return summary;
+
+  // The grasp: success from ground truth (the target held and lifted, or carried to its goal),
+  // the rest from the controllers.
+  const std::vector<ControlledRobotState>& robots = episode.robots();
+  const grasp::GraspController& g = robots[m.main].controller;
+  const std::size_t main_robot = m.controlled[m.main].robot;
+  const auto held = world.held_object(main_robot);
+  const double lift_m = world.object_pose(m.target).translation().z() - z_at_close_;
+  const std::vector<Eigen::Isometry3d>& goals = scene.robots[main_robot].grasp->carry_to;
+  const double goal_error_m = goals.empty() ? 0.0 : (world.object_pose(m.target).translation() - goals.back().translation()).norm();
+  const bool placed = goals.empty() ? lift_m >= scene.success.lift_m : goal_error_m <= scene.success.goal_tolerance_m;
+  const bool success = held && *held == m.target && placed && g.phase() == grasp::GraspPhase::Hold;
+  grasp::GraspFailure failure = grasp::GraspFailure::None;
+  if (!success) {
+    // The reason of the robot that failed: the main one, else a partner that failed first (a
+    // hand-over giver that never picked the object up).
+    grasp::GraspFailure partner_failure = grasp::GraspFailure::None;
+    for (const ControlledRobotState& r : robots) {
+      if (partner_failure == grasp::GraspFailure::None) partner_failure = r.controller.failure();
+    }
+    if (g.failure() != grasp::GraspFailure::None) {
+      failure = g.failure();
+    } else if (partner_failure != grasp::GraspFailure::None) {
+      failure = partner_failure;
+    } else if (g.phase() == grasp::GraspPhase::Hold) {
+      // Held to the end: short of the lift or off the goal; else the object left the hand.
+      failure = held && *held == m.target ? grasp::GraspFailure::OffGoal : grasp::GraspFailure::Dropped;
+    } else {
+      failure = grasp::GraspFailure::Timeout;
+    }
+  }
+  summary["success"] = success;
+  summary["time_to_grasp_s"] = success ? optional_json(g.time_lifted_s()) : json(nullptr);
+  summary["retries"] = g.retries();
+  summary["backsteps"] = g.backsteps();
+  summary["detours"] = g.detours();
+  summary["failure"] = success ? json(nullptr) : json(grasp::failure_name(failure));
+  summary["target_lift_m"] = lift_m;
+  if (!goals.empty()) summary["goal_error_m"] = goal_error_m;
+  summary["control_ms_per_tick"] = to_json(stats(control_ms_));
+  // Carry segments are planned beside the control loop (not part of a tick): their wall time.
+  std::vector<double> carry_plan_ms;
+  for (const ControlledRobotState& r : robots) {
+    carry_plan_ms.insert(carry_plan_ms.end(), r.controller.carry_plan_ms().begin(), r.controller.carry_plan_ms().end());
+  }
+  if (!carry_plan_ms.empty()) summary["carry_plan_ms"] = to_json(stats(carry_plan_ms));
+  summary["control_rate_hz"] = 1.0 / m.control_dt_s;
+  summary["robots"] = json::array();
+  for (std::size_t i = 0; i < robots.size(); ++i) {
+    const grasp::GraspController& c = robots[i].controller;
+    summary["robots"].push_back({{"name", scene.robots[m.controlled[i].robot].name},
+                                 {"phase", grasp::phase_name(c.phase())},
+                                 {"time_to_grasp_s", optional_json(c.time_lifted_s())},
+                                 {"failure", failure_json(c.failure())},
+                                 {"retries", c.retries()},
+                                 {"backsteps", c.backsteps()},
+                                 {"detours", c.detours()},
+                                 {"last_retry_reason", grasp::failure_name(c.last_retry_reason())}});
+  }
+  return summary;
+}
+
+}  // namespace thorgrasp::app

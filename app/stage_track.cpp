@@ -1,0 +1,41 @@
+// The track stage: THOR + G-ICP (or the baseline) follows the target into each camera frame.
+#include <chrono>
+
+#include "app/stages.hpp"
+#include "perception/particle_tracker.hpp"
+#include "perception/thor_gicp_tracker.hpp"
+
+namespace thorgrasp::app {
+
+std::unique_ptr<perception::ObjectTracker> make_tracker(TrackerKind kind, const perception::TrackerConfig& config) {
+  switch (kind) {
+    case TrackerKind::None: return nullptr;
+    case TrackerKind::ThorGicp: return std::make_unique<perception::ThorGicpTracker>(config.thor_gicp);
+    case TrackerKind::ThorGicpPcl: {
+      perception::ThorGicpConfig thor_gicp = config.thor_gicp;
+      thor_gicp.registration_backend = "pcl";
+      return std::make_unique<perception::ThorGicpTracker>(thor_gicp);
+    }
+    case TrackerKind::Particle: return perception::make_particle_tracker(config.particle);
+  }
+  return nullptr;
+}
+
+TrackOutput track(TrackerState& state, const CameraFrame& frame, const std::optional<perception::Pose>& guess) {
+  TrackOutput out;
+  if (frame.index == 0) {
+    // The first frame: the tracker takes the detected box as its template.
+    state.tracker->initialize(frame.render.frame, state.detection->object);
+    out.result.T_world_object = state.detection->object.T_world_box;
+  } else {
+    const auto start = std::chrono::steady_clock::now();
+    out.guess = guess;
+    out.result = state.tracker->track(frame.render.frame, guess);
+    out.ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+  }
+  // What the controllers see: the tracked cuboid with the detected size, nothing while lost.
+  if (!out.result.lost) out.cuboid = grasp::TrackedCuboid{out.result.T_world_object, state.detection->object.size_m};
+  return out;
+}
+
+}  // namespace thorgrasp::app

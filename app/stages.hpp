@@ -1,0 +1,122 @@
+#pragma once
+// The stages of one control tick, each a function of the episode's const model and the part of
+// the state it owns, with typed inputs and outputs (docs/design.md, "Anatomy of a tick"):
+//
+//   stage     file                   rate                     in -> out
+//   camera    app/stage_camera.cpp   tracking camera (30 Hz)  world -> CameraFrame (RGB-D + segmentation)
+//   track     app/stage_track.cpp    tracking camera          RgbdFrame, kinematic-map guess -> TrackOutput (cuboid)
+//   observe   app/stage_observe.cpp  control (120 Hz)         q_t, cuboid -> the robot's grasp candidates
+//   control   app/stage_control.cpp  control                  q_t, width, cuboid, candidates, partner -> GraspOutput
+//   command   app/stage_command.cpp  every physics step       GraspOutput / script -> motor targets
+//   physics   app/stage_physics.cpp  physics (240 Hz)         world -> world after dt
+//
+// app/episode.cpp calls them in this order and publishes what each produced to the subscribers.
+
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <random>
+#include <vector>
+
+#include "app/episode_model.hpp"
+#include "app/target_detection.hpp"
+#include "grasp/grasp_controller.hpp"
+#include "grasp/observer.hpp"
+#include "perception/tracker.hpp"
+#include "physics/renderer.hpp"
+#include "physics/world.hpp"
+#include "physics/world_view.hpp"
+
+namespace thorgrasp::app {
+
+// ---- camera ----
+
+/// One tracking-camera frame.
+struct CameraFrame {
+  std::uint64_t index = 0;          ///< 0: the frame the tracker is initialized with
+  double t_s = 0.0;                 ///< simulated time it was taken at
+  physics::RenderOutput render;     ///< RGB-D as a camera driver gives it, and the segmentation (ground truth)
+  double render_ms = 0.0;           ///< wall time of the render
+};
+
+/// Whether the tracking camera takes its next frame at time t_s.
+bool camera_due(const EpisodeModel& model, double t_s, std::uint64_t next_frame);
+/// Renders the tracking camera with its noise model (rng: the camera's own stream).
+CameraFrame render_camera(const EpisodeModel& model, const physics::World& world, physics::WorldView& view,
+                          std::mt19937_64& rng, std::uint64_t index);
+
+// ---- track ----
+
+/// What the track stage owns: the tracker of the target and where it started.
+struct TrackerState {
+  std::unique_ptr<perception::ObjectTracker> tracker;  ///< null with TrackerKind::None
+  std::optional<TargetDetection> detection;            ///< the top-down detection of the target at t = 0
+};
+
+/// What the track stage produced for one frame.
+struct TrackOutput {
+  perception::TrackResult result;                 ///< frame 0: the detected pose
+  std::optional<perception::Pose> guess;          ///< the kinematic map it was given (nullopt on frame 0)
+  std::optional<grasp::TrackedCuboid> cuboid;     ///< what the controllers see: nullopt while lost
+  double ms = 0.0;                                ///< wall time of track() (0 on frame 0)
+};
+
+/// The tracker of a kind, with the scene's settings. Null for TrackerKind::None.
+std::unique_ptr<perception::ObjectTracker> make_tracker(TrackerKind kind, const perception::TrackerConfig& config);
+/// Frame 0 initializes the tracker from the detection; later frames track from the guess.
+/// Precondition: state.tracker and state.detection are set.
+TrackOutput track(TrackerState& state, const CameraFrame& frame, const std::optional<perception::Pose>& guess);
+
+// ---- observe and control (per controlled robot) ----
+
+/// The mutable half of a controlled robot: its candidate set, its controller, what it said last.
+struct ControlledRobotState {
+  grasp::GraspObserver observer;
+  grasp::GraspController controller;
+  grasp::GraspOutput last;            ///< the controller's output of the last control tick
+  grasp::HandOverMessage message;     ///< what it published to its hand-over partner last
+  double control_ms = 0.0;            ///< wall time of its last observe + control
+};
+
+/// A controlled robot as the episode starts: candidates seeded at home, the controller at rest.
+ControlledRobotState make_controlled_robot(const EpisodeModel& model, std::size_t controlled, std::uint64_t seed);
+
+/// Every robot's collision model and kinematics, for keeping the others away (the environment).
+struct RobotsInView {
+  std::vector<grasp::CollisionModel> collision;
+  std::vector<grasp::Kinematics> kinematics;   ///< at the measured configurations of this tick
+};
+RobotsInView make_robots_in_view(const EpisodeModel& model);
+/// Moves every robot's kinematics to its measured configuration.
+void update_robots_in_view(RobotsInView& robots, const physics::World& world);
+
+/// The control tick's input of one controlled robot: what its sensors say (q_t, the gripper
+/// width), the tracked cuboid, the table and the other robots, and its partners' latest messages.
+grasp::GraspInput control_input(const EpisodeModel& model, std::size_t controlled, const physics::World& world,
+                                const std::optional<grasp::TrackedCuboid>& cuboid, const RobotsInView& robots,
+                                const std::vector<ControlledRobotState>& states, double t_s);
+
+/// The observe stage: the controller reads its measurements and says what it needs observed; the
+/// observer then takes one step of every candidate towards that cuboid from q_t (paper: the
+/// grasp configuration observer). Nothing is observed while the controller does not look for a grasp.
+void observe(ControlledRobotState& robot, const grasp::GraspInput& input, double dt_s);
+/// The control stage: the controller follows the observer's candidates (backstepping, gripper
+/// phases), candidates it gave up are re-seeded, and its hand-over message is published.
+const grasp::GraspOutput& control(ControlledRobotState& robot, const grasp::GraspInput& input, double dt_s);
+
+// ---- command ----
+
+/// Joint targets of a scripted robot at time t: linear between keyframes, from home before the first.
+physics::RobotCommand scripted_command(const physics::RobotSpec& spec, double t_s);
+/// The command stage for scripted robots (every physics step).
+void command_scripted(const EpisodeModel& model, physics::World& world, double t_s);
+/// The command stage for a controlled robot (every control tick): its motors and its phase (for the triggers).
+void command_controlled(const EpisodeModel& model, physics::World& world, std::size_t controlled,
+                        const grasp::GraspOutput& output);
+
+// ---- physics ----
+
+/// One physics step (perturbation actors, motors, Bullet); returns its wall time in µs.
+double step_physics(physics::World& world);
+
+}  // namespace thorgrasp::app

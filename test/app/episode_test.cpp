@@ -1,0 +1,156 @@
+// The steppable Episode: a tick is steps_per_control physics steps with the camera at its rate;
+// stepping it tick by tick is the batch run of `thorgrasp run`; reset gives the first tick again.
+#include "app/episode.hpp"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <opencv2/core.hpp>
+#include <string>
+#include <vector>
+
+#include "app/episode_summary.hpp"
+#include "app/run.hpp"
+
+namespace thorgrasp::app {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+const fs::path kScenes = fs::path(THORGRASP_SOURCE_DIR) / "scenes";
+
+// The summary without what depends on the machine (wall times, per-stage milliseconds).
+json without_timings(json summary) {
+  for (const char* key : {"wall_time_s", "real_time_factor", "render_ms_per_frame_median", "physics_us_per_step_median",
+                          "control_ms_per_tick", "carry_plan_ms", "video"}) {
+    summary.erase(key);
+  }
+  if (summary.contains("tracking")) summary["tracking"].erase("ms_per_frame");
+  return summary;
+}
+
+// What a subscriber sees of every frame: each robot's measured q and the tracked pose.
+struct FrameRecorder : EpisodeSubscriber {
+  struct Record {
+    double t_s;
+    std::vector<Eigen::VectorXd> q;
+    Eigen::Isometry3d T_tracked;
+  };
+  std::vector<Record> records;
+  void on_frame(const Episode& episode, const SensedFrame& frame) override {
+    Record r{frame.camera.t_s, {}, frame.track ? frame.track->result.T_world_object : Eigen::Isometry3d::Identity()};
+    for (std::size_t i = 0; i < episode.model().scene.robots.size(); ++i) r.q.push_back(episode.world().robot_state(i).q_rad);
+    records.push_back(r);
+  }
+};
+
+TEST(Episode, ATickIsTheControlPeriodWithTheCameraAtItsRate) {
+  // 1 s of yellow_cuboid: 240 physics steps at 1/240 s, a tick every 2 of them (120 Hz), a frame
+  // every 8 (30 Hz), so every fourth tick has one frame and the others none.
+  const EpisodeModel model =
+      make_episode_model(physics::load_scene(kScenes / "yellow_cuboid.json"), {1.0, TrackerKind::ThorGicp, {}, false});
+  ASSERT_EQ(model.steps_per_control, 2);
+  Episode episode(model);
+  int ticks = 0;
+  while (!episode.done()) {
+    const double t0 = episode.time();
+    episode.step();
+    const TickOutput& tick = episode.last_tick();
+    EXPECT_EQ(tick.tick, static_cast<std::uint64_t>(ticks));
+    EXPECT_NEAR(tick.t_s, t0, 1e-12);
+    EXPECT_NEAR(episode.time() - t0, model.control_dt_s, 1e-12);
+    EXPECT_EQ(tick.physics_us.size(), 2u);
+    EXPECT_TRUE(tick.controlled);
+    ASSERT_EQ(tick.control.size(), 1u);
+    EXPECT_EQ(tick.frames.size(), ticks % 4 == 0 ? 1u : 0u) << "tick " << ticks;
+    ++ticks;
+  }
+  EXPECT_EQ(ticks, 120);
+  EXPECT_EQ(episode.frames(), 30u);
+  EXPECT_NEAR(episode.time(), 1.0, 1e-9);
+}
+
+TEST(Episode, SteppedTickByTickItIsTheBatchRun) {
+  // The batch run (`thorgrasp run` in process, with its JSONL log) and an Episode stepped by hand
+  // with subscribers: every frame's joint angles and tracked pose, and the summary, agree exactly.
+  const fs::path dir = fs::temp_directory_path() / "thorgrasp_episode_test";
+  fs::create_directories(dir);
+  const physics::Scene scene = physics::load_scene(kScenes / "collaborative.json");
+  RunOptions options;
+  options.duration_s = 2.5;
+  options.progress = false;
+  options.log = dir / "log.jsonl";
+  const json batch = run_episode(scene, options);
+
+  const EpisodeModel model = make_episode_model(scene, {2.5, TrackerKind::ThorGicp, {}, false});
+  Episode episode(model);
+  EpisodeMetrics metrics;
+  FrameRecorder frames;
+  episode.subscribe(metrics);
+  episode.subscribe(frames);
+  while (!episode.done()) episode.step();
+  EXPECT_EQ(without_timings(metrics.summary(episode, 1.0)), without_timings(batch));
+
+  std::ifstream log(dir / "log.jsonl");
+  std::string line;
+  std::size_t n = 0;
+  for (; std::getline(log, line); ++n) {
+    ASSERT_LT(n, frames.records.size());
+    const json logged = json::parse(line);
+    const FrameRecorder::Record& r = frames.records[n];
+    EXPECT_EQ(logged["t"].get<double>(), r.t_s);
+    const std::vector<double> q = logged["robots"][0]["q"];
+    for (std::size_t j = 0; j < q.size(); ++j) EXPECT_EQ(q[j], r.q[0][static_cast<Eigen::Index>(j)]) << "frame " << n;
+    const std::vector<double> p = logged["tracker"]["pose"]["position"];
+    const Eigen::Vector3d tracked = (r.T_tracked * episode.tracker().detection->T_detected_true).translation();
+    for (int k = 0; k < 3; ++k) EXPECT_EQ(p[static_cast<std::size_t>(k)], tracked[k]) << "frame " << n;
+  }
+  EXPECT_EQ(n, frames.records.size());
+  EXPECT_EQ(n, 75u);   // 2.5 s at 30 Hz
+}
+
+// The first tick of an episode: the controller's command and the first frame's tracked pose.
+struct FirstTick {
+  Eigen::VectorXd q_target, q_after;
+  Eigen::Isometry3d T_tracked;
+  cv::Mat depth;
+};
+FirstTick first_tick(Episode& episode) {
+  episode.step();
+  const TickOutput& tick = episode.last_tick();
+  EXPECT_EQ(tick.tick, 0u);
+  EXPECT_EQ(tick.t_s, 0.0);
+  return {tick.control.at(0).q_target, episode.world().robot_state(0).q_rad, tick.frames.at(0).track->result.T_world_object,
+          tick.frames.at(0).camera.render.frame.depth_m.clone()};
+}
+
+TEST(Episode, ResetGivesTheFirstTickAgain) {
+  const EpisodeModel model =
+      make_episode_model(physics::load_scene(kScenes / "pringles_push.json"), {3.0, TrackerKind::ThorGicp, {}, false});
+  Episode episode(model);
+  const FirstTick first = first_tick(episode);
+  for (int i = 0; i < 200; ++i) episode.step();   // the arm is well on its way
+  ASSERT_GT((episode.world().robot_state(0).q_rad - first.q_after).norm(), 0.05);
+
+  // Reset: the same first tick, bit for bit.
+  episode.reset();
+  EXPECT_EQ(episode.time(), 0.0);
+  EXPECT_EQ(episode.frames(), 0u);
+  const FirstTick again = first_tick(episode);
+  EXPECT_EQ(again.q_target, first.q_target);
+  EXPECT_EQ(again.q_after, first.q_after);
+  EXPECT_TRUE(again.T_tracked.isApprox(first.T_tracked, 0.0));
+  EXPECT_EQ(cv::norm(again.depth, first.depth, cv::NORM_INF), 0.0);
+
+  // Another seed draws other camera noise; back to the scene's seed, the first tick once more.
+  episode.reset(model.scene.seed + 1);
+  EXPECT_GT(cv::norm(first_tick(episode).depth, first.depth, cv::NORM_INF), 0.0);
+  episode.reset(model.scene.seed);
+  EXPECT_EQ(cv::norm(first_tick(episode).depth, first.depth, cv::NORM_INF), 0.0);
+}
+
+}  // namespace
+}  // namespace thorgrasp::app
