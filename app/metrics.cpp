@@ -20,16 +20,9 @@ PoseError pose_error(const Eigen::Isometry3d& T_estimate, const Eigen::Isometry3
 }
 
 double box_frame_angle_rad(const Eigen::Matrix3d& R_detected, const Eigen::Matrix3d& R_true) {
-  // The 24 rotations of the cube: signed permutation matrices with determinant +1.
   double best = M_PI;
-  const int permutations[6][3] = {{0, 1, 2}, {0, 2, 1}, {1, 0, 2}, {1, 2, 0}, {2, 0, 1}, {2, 1, 0}};
-  for (const auto& p : permutations) {
-    for (int signs = 0; signs < 8; ++signs) {
-      Eigen::Matrix3d S = Eigen::Matrix3d::Zero();
-      for (int i = 0; i < 3; ++i) S(p[i], i) = (signs >> i) & 1 ? -1.0 : 1.0;
-      if (S.determinant() < 0.0) continue;
-      best = std::min(best, perception::rotation_angle_rad(R_detected * S, R_true));
-    }
+  for (const Eigen::Matrix3d& S : perception::box_rotations()) {
+    best = std::min(best, perception::rotation_angle_rad(R_detected * S, R_true));
   }
   return best;
 }

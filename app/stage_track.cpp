@@ -13,7 +13,7 @@ std::unique_ptr<perception::ObjectTracker> make_tracker(TrackerKind kind, const 
     case TrackerKind::ThorGicp: return std::make_unique<perception::ThorGicpTracker>(config.thor_gicp);
     case TrackerKind::ThorGicpPcl: {
       perception::ThorGicpConfig thor_gicp = config.thor_gicp;
-      thor_gicp.registration_backend = "pcl";
+      thor_gicp.registration_backend = perception::RegistrationBackend::Pcl;
       return std::make_unique<perception::ThorGicpTracker>(thor_gicp);
     }
     case TrackerKind::Particle: return perception::make_particle_tracker(config.particle);

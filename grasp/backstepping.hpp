@@ -8,22 +8,10 @@
 #include <string>
 #include <vector>
 
+#include "grasp/grasp_config.hpp"
 #include "grasp/observer.hpp"
 
 namespace thorgrasp::grasp {
-
-/// Every setting of the motion (defaults used in the experiments).
-struct BacksteppingConfig {
-  double tau_rad = 0.05;            ///< step of T and of the collision look-ahead (joint-space norm)
-  double speed_radps = 0.7;         ///< largest joint-space speed (norm of dq)
-  double velocity_fraction = 0.5;   ///< per-joint cap: this share of each joint's velocity limit
-  double margin_arm_m = 0.01;       ///< a step ending nearer than this (arm links to the object) collides
-  double margin_hand_m = -0.002;    ///< hand (palm) to the object (negative: tolerated overlap with the tracked box)
-  double margin_finger_m = -0.006;  ///< fingers to the object: the box of a round object is wider than the object
-  double margin_table_m = -0.002;   ///< any link to the table
-  double margin_robot_m = 0.02;     ///< between robots
-  double arrived_rad = 0.01;        ///< |q_t - q*| below this: arrived
-};
 
 /// One tick of the controller.
 struct MotionStep {

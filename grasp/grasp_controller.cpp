@@ -27,6 +27,13 @@ const char* phase_name(GraspPhase phase) {
   return "?";
 }
 
+std::optional<GraspPhase> parse_phase(std::string_view name) {
+  for (GraspPhase phase : kGraspPhases) {
+    if (name == phase_name(phase)) return phase;
+  }
+  return std::nullopt;
+}
+
 const char* failure_name(GraspFailure failure) {
   switch (failure) {
     case GraspFailure::None: return "none";

@@ -16,10 +16,12 @@
 #include <future>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "grasp/backstepping.hpp"
 #include "grasp/carry_plan.hpp"
+#include "grasp/grasp_config.hpp"
 #include "grasp/ik.hpp"
 #include "grasp/observer.hpp"
 
@@ -41,65 +43,21 @@ enum class GraspPhase {
   Done,       ///< hand-over giver: home, task finished
   Failed
 };
+/// Every phase, in the order above.
+inline constexpr GraspPhase kGraspPhases[] = {GraspPhase::Wait,    GraspPhase::Approach, GraspPhase::PreGrasp, GraspPhase::Close,
+                                              GraspPhase::TakeOver, GraspPhase::Verify,  GraspPhase::Lift,     GraspPhase::Carry,
+                                              GraspPhase::Present, GraspPhase::Hold,     GraspPhase::Release,  GraspPhase::Retreat,
+                                              GraspPhase::Done,    GraspPhase::Failed};
+/// The phase's name in logs, summaries and scene triggers ("approach", "pregrasp", ...).
 const char* phase_name(GraspPhase phase);
+/// The phase of a name, nullopt for none.
+std::optional<GraspPhase> parse_phase(std::string_view name);
 
 /// Why a grasp did not succeed (the summary's fixed set of reasons).
 /// OffGoal is judged by the app (held at the end, but not where the task wanted it).
 enum class GraspFailure { None, TrackingLost, NoFeasibleGrasp, Collision, Missed, Dropped, Disturbed, OffGoal, Timeout };
 const char* failure_name(GraspFailure failure);
 
-/// Every setting of the grasp (defaults used in the experiments; docs/grasping.md explains them).
-struct GraspConfig {
-  ObserverConfig observer;
-  BacksteppingConfig motion;
-  PoseIkConfig ik;
-  double control_rate_hz = 120.0;          ///< ticks of observer + controller per second
-  double pregrasp_distance_m = 0.08;       ///< pre-grasp stand-off of the TCP back along the approach axis
-  double pregrasp_speed_mps = 0.08;        ///< TCP speed limit for pre-grasp -> grasp (and the lost back-off)
-  int pregrasp_waypoints = 4;              ///< configurations on the TCP's straight line from the stand-off to the grasp
-  int max_blocked_approaches = 2;          ///< final approaches ending in a backstep before the candidate is re-seeded
-  int max_blocked_candidates = 6;          ///< candidates given up because the way to them collides; more: failure collision
-  double stall_s = 2.0;                    ///< backstepping without getting nearer q* for this long: stalled
-  double stall_progress_rad = 0.05;        ///< ... nearer meaning by at least this (joint-space norm)
-  double detour_clearance_m = 0.1;         ///< stalled: T goes through the stand-off raised to this far above the object's top
-  double retarget_m = 0.01;                ///< during pre-grasp the target is held unless the grasp pose moves farther
-  double retarget_rad = 0.1;               ///< ... or turns more
-  double grasp_position_tolerance_m = 0.01;   ///< TCP this near the candidate's TCP: close
-  double switch_improvement_m = 0.02;      ///< another candidate must be this much nearer the centre to take over
-  double posture_window_m = 0.005;         ///< candidates this much farther from the grasp point than the best count as about as good
-  double switch_posture_rad = 1.0;         ///< an about as good candidate this much nearer the command in joint space takes over
-  int chosen_patience_ticks = 30;          ///< the followed candidate may be unusable this long before it is dropped
-  double gripper_open_m = 0.08;            ///< width while approaching
-  double gripper_closed_m = 0.0;           ///< commanded width when closing (the motor is force-limited)
-  double close_min_s = 0.1;                ///< the fingers are given this long to start moving before "stopped" counts
-  double close_settle_s = 0.3;             ///< fingers stopped this long: closed
-  double finger_stopped_mps = 0.01;        ///< finger speed below this counts as stopped
-  double min_grip_width_m = 0.008;         ///< closed narrower than this: nothing in the hand
-  double grip_width_slack_m = 0.015;       ///< closed this much narrower than the tracked extent: missed it
-  double verify_lift_m = 0.03;             ///< lifted this far to check that the object follows
-  double verify_follow_fraction = 0.6;     ///< the tracked object must rise by this share of the hand's rise
-  double lift_m = 0.12;                    ///< final lift above the grasp pose
-  double lift_speed_mps = 0.08;            ///< TCP speed while lifting
-  double lift_rise_fraction = 0.8;         ///< a verify or lift step is done once the measured TCP rose this share of it
-  double slip_width_m = 0.01;              ///< fingers closing this much further after the grasp: slipped
-  double drop_distance_m = 0.04;           ///< tracked object this far from the kinematic-map pose: dropped
-  double disturbance_rad = 0.08;           ///< measured q this far from the command (any joint): the arm is being moved
-  double lost_timeout_s = 4.0;             ///< tracking lost this long: failure tracking_lost
-  double lost_backoff_s = 1.0;             ///< lost this long while approaching: back off towards home (the hand may be what hides the object)
-  double no_grasp_timeout_s = 8.0;         ///< no feasible candidate this long: failure no_feasible_grasp
-  double carry_speed_mps = 0.15;           ///< the object's speed while carried through the plan's poses
-  double carry_turn_rate_rad_s = 1.0;      ///< the object's turn rate while carried
-  double carry_tolerance_m = 0.01;         ///< a carry pose counts as reached within this distance
-  double carry_turn_tolerance_rad = 0.05;  ///< a planned carry path must end this near the pose's orientation
-  double symmetry_tolerance_m = 0.005;     ///< edges of the held cuboid this near in length are interchangeable at a carry pose
-  double carry_settle_s = 1.0;             ///< ... or this long after the command got there (the arm cannot get nearer)
-  int carry_replans = 2;                   ///< a carry plan that ends short of its pose is planned again this many times, carry_settle_s apart
-  double carry_plan_s = 0.05;              ///< a carry segment's plan is taken up this long after the segment starts (the arm holds still)
-  double present_settle_s = 0.5;           ///< hand-over: held still this long before the partner may take it
-  double release_s = 0.8;                  ///< hand-over: the most time given to the opening fingers
-  double release_gap_m = 0.01;             ///< ... they are open once each finger is this far off the held width
-  int max_retries = 8;                     ///< more retries: failure (the last reason)
-};
 
 /// What the robot does with the object after the lift, and with whom (a hand-over).
 struct GraspPlan {

@@ -3,17 +3,11 @@
 
 #include <Eigen/Geometry>
 
+#include "grasp/grasp_config.hpp"
 #include "grasp/kinematics.hpp"
 
 namespace thorgrasp::grasp {
 
-struct PoseIkConfig {
-  int iterations = 8;                 ///< Gauss-Newton iterations per call
-  double damping = 1e-3;              ///< Levenberg-Marquardt damping (added to J J^T)
-  double orientation_weight_m = 0.2;  ///< metres of position error one radian of orientation error weighs
-  double max_step_rad = 0.2;          ///< cap of one iteration per joint
-  double tolerance_m = 1e-5;          ///< stop when the weighted error is below
-};
 
 struct PoseIkResult {
   Eigen::VectorXd q;

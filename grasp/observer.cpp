@@ -4,6 +4,8 @@
 #include <array>
 #include <cmath>
 
+#include "perception/pose.hpp"
+
 namespace thorgrasp::grasp {
 
 namespace {
@@ -81,21 +83,18 @@ Eigen::Vector3d grasp_point(const TrackedCuboid& object, double height_fraction)
 }
 
 std::vector<Eigen::Matrix3d> cuboid_symmetries(const Eigen::Vector3d& size_m, double tolerance_m) {
-  // Signed permutation matrices with determinant +1 whose permutation keeps every edge length.
+  // The box rotations (perception::box_rotations, the identity first) that map every edge onto
+  // one of the same length: S maps axis c onto the axis where its column c is non-zero.
   std::vector<Eigen::Matrix3d> out;
-  std::array<int, 3> perm{0, 1, 2};
-  do {
+  for (const Eigen::Matrix3d& S : perception::box_rotations()) {
     bool keeps = true;
-    for (int i = 0; i < 3; ++i) keeps = keeps && std::abs(size_m[i] - size_m[perm[i]]) <= tolerance_m;
-    if (!keeps) continue;
-    for (int signs = 0; signs < 8; ++signs) {
-      Eigen::Matrix3d S = Eigen::Matrix3d::Zero();
-      for (int i = 0; i < 3; ++i) S(i, perm[i]) = (signs >> i) & 1 ? -1.0 : 1.0;
-      if (S.determinant() < 0.0) continue;
-      if (S.isIdentity()) out.insert(out.begin(), S);
-      else out.push_back(S);
+    for (int c = 0; c < 3; ++c) {
+      int onto = 0;
+      S.col(c).cwiseAbs().maxCoeff(&onto);
+      keeps = keeps && std::abs(size_m[c] - size_m[onto]) <= tolerance_m;
     }
-  } while (std::next_permutation(perm.begin(), perm.end()));
+    if (keeps) out.push_back(S);
+  }
   return out;
 }
 

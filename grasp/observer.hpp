@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "grasp/collision_model.hpp"
+#include "grasp/grasp_config.hpp"
 #include "grasp/kinematics.hpp"
 
 namespace thorgrasp::grasp {
@@ -35,40 +36,6 @@ struct Environment {
   std::vector<OtherRobot> robots;
 };
 
-/// Every setting of the observer (defaults used in the experiments; docs/grasping.md explains them).
-struct ObserverConfig {
-  int candidates = 10;                 ///< N
-  double alpha_ticks = 40.0;           ///< threshold alpha of f_inc / f_dec (candidate age in ticks)
-  double step_regularization = 0.05;   ///< W = w I: the ||dq||_W^2 term of each Gauss-Newton step
-  double lambda_position = 1000.0;      ///< phi_pos: TCP to the cuboid centre (m)
-  double lambda_alignment = 2000.0;     ///< phi_align: closing axis along one of the cuboid's axes
-  double lambda_collision = 1.0e5;     ///< phi_coll: hinge (d - m)[d < m] (m)
-  double lambda_limits = 1000.0;       ///< phi_limit: hinge beyond the joint limits (rad)
-  double lambda_home = 0.02;           ///< phi_home: q - q_home (rad)
-  double lambda_random = 10.0;         ///< phi_rand: end-effector axes along the candidate's random basis
-  double margin_arm_m = 0.03;          ///< m of the arm links (link0..link7) against the object
-  double margin_hand_m = 0.004;        ///< m of the hand (palm) against the object; the fingers are left out:
-                                       ///< a TCP inside the cuboid with a closing extent that fits puts them beside it
-  double margin_table_m = 0.01;        ///< m of every link against the table
-  double margin_robot_m = 0.05;        ///< m between robots
-  double limit_margin_rad = 0.05;      ///< phi_limit starts this far inside the limits
-  double max_step_rad = 0.2;           ///< cap of one Gauss-Newton step per joint
-  double min_damping = 1e-4;           ///< Levenberg-Marquardt damping mu added to W: its range
-  double max_damping = 1e3;
-  double damping_decrease = 0.5;       ///< mu times this after a step that lowered the objective
-  double damping_increase = 4.0;       ///< mu times this after a rejected step
-  double closing_axis_window_deg = 15.0;  ///< the closing direction counts as along a cuboid axis within this angle
-  double ranking_tie_m = 1e-3;         ///< centre distances this close rank as a tie (the homing cost decides)
-  double max_opening_m = 0.08;         ///< the gripper's largest opening
-  double opening_tolerance_m = 0.006;  ///< tracked extents this much above the opening still fit (measurement noise)
-  double max_penetration_m = 0.002;    ///< deeper collisions make a candidate infeasible
-  int reseed_age_ticks = 240;          ///< an infeasible candidate this old is re-seeded
-  double min_approach_down = 0.0;      ///< random bases: approach axis . (-z_world) >= this (no approach from below)
-  double grasp_height_fraction = 0.0;  ///< the grasp point: see grasp_point()
-  Eigen::Vector3d approach_direction = Eigen::Vector3d::Zero();  ///< preferred approach axis (world, unit); zero: none
-  double min_approach_alignment = 0.0; ///< with a preferred direction: approach axis . it >= this (random bases, feasibility)
-  std::uint64_t seed = 1;
-};
 
 /// Paper's weighting functions of the candidate age a: f_inc(a) = 1 / (1 + exp(alpha/2 - a)).
 double f_inc(double age, double alpha);

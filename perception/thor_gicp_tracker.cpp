@@ -47,23 +47,16 @@ cv::Rect2d inflate(const cv::Rect2d& r, double factor) {
   return {r.x - dw, r.y - dh, r.width + 2 * dw, r.height + 2 * dh};
 }
 
-// The 24 rotations that map the box's axes onto its axes (signed permutations with det +1). A
-// template symmetric under a half turn about its z axis looks the same at S and S * Rz(180 deg):
-// then only one of each such pair (12).
-std::vector<Eigen::Matrix3d> box_rotations(bool half_turn_symmetric) {
+// The 24 rotations of the box (perception::box_rotations). A template symmetric under a half turn
+// about its z axis looks the same at S and S * Rz(180 deg): then only one of each such pair (12).
+std::vector<Eigen::Matrix3d> template_rotations(bool half_turn_symmetric) {
   std::vector<Eigen::Matrix3d> out;
   const Eigen::Matrix3d half_turn = Eigen::Vector3d(-1.0, -1.0, 1.0).asDiagonal();
-  const int permutations[6][3] = {{0, 1, 2}, {0, 2, 1}, {1, 0, 2}, {1, 2, 0}, {2, 0, 1}, {2, 1, 0}};
-  for (const auto& perm : permutations) {
-    for (int signs = 0; signs < 8; ++signs) {
-      Eigen::Matrix3d R = Eigen::Matrix3d::Zero();
-      for (int col = 0; col < 3; ++col) R(perm[col], col) = (signs >> col) & 1 ? -1.0 : 1.0;
-      if (R.determinant() < 0.0) continue;
-      const bool twin_listed = std::any_of(out.begin(), out.end(), [&](const Eigen::Matrix3d& Q) {
-        return (Q - R * half_turn).cwiseAbs().maxCoeff() < 1e-9;
-      });
-      if (!(half_turn_symmetric && twin_listed)) out.push_back(R);
-    }
+  for (const Eigen::Matrix3d& R : box_rotations()) {
+    const bool twin_listed = std::any_of(out.begin(), out.end(), [&](const Eigen::Matrix3d& Q) {
+      return (Q - R * half_turn).cwiseAbs().maxCoeff() < 1e-9;
+    });
+    if (!(half_turn_symmetric && twin_listed)) out.push_back(R);
   }
   return out;
 }
@@ -143,7 +136,7 @@ ThorGicpTracker::ThorGicpTracker(ThorGicpConfig config, std::unique_ptr<FeatureE
     : config_(std::move(config)) {
   if (!features) features = std::make_unique<GradientColourFeatures>(config_.features);
   siamese_ = std::make_unique<SiameseTracker>(config_.siamese, config_.thor, std::move(features));
-  registration_ = config_.registration_backend == "pcl" ? make_pcl_gicp(config_.registration)
+  registration_ = config_.registration_backend == RegistrationBackend::Pcl ? make_pcl_gicp(config_.registration)
                                                          : make_fast_gicp(config_.registration);
 }
 
@@ -482,7 +475,7 @@ ThorGicpTracker::Attempt ThorGicpTracker::recover(const RgbdFrame& frame, const 
   const Eigen::Vector3d centre_guess = centroid + ray * 0.5 * (template_max_ - template_min_).minCoeff();
   std::vector<Attempt> fits;
   double ms = 0.0;
-  for (const Eigen::Matrix3d& S : box_rotations(config_.complete_back_half_turn)) {
+  for (const Eigen::Matrix3d& S : template_rotations(config_.complete_back_half_turn)) {
     Pose start = Pose::Identity();
     start.linear() = prior.linear() * S;
     start.translation() = centre_guess;

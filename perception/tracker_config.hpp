@@ -85,6 +85,12 @@ struct RegistrationSetting {
   double plane_epsilon = 1e-3;      ///< GICP's covariance regulariser (eigenvalue ratio of the normal)
 };
 
+/// Which G-ICP registers the template cloud.
+enum class RegistrationBackend {
+  Fast,  ///< the project's G-ICP (perception/fast_gicp.cpp)
+  Pcl,   ///< pcl::GeneralizedIterativeClosestPoint, the reference
+};
+
 /// Every setting of the THOR + G-ICP tracker, with the defaults used in the experiments.
 struct ThorGicpConfig {
   // The parts
@@ -93,7 +99,7 @@ struct ThorGicpConfig {
   GradientColourConfig features;      ///< the default feature extractor
   MaskConfig mask;                    ///< the target mask
   RegistrationSetting registration;   ///< the G-ICP (either backend)
-  std::string registration_backend = "fast";  ///< "fast" (the project's GICP) or "pcl" (reference)
+  RegistrationBackend registration_backend = RegistrationBackend::Fast;  ///< JSON "fast" or "pcl"
 
   // Template and observation clouds
   double voxel_leaf_m = 0.005;        ///< voxel filter of the template and the observation

@@ -39,9 +39,12 @@ constexpr std::array<std::string_view, 4> kPerturbationTypes = {"push_object", "
                                                                 "displace_arm", "occluder"};
 static_assert(kPerturbationTypes.size() == std::variant_size_v<decltype(PerturbationSpec::action)>);
 
-/// Grasp controller phases a trigger can wait for.
-constexpr std::array<std::string_view, 6> kPhases = {"approach", "pregrasp", "close",
-                                                     "verify",   "lift",     "hold"};
+/// Grasp controller phases a trigger can wait for: all of them.
+std::vector<std::string_view> phase_names() {
+  std::vector<std::string_view> names;
+  for (grasp::GraspPhase phase : grasp::kGraspPhases) names.emplace_back(grasp::phase_name(phase));
+  return names;
+}
 
 // ---- Message formatting ----
 
@@ -1090,7 +1093,7 @@ Trigger read_trigger(const Node& node, std::size_t index, Timeline& timeline) {
     } else if (kind == "phase") {
       when.expect_keys({"phase", "robot"});
       trigger.kind = Trigger::Kind::Phase;
-      trigger.phase = when.at("phase").one_of(kPhases);
+      trigger.phase = when.at("phase").one_of(phase_names());
       if (const auto robot = when.find("robot")) trigger.robot = reference(*robot, timeline.robot_names, "a robot");
     } else {
       when.expect_keys({"after"});
@@ -1404,7 +1407,8 @@ void read_thor_gicp_settings(const Node& node, perception::ThorGicpConfig& confi
                      .other_keys = {"registration_backend", "siamese", "thor", "features", "mask", "registration"}}
       .read(node, config);
   if (const auto backend = node.find("registration_backend")) {
-    config.registration_backend = backend->one_of(std::array{"fast", "pcl"});
+    config.registration_backend = backend->one_of(std::array{"fast", "pcl"}) == "pcl" ? perception::RegistrationBackend::Pcl
+                                                                                     : perception::RegistrationBackend::Fast;
   }
   if (const auto siamese = node.find("siamese")) read_siamese_settings(*siamese, config.siamese);
   if (const auto thor = node.find("thor")) read_thor_settings(*thor, config.thor);

@@ -276,7 +276,8 @@ std::vector<BadScene> bad_scenes() {
        "/perturbations/0/at_s", "expected a number in [0, 5) (within duration_s), got 7"},
       {"UnknownPhase", R"([{"op": "replace", "path": "/perturbations/1/when", "value": {"phase": "grab"}}])",
        "/perturbations/1/when/phase",
-       "expected one of \"approach\", \"pregrasp\", \"close\", \"verify\", \"lift\", \"hold\", got \"grab\""},
+       "expected one of \"wait\", \"approach\", \"pregrasp\", \"close\", \"takeover\", \"verify\", \"lift\", \"carry\", "
+       "\"present\", \"hold\", \"release\", \"retreat\", \"done\", \"failed\", got \"grab\""},
       {"PhaseTriggerUnknownRobot",
        R"([{"op": "replace", "path": "/perturbations/1/when", "value": {"phase": "close", "robot": "ur5"}}])",
        "/perturbations/1/when/robot", "expected the name of a robot (one of \"panda\"), got \"ur5\""},
@@ -715,7 +716,7 @@ TEST_F(SceneFiles, TrackerSettingsDefaultToTheStructs) {
   EXPECT_EQ(scene.tracker.thor_gicp.thor.st_capacity, 5);
   EXPECT_EQ(scene.tracker.thor_gicp.thor.st_update_interval_frames, 10);
   EXPECT_DOUBLE_EQ(scene.tracker.thor_gicp.voxel_leaf_m, 0.005);
-  EXPECT_EQ(scene.tracker.thor_gicp.registration_backend, "fast");
+  EXPECT_EQ(scene.tracker.thor_gicp.registration_backend, perception::RegistrationBackend::Fast);
   EXPECT_EQ(scene.tracker.thor_gicp.siamese.scales, defaults.thor_gicp.siamese.scales);
   EXPECT_EQ(scene.tracker.particle.max_particles, defaults.particle.max_particles);
   EXPECT_EQ(scene.tracker.detection.plane_source, perception::TablePlaneSource::Ransac);
@@ -744,7 +745,7 @@ TEST_F(SceneFiles, TrackerSettingsFromJsonReachTheScene) {
   const perception::TrackerConfig defaults;
   const perception::ThorGicpConfig& thor_gicp = scene.tracker.thor_gicp;
   EXPECT_DOUBLE_EQ(thor_gicp.voxel_leaf_m, 0.004);
-  EXPECT_EQ(thor_gicp.registration_backend, "pcl");
+  EXPECT_EQ(thor_gicp.registration_backend, perception::RegistrationBackend::Pcl);
   EXPECT_EQ(thor_gicp.bad_frames_to_lost, 8);
   EXPECT_FALSE(thor_gicp.complete_back_half_turn);
   EXPECT_DOUBLE_EQ(thor_gicp.max_rmse_m, defaults.thor_gicp.max_rmse_m);
