@@ -15,6 +15,11 @@ add_library(thorgrasp_app
   metrics.cpp
   plot.cpp
   run.cpp
+  scene_json.cpp
+  scene_loader.cpp
+  scene_random.cpp
+  scene_settings.cpp
+  scene_world.cpp
   stage_camera.cpp
   stage_command.cpp
   stage_control.cpp

@@ -5,7 +5,7 @@
 #include <memory>
 
 #include "physics/renderer.hpp"
-#include "physics/scene.hpp"
+#include "app/scene.hpp"
 #include "physics/world.hpp"
 #include "physics/world_view.hpp"
 #include "app/target_detection.hpp"
@@ -15,7 +15,7 @@
 namespace thorgrasp::app {
 
 int run_bench(const std::filesystem::path& scene_file, const std::vector<std::string>& benchmark_args) {
-  const physics::Scene scene = physics::load_scene(scene_file);
+  const Scene scene = load_scene(scene_file);
   const physics::CameraSpec* tracking = scene.camera_with_role(physics::CameraSpec::Role::Tracking);
 
   // Physics: one step of the scene's world (robots holding, objects resting).

@@ -5,7 +5,7 @@
 #include <string>
 #include <vector>
 
-#include "physics/scene.hpp"
+#include "app/scene.hpp"
 
 namespace thorgrasp::app {
 
@@ -15,7 +15,7 @@ void register_registration_benchmarks();
 void register_siamese_benchmarks();
 
 /// Registers the grasp benchmarks (observer tick, whole control tick) for the scene's first robot.
-void register_grasp_benchmarks(const physics::Scene& scene);
+void register_grasp_benchmarks(const Scene& scene);
 
 /// Runs the benchmarks on a scene; `benchmark_args` are Google Benchmark flags (--benchmark_*).
 int run_bench(const std::filesystem::path& scene_file, const std::vector<std::string>& benchmark_args);

@@ -4,7 +4,7 @@
 
 #include "app/bench.hpp"
 #include "grasp/grasp_controller.hpp"
-#include "physics/scene.hpp"
+#include "app/scene.hpp"
 
 namespace thorgrasp::app {
 
@@ -31,7 +31,7 @@ grasp::Environment table_environment(const physics::TableSpec& spec) {
 
 }  // namespace
 
-void register_grasp_benchmarks(const physics::Scene& scene) {
+void register_grasp_benchmarks(const Scene& scene) {
   if (scene.robots.empty()) return;
   const physics::RobotSpec robot = scene.robots.front();
   const grasp::GraspConfig config = scene.grasp;

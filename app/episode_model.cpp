@@ -29,7 +29,7 @@ std::uint64_t observer_seed(std::uint64_t episode_seed, std::size_t robot) {
 namespace {
 
 // The overview camera of the scene, or a default one looking at the table from the front right.
-perception::CameraModel overview_camera(const physics::Scene& scene, const perception::CameraModel& tracking) {
+perception::CameraModel overview_camera(const Scene& scene, const perception::CameraModel& tracking) {
   if (const auto* cam = scene.camera_with_role(physics::CameraSpec::Role::Overview)) return cam->model;
   perception::CameraModel model;
   model.K = tracking.K;
@@ -47,7 +47,7 @@ grasp::Cuboid table_cuboid(const physics::TableSpec& table) {
 
 }  // namespace
 
-EpisodeModel make_episode_model(physics::Scene scene, EpisodeSettings settings) {
+EpisodeModel make_episode_model(Scene scene, EpisodeSettings settings) {
   EpisodeModel m;
   m.settings = settings;
 
@@ -75,9 +75,9 @@ EpisodeModel make_episode_model(physics::Scene scene, EpisodeSettings settings) 
 
   // The target: the object of the first grasp task, else the one asked for, else the first object.
   m.target = settings.target.value_or(0);
-  for (const physics::RobotSpec& robot : scene.robots) {
-    if (robot.grasp) {
-      m.target = *scene.find_object(robot.grasp->object);
+  for (const RobotTask& task : scene.tasks) {
+    if (task.grasp) {
+      m.target = *scene.find_object(task.grasp->object);
       break;
     }
   }
@@ -85,8 +85,8 @@ EpisodeModel make_episode_model(physics::Scene scene, EpisodeSettings settings) 
   // Each robot with a grasp task: the scene's settings with its task applied.
   for (std::size_t r = 0; r < scene.robots.size(); ++r) {
     const physics::RobotSpec& robot = scene.robots[r];
-    if (!robot.grasp) continue;
-    const physics::GraspTask& task = *robot.grasp;
+    if (!scene.tasks[r].grasp) continue;
+    const GraspTask& task = *scene.tasks[r].grasp;
     ControlledRobotModel c;
     c.robot = r;
     c.config = scene.grasp;
@@ -113,7 +113,7 @@ EpisodeModel make_episode_model(physics::Scene scene, EpisodeSettings settings) 
     return std::nullopt;
   };
   for (std::size_t i = 0; i < m.controlled.size(); ++i) {
-    const physics::GraspTask& task = *scene.robots[m.controlled[i].robot].grasp;
+    const GraspTask& task = *scene.tasks[m.controlled[i].robot].grasp;
     if (!task.take_from.empty()) {
       m.controlled[i].giver = controlled_index(task.take_from);
       m.main = i;

@@ -11,7 +11,7 @@
 #include "grasp/grasp_controller.hpp"
 #include "grasp/robot_model.hpp"
 #include "perception/camera_model.hpp"
-#include "physics/scene.hpp"
+#include "app/scene.hpp"
 
 namespace thorgrasp::app {
 
@@ -46,7 +46,7 @@ struct ControlledRobotModel {
 
 /// Everything an episode of a scene needs that does not change while it runs.
 struct EpisodeModel {
-  physics::Scene scene;
+  Scene scene;
   EpisodeSettings settings;
   std::vector<grasp::RobotModel> robots;            ///< the controllers' models, one per scene robot (from the URDFs)
   std::vector<ControlledRobotModel> controlled;     ///< robots with a grasp task, in scene order
@@ -67,7 +67,7 @@ struct EpisodeModel {
 
 /// Builds the model of an episode of `scene`. Throws std::runtime_error naming the file when the
 /// scene has no tracking camera or a robot description cannot be loaded.
-EpisodeModel make_episode_model(physics::Scene scene, EpisodeSettings settings);
+EpisodeModel make_episode_model(Scene scene, EpisodeSettings settings);
 
 /// The observer seed of a controlled robot for an episode seed (each robot its own stream).
 std::uint64_t observer_seed(std::uint64_t episode_seed, std::size_t robot);

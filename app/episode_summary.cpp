@@ -72,7 +72,7 @@ void EpisodeMetrics::on_tick(const Episode&, const TickOutput& tick) {
 
 json EpisodeMetrics::summary(const Episode& episode, double wall_s) const {
   const EpisodeModel& m = episode.model();
-  const physics::Scene& scene = m.scene;
+  const Scene& scene = m.scene;
   const physics::World& world = episode.world();
   json summary = {{"scene", scene.file.string()},
                   {"scene_name", scene.name},
@@ -123,7 +123,7 @@ json EpisodeMetrics::summary(const Episode& episode, double wall_s) const {
   const std::size_t main_robot = m.controlled[m.main].robot;
   const auto held = world.held_object(main_robot);
   const double lift_m = world.object_pose(m.target).translation().z() - z_at_close_;
-  const std::vector<Eigen::Isometry3d>& goals = scene.robots[main_robot].grasp->carry_to;
+  const std::vector<Eigen::Isometry3d>& goals = scene.tasks[main_robot].grasp->carry_to;
   const double goal_error_m = goals.empty() ? 0.0 : (world.object_pose(m.target).translation() - goals.back().translation()).norm();
   const bool placed = goals.empty() ? lift_m >= scene.success.lift_m : goal_error_m <= scene.success.goal_tolerance_m;
   const bool success = held && *held == m.target && placed && g.phase() == grasp::GraspPhase::Hold;

@@ -10,7 +10,7 @@
 #include "app/run.hpp"
 #include "app/stress.hpp"
 #include "app/track_eval.hpp"
-#include "physics/scene.hpp"
+#include "app/scene.hpp"
 
 namespace {
 constexpr int kExitBadInput = 2;  // malformed scene, missing file, bad arguments
@@ -101,8 +101,8 @@ int main(int argc, char** argv) {
 
   try {
     if (*run) {
-      const physics::Scene scene =
-          physics::load_scene(scene_file, seed, randomize ? physics::Randomize::Yes : physics::Randomize::No);
+      const app::Scene scene =
+          app::load_scene(scene_file, seed, randomize ? app::Randomize::Yes : app::Randomize::No);
       if (!video.empty()) options.video = video;
       if (!log.empty()) options.log = log;
       if (!summary.empty()) options.summary = summary;
@@ -114,7 +114,7 @@ int main(int argc, char** argv) {
       return 0;
     }
     if (*eval) {
-      const physics::Scene scene = physics::load_scene(eval_scene, eval_seed);
+      const app::Scene scene = app::load_scene(eval_scene, eval_seed);
       app::TrackEvalOptions eval_options;
       eval_options.trackers.clear();
       for (std::size_t start = 0; start <= trackers.size();) {
@@ -144,7 +144,7 @@ int main(int argc, char** argv) {
       return 0;
     }
     if (*bench) return app::run_bench(bench_scene, bench->remaining());
-  } catch (const physics::SceneError& e) {
+  } catch (const app::SceneError& e) {
     std::fprintf(stderr, "thorgrasp: %s\n", e.what());
     return kExitBadInput;
   } catch (const std::invalid_argument& e) {  // a bad option value: unknown tracker or object

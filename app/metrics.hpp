@@ -5,7 +5,7 @@
 #include <nlohmann/json.hpp>
 #include <vector>
 
-#include "physics/scene.hpp"
+#include "physics/world_spec.hpp"
 
 namespace thorgrasp::app {
 

@@ -12,7 +12,7 @@
 
 namespace thorgrasp::app {
 
-nlohmann::json run_episode(const physics::Scene& scene, const RunOptions& options) {
+nlohmann::json run_episode(const Scene& scene, const RunOptions& options) {
   using Clock = std::chrono::steady_clock;
   const auto wall_start = Clock::now();
   const auto wall_s = [&] { return std::chrono::duration<double>(Clock::now() - wall_start).count(); };

@@ -7,7 +7,7 @@
 #include <optional>
 
 #include "app/episode_model.hpp"
-#include "physics/scene.hpp"
+#include "app/scene.hpp"
 
 namespace thorgrasp::app {
 
@@ -24,6 +24,6 @@ struct RunOptions {
 
 /// Runs the episode; returns the summary (also written to options.summary when set).
 /// Throws std::runtime_error when an output cannot be written.
-nlohmann::json run_episode(const physics::Scene& scene, const RunOptions& options);
+nlohmann::json run_episode(const Scene& scene, const RunOptions& options);
 
 }  // namespace thorgrasp::app

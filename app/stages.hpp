@@ -107,10 +107,11 @@ const grasp::GraspOutput& control(ControlledRobotState& robot, const grasp::Gras
 // ---- command ----
 
 /// Joint targets of a scripted robot at time t: linear between keyframes, from home before the first.
-physics::RobotCommand scripted_command(const physics::RobotSpec& spec, double t_s);
+physics::RobotCommand scripted_command(const physics::RobotSpec& spec, const std::vector<JointKeyframe>& script, double t_s);
 /// The command stage for scripted robots (every physics step).
 void command_scripted(const EpisodeModel& model, physics::World& world, double t_s);
-/// The command stage for a controlled robot (every control tick): its motors and its phase (for the triggers).
+/// The command stage for a controlled robot (every control tick): its motors; the perturbations that
+/// wait for its phase are raised.
 void command_controlled(const EpisodeModel& model, physics::World& world, std::size_t controlled,
                         const grasp::GraspOutput& output);
 

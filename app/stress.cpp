@@ -21,7 +21,7 @@
 #include <thread>
 
 #include "app/output.hpp"
-#include "physics/scene.hpp"
+#include "app/scene.hpp"
 
 extern char** environ;
 
@@ -288,13 +288,13 @@ std::string stress_csv(const json& aggregate) {
 
 void validate_stress_scene(const fs::path& scene_file, const StressOptions& options) {
   // The nominal scene first: its errors are the scene's, whatever the seed.
-  physics::load_scene(scene_file, options.first_seed, physics::Randomize::No);
+  load_scene(scene_file, options.first_seed, Randomize::No);
   if (!options.randomize) return;
 
   // Then every seed's sample of the random ranges, as the episodes will draw them.
   for (int i = 0; i < options.episodes; ++i) {
     const std::uint64_t seed = options.first_seed + static_cast<std::uint64_t>(i);
-    physics::load_scene(scene_file, seed, physics::Randomize::Yes);  // errors name the drawn value and the seed
+    load_scene(scene_file, seed, Randomize::Yes);  // errors name the drawn value and the seed
   }
 }
 

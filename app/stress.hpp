@@ -56,7 +56,7 @@ double percentile(std::vector<double> values, double q);
 
 /// Loads the scene as written and, when randomizing, once per seed of the run (the random ranges
 /// sampled as the episodes will draw them), so that scene errors surface before any episode starts.
-/// Throws physics::SceneError naming the file and the JSON pointer (and, for a sample, the seed).
+/// Throws SceneError naming the file and the JSON pointer (and, for a sample, the seed).
 void validate_stress_scene(const std::filesystem::path& scene_file, const StressOptions& options);
 
 /// Runs the episodes, writes out/summary.json and out/episodes.csv, returns the aggregate.

@@ -7,7 +7,7 @@
 
 namespace thorgrasp::app {
 
-TargetDetection detect_target(const physics::Scene& scene, const physics::World& world, physics::WorldView& view,
+TargetDetection detect_target(const Scene& scene, const physics::World& world, physics::WorldView& view,
                               std::size_t target, std::mt19937_64& rng) {
   const physics::CameraSpec* camera = scene.camera_with_role(physics::CameraSpec::Role::Detection);
   if (!camera) throw std::runtime_error(scene.file.string() + ": tracking needs a camera with role \"detection\"");

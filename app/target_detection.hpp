@@ -7,6 +7,7 @@
 #include <nlohmann/json.hpp>
 #include <random>
 
+#include "app/scene.hpp"
 #include "perception/tracker.hpp"
 #include "physics/world.hpp"
 #include "physics/world_view.hpp"
@@ -21,7 +22,7 @@ struct TargetDetection {
 
 /// Renders the scene's detection camera now and detects the target. Throws std::runtime_error when
 /// the scene has no detection camera or nothing is detected.
-TargetDetection detect_target(const physics::Scene& scene, const physics::World& world, physics::WorldView& view,
+TargetDetection detect_target(const Scene& scene, const physics::World& world, physics::WorldView& view,
                               std::size_t target, std::mt19937_64& rng);
 
 }  // namespace thorgrasp::app

@@ -79,7 +79,7 @@ class TrackerComparison : public EpisodeSubscriber {
 };
 }  // namespace
 
-json run_track_eval(const physics::Scene& scene, const TrackEvalOptions& options) {
+json run_track_eval(const Scene& scene, const TrackEvalOptions& options) {
   // The target and the cameras.
   std::size_t target = 0;
   if (!options.object.empty()) {
@@ -101,7 +101,7 @@ json run_track_eval(const physics::Scene& scene, const TrackEvalOptions& options
   // episode's own THOR + G-ICP drives them) and feed every tracking frame, with the same
   // kinematic-map guess, to each compared tracker.
   bool grasping = false;
-  for (const physics::RobotSpec& robot : scene.robots) grasping = grasping || robot.grasp.has_value();
+  for (const RobotTask& task : scene.tasks) grasping = grasping || task.grasp.has_value();
   const EpisodeModel model = make_episode_model(
       scene, {options.duration_s, grasping ? TrackerKind::ThorGicp : TrackerKind::None, target, true});
   Episode episode(model);

@@ -8,7 +8,7 @@
 #include <string>
 #include <vector>
 
-#include "physics/scene.hpp"
+#include "app/scene.hpp"
 
 namespace thorgrasp::app {
 
@@ -23,6 +23,6 @@ struct TrackEvalOptions {
 };
 
 /// Runs the evaluation; returns the summary (also written to options.summary when set).
-nlohmann::json run_track_eval(const physics::Scene& scene, const TrackEvalOptions& options);
+nlohmann::json run_track_eval(const Scene& scene, const TrackEvalOptions& options);
 
 }  // namespace thorgrasp::app

@@ -1,7 +1,7 @@
 #pragma once
 // Every setting of the trackers and of the detection that starts them: plain structs with defaults
 // and units, loaded once (the scene JSON's "tracker" section, docs/scene-format.md) and passed
-// const& to the parts they configure. No heavy includes: physics/scene.hpp holds a TrackerConfig.
+// const& to the parts they configure. No heavy includes: app/scene.hpp holds a TrackerConfig.
 
 #include <cstdint>
 #include <optional>

@@ -5,12 +5,12 @@ add_library(thorgrasp_physics
   mesh.cpp
   perturbation.cpp
   renderer.cpp
-  scene_loader.cpp
   world.cpp
+  world_spec.cpp
   world_view.cpp
 )
 target_include_directories(thorgrasp_physics PUBLIC "${PROJECT_SOURCE_DIR}")
 target_link_libraries(thorgrasp_physics
   PUBLIC thorgrasp_perception thorgrasp_grasp Eigen3::Eigen opencv_core
-  PRIVATE thorgrasp_bullet assimp::assimp OpenGL::EGL OpenGL::OpenGL nlohmann_json::nlohmann_json
+  PRIVATE thorgrasp_bullet assimp::assimp OpenGL::EGL OpenGL::OpenGL
           opencv_imgproc opencv_imgcodecs thorgrasp_warnings)

@@ -142,7 +142,7 @@ void configure_material(btCollisionObject& body, double friction, double spinnin
 
 }  // namespace
 
-World::Impl::Impl(const Scene& scene_in) : scene(scene_in) {
+World::Impl::Impl(const WorldSpec& scene_in) : scene(scene_in) {
   // Bullet world: multibody dynamics with the sequential-impulse multibody solver.
   collision_config = std::make_unique<btDefaultCollisionConfiguration>();
   dispatcher = std::make_unique<btCollisionDispatcher>(collision_config.get());
@@ -350,6 +350,7 @@ World::Impl::Impl(const Scene& scene_in) : scene(scene_in) {
   }
   actors.resize(scene.perturbations.size());
   trigger_time_s.assign(scene.perturbations.size(), -1.0);
+  raised.assign(scene.perturbations.size(), false);
 }
 
 World::Impl::~Impl() {
@@ -395,11 +396,7 @@ void World::Impl::update_timeline() {
           holds = (tcp - object_pose(*scene.find_object(trigger.object)).translation()).norm() < trigger.distance_m;
           break;
         }
-        case Trigger::Kind::Phase:
-          holds = std::any_of(robots.begin(), robots.end(), [&](const SimRobot& r) {
-            return r.phase == trigger.phase && (trigger.robot.empty() || trigger.robot == r.name);
-          });
-          break;
+        case Trigger::Kind::Signal: holds = raised[i]; break;
         case Trigger::Kind::After:
           for (const EventState& other : events) {
             if (other.name == trigger.after && other.status == EventState::Status::Done) holds = true;
@@ -419,7 +416,7 @@ void World::Impl::update_timeline() {
   }
 }
 
-World::World(const Scene& scene) : impl_(std::make_unique<Impl>(scene)) {}
+World::World(const WorldSpec& scene) : impl_(std::make_unique<Impl>(scene)) {}
 World::~World() = default;
 
 void World::step() {
@@ -464,7 +461,7 @@ void World::step() {
 
 double World::time_s() const { return impl_->time_s; }
 double World::dt_s() const { return impl_->scene.physics.dt_s; }
-const Scene& World::scene() const { return impl_->scene; }
+const WorldSpec& World::scene() const { return impl_->scene; }
 std::size_t World::robot_count() const { return impl_->robots.size(); }
 const grasp::RobotModel& World::robot_model(std::size_t robot) const { return impl_->robots.at(robot).model; }
 
@@ -491,7 +488,7 @@ void World::command(std::size_t r, const RobotCommand& command) {
 }
 
 std::vector<Eigen::Isometry3d> World::link_poses(std::size_t robot) const { return impl_->link_poses(robot); }
-void World::set_phase(std::size_t robot, const std::string& phase) { impl_->robots.at(robot).phase = phase; }
+void World::raise(std::size_t event) { impl_->raised.at(event) = true; }
 Eigen::Isometry3d World::object_pose(std::size_t object) const { return impl_->object_pose(object); }
 Eigen::Vector3d World::object_velocity(std::size_t object) const {
   return to_eigen(impl_->objects.at(object).body->getLinearVelocity());

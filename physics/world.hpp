@@ -9,7 +9,7 @@
 #include <vector>
 
 #include "grasp/robot_model.hpp"
-#include "physics/scene.hpp"
+#include "physics/world_spec.hpp"
 
 namespace thorgrasp::physics {
 
@@ -55,9 +55,9 @@ struct ProxyVisual {
 
 class World {
  public:
-  /// Builds the world from a validated scene. Throws std::runtime_error (naming the file) when a
-  /// mesh or URDF named by the scene cannot be loaded.
-  explicit World(const Scene& scene);
+  /// Builds the world from a validated description. Throws std::runtime_error (naming the file)
+  /// when a mesh or URDF it names cannot be loaded.
+  explicit World(const WorldSpec& scene);
   ~World();
   World(const World&) = delete;
   World& operator=(const World&) = delete;
@@ -66,7 +66,7 @@ class World {
   void step();
   double time_s() const;
   double dt_s() const;
-  const Scene& scene() const;
+  const WorldSpec& scene() const;
 
   // ---- robots ----
   std::size_t robot_count() const;
@@ -75,8 +75,6 @@ class World {
   void command(std::size_t robot, const RobotCommand& command);
   /// World poses of all links of a robot (indexed like RobotModel::links), from the simulation.
   std::vector<Eigen::Isometry3d> link_poses(std::size_t robot) const;
-  /// Tells the perturbation triggers which grasp phase the robot's controller is in.
-  void set_phase(std::size_t robot, const std::string& phase);
 
   // ---- ground truth (evaluation only: never handed to perception or grasp) ----
   Eigen::Isometry3d object_pose(std::size_t object) const;
@@ -86,6 +84,8 @@ class World {
   std::optional<std::size_t> held_object(std::size_t robot) const;
 
   // ---- timeline ----
+  /// Raises the Signal trigger of a timeline entry: it starts (after its delay) on the next step.
+  void raise(std::size_t event);
   const std::vector<EventState>& events() const;
   /// Names of the events active now.
   std::vector<std::string> active_events() const;

@@ -57,7 +57,6 @@ struct SimRobot {
   double finger_target_m = 0.04;   ///< commanded position of one finger
   double finger_ramped_m = 0.04;   ///< what the motor is asked for now (ramped at finger_speed)
   double grip_force_n = 30.0;
-  std::string phase;
 
   /// Bullet link index of a model link (the root is the base, -1).
   static int bullet_link(int model_link) { return model_link - 1; }
@@ -66,10 +65,10 @@ struct SimRobot {
 };
 
 struct World::Impl {
-  explicit Impl(const Scene& scene);
+  explicit Impl(const WorldSpec& scene);
   ~Impl();
 
-  Scene scene;
+  WorldSpec scene;
   double time_s = 0.0;
   std::uint64_t step_count = 0;
 
@@ -89,6 +88,7 @@ struct World::Impl {
   std::vector<EventState> events;
   std::vector<std::unique_ptr<Actor>> actors;     ///< one per event, created at its start
   std::vector<double> trigger_time_s;             ///< when each waiting event's condition held (+delay)
+  std::vector<bool> raised;                       ///< Signal triggers the episode has raised
 
   void update_timeline();
   Eigen::Isometry3d object_pose(std::size_t i) const;

@@ -16,7 +16,7 @@ std::string shape_key(const ShapeSpec& s) {
 }  // namespace
 
 WorldView::WorldView(Renderer& renderer, const World& world) : renderer_(renderer) {
-  const Scene& scene = world.scene();
+  const WorldSpec& scene = world.scene();
   light_ = scene.light;
 
   // Table and floor.
@@ -78,7 +78,7 @@ int WorldView::mesh_for(const ShapeSpec& shape) {
 }
 
 std::vector<DrawItem> WorldView::draw_items(const World& world) {
-  const Scene& scene = world.scene();
+  const WorldSpec& scene = world.scene();
   std::vector<DrawItem> items;
   DrawItem floor;
   floor.mesh = floor_mesh_;

@@ -6,7 +6,7 @@
 #include <vector>
 
 #include "physics/renderer.hpp"
-#include "physics/scene.hpp"
+#include "physics/world_spec.hpp"
 #include "physics/world.hpp"
 
 namespace thorgrasp::physics {

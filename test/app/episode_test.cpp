@@ -51,7 +51,7 @@ TEST(Episode, ATickIsTheControlPeriodWithTheCameraAtItsRate) {
   // 1 s of yellow_cuboid: 240 physics steps at 1/240 s, a tick every 2 of them (120 Hz), a frame
   // every 8 (30 Hz), so every fourth tick has one frame and the others none.
   const EpisodeModel model =
-      make_episode_model(physics::load_scene(kScenes / "yellow_cuboid.json"), {1.0, TrackerKind::ThorGicp, {}, false});
+      make_episode_model(app::load_scene(kScenes / "yellow_cuboid.json"), {1.0, TrackerKind::ThorGicp, {}, false});
   ASSERT_EQ(model.steps_per_control, 2);
   Episode episode(model);
   int ticks = 0;
@@ -78,7 +78,7 @@ TEST(Episode, SteppedTickByTickItIsTheBatchRun) {
   // with subscribers: every frame's joint angles and tracked pose, and the summary, agree exactly.
   const fs::path dir = fs::temp_directory_path() / "thorgrasp_episode_test";
   fs::create_directories(dir);
-  const physics::Scene scene = physics::load_scene(kScenes / "collaborative.json");
+  const app::Scene scene = app::load_scene(kScenes / "collaborative.json");
   RunOptions options;
   options.duration_s = 2.5;
   options.progress = false;
@@ -129,7 +129,7 @@ FirstTick first_tick(Episode& episode) {
 
 TEST(Episode, ResetGivesTheFirstTickAgain) {
   const EpisodeModel model =
-      make_episode_model(physics::load_scene(kScenes / "pringles_push.json"), {3.0, TrackerKind::ThorGicp, {}, false});
+      make_episode_model(app::load_scene(kScenes / "pringles_push.json"), {3.0, TrackerKind::ThorGicp, {}, false});
   Episode episode(model);
   const FirstTick first = first_tick(episode);
   for (int i = 0; i < 200; ++i) episode.step();   // the arm is well on its way
@@ -150,6 +150,33 @@ TEST(Episode, ResetGivesTheFirstTickAgain) {
   EXPECT_GT(cv::norm(first_tick(episode).depth, first.depth, cv::NORM_INF), 0.0);
   episode.reset(model.scene.seed);
   EXPECT_EQ(cv::norm(first_tick(episode).depth, first.depth, cv::NORM_INF), 0.0);
+}
+
+TEST(Episode, APhaseTriggerStartsItsPerturbationWhenTheControllerEntersThePhase) {
+  // yellow_cuboid with one more perturbation that waits for the Panda's controller to close: the
+  // episode raises it on the control tick whose output is "close", and physics starts it on that
+  // tick's first step, not before.
+  Scene scene = load_scene(kScenes / "yellow_cuboid.json");
+  physics::PushObject push;
+  push.object = scene.objects[0].name;
+  push.distance_m = 0.01;
+  physics::Trigger signal;
+  signal.kind = physics::Trigger::Kind::Signal;
+  scene.perturbations.push_back({"nudge_during_close", signal, push});
+  scene.phase_triggers.push_back({scene.perturbations.size() - 1, 0, grasp::GraspPhase::Close});
+  const EpisodeModel model = make_episode_model(scene, {8.0, TrackerKind::ThorGicp, {}, false});
+  Episode episode(model);
+  std::optional<double> closed_s;
+  const std::size_t nudge = scene.perturbations.size() - 1;
+  while (!episode.done() && episode.world().events()[nudge].status == physics::EventState::Status::Waiting) {
+    episode.step();
+    const TickOutput& tick = episode.last_tick();
+    if (!closed_s && tick.control.at(0).phase == grasp::GraspPhase::Close) closed_s = tick.t_s;
+    // Waiting until the controller has closed.
+    if (!closed_s) EXPECT_EQ(episode.world().events()[nudge].status, physics::EventState::Status::Waiting);
+  }
+  ASSERT_TRUE(closed_s.has_value()) << "the controller never closed in 8 s";
+  EXPECT_NEAR(episode.world().events()[nudge].start_s, *closed_s, 1e-9);
 }
 
 }  // namespace

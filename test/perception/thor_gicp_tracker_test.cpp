@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "app/scene.hpp"
 #include "perception/detection.hpp"
 #include "physics/world.hpp"
 #include "physics/world_view.hpp"
@@ -17,7 +18,7 @@ namespace {
 const std::filesystem::path kScenes = std::filesystem::path(THORGRASP_SOURCE_DIR) / "scenes";
 
 // Detect from the top-down camera, as the episode loop does; the detection nearest the object.
-DetectedObject detect(const physics::Scene& scene, const physics::World& world, physics::WorldView& view) {
+DetectedObject detect(const app::Scene& scene, const physics::World& world, physics::WorldView& view) {
   std::mt19937_64 rng(5);
   const auto top = view.render(*scene.camera_with_role(physics::CameraSpec::Role::Detection), world, rng);
   const auto detected = detect_objects(top.frame, {});
@@ -31,7 +32,7 @@ DetectedObject detect(const physics::Scene& scene, const physics::World& world, 
 }
 
 TEST(ThorGicpTracker, OcclusionSceneMaskNeverContainsTheOccluderAndThePoseHolds) {
-  const physics::Scene scene = physics::load_scene(kScenes / "occlusion.json");
+  const app::Scene scene = app::load_scene(kScenes / "occlusion.json");
   physics::World world(scene);
   physics::Renderer renderer;
   physics::WorldView view(renderer, world);
@@ -78,7 +79,7 @@ struct SceneRun {
   int frames = 0, lost = 0;
   double worst_position_m = 0.0, worst_rotation_rad = 0.0, max_turn_rad = 0.0;
 };
-SceneRun run_scene(const physics::Scene& scene) {
+SceneRun run_scene(const app::Scene& scene) {
   physics::World world(scene);
   physics::Renderer renderer;
   physics::WorldView view(renderer, world);
@@ -112,7 +113,7 @@ SceneRun run_scene(const physics::Scene& scene) {
 
 TEST(ThorGicpTracker, FollowsACuboidThatIsPushedOverAndTumbles) {
   // The cuboid falls about 90 degrees towards the camera in about 0.3 s, half hidden by the hand.
-  const SceneRun run = run_scene(physics::load_scene(kScenes / "push_tumble.json"));
+  const SceneRun run = run_scene(app::load_scene(kScenes / "push_tumble.json"));
   EXPECT_GT(run.max_turn_rad, 60.0 * M_PI / 180.0);  // it really tumbled
   EXPECT_EQ(run.lost, 0);
   EXPECT_LT(run.worst_position_m, 0.008);
@@ -122,9 +123,9 @@ TEST(ThorGicpTracker, FollowsACuboidThatIsPushedOverAndTumbles) {
 TEST(ThorGicpTracker, ReacquiresAnObjectThatWasPutDownElsewhereOnItsSide) {
   // The tracker starts on the standing box; then the frames show it lying on its side, turned by
   // 20 degrees about the vertical and moved: no local start reaches that, the hypotheses must.
-  physics::Scene standing = physics::load_scene(kScenes / "occlusion.json");
+  app::Scene standing = app::load_scene(kScenes / "occlusion.json");
   standing.perturbations.clear();
-  physics::Scene lying = standing;
+  app::Scene lying = standing;
   const double half_width_m = 0.5 * standing.objects[0].shape.size_m.x();
   lying.objects[0].T_world_object.linear() =
       (Eigen::AngleAxisd(20.0 * M_PI / 180.0, Eigen::Vector3d::UnitZ()) * Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitX()))

@@ -3,6 +3,7 @@
 
 #include <gtest/gtest.h>
 
+#include "app/scene.hpp"
 #include "physics/perturbation.hpp"
 
 namespace thorgrasp::physics {
@@ -11,8 +12,8 @@ namespace {
 const std::filesystem::path kPandaUrdf = std::filesystem::path(THORGRASP_SOURCE_DIR) / "assets/panda/panda.urdf";
 const std::vector<double> kHome = {0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785};
 
-Scene scene_with_panda() {
-  Scene scene;
+WorldSpec scene_with_panda() {
+  WorldSpec scene;
   scene.file = "inline-test-scene.json";
   RobotSpec robot;
   robot.name = "panda";
@@ -75,7 +76,7 @@ TEST(World, RobotTracksCommandedJointTargetsWithinVelocityLimits) {
 }
 
 TEST(World, ObjectRestingOnTableIsSupportedByItsWeight) {
-  Scene scene = scene_with_panda();
+  WorldSpec scene = scene_with_panda();
   scene.objects.push_back(pringles_can({0.5, 0.0, 0.115}));
   World world(scene);
   run_for(world, 1.0);
@@ -89,7 +90,7 @@ TEST(World, ObjectRestingOnTableIsSupportedByItsWeight) {
 }
 
 TEST(World, MeshObjectRestsOnItsConvexHullAtTheMeshHeight) {
-  Scene scene = scene_with_panda();
+  WorldSpec scene = scene_with_panda();
   ObjectSpec can = pringles_can({0.5, 0.0, 0.115});
   can.shape.kind = ShapeSpec::Kind::Mesh;
   can.shape.mesh_file = std::filesystem::path(THORGRASP_SOURCE_DIR) / "assets/objects/pringles_can.obj";
@@ -102,7 +103,7 @@ TEST(World, MeshObjectRestsOnItsConvexHullAtTheMeshHeight) {
 }
 
 TEST(World, PushMovesTheCanByAboutThePushPath) {
-  Scene scene = scene_with_panda();
+  WorldSpec scene = scene_with_panda();
   scene.objects.push_back(pringles_can({0.5, 0.1, 0.115}));
   PushObject push;
   push.object = "can";
@@ -121,34 +122,31 @@ TEST(World, PushMovesTheCanByAboutThePushPath) {
   EXPECT_GT(T.linear().col(2).z(), std::cos(5.0 * M_PI / 180.0));  // still upright
 }
 
-TEST(World, APhaseTriggerStartsItsEventWhenTheRobotEntersThePhase) {
-  // "During close": the push waits while the controller reports approach, and starts on the step
-  // at which the robot's phase becomes close.
-  Scene scene = scene_with_panda();
+TEST(World, ASignalTriggerStartsItsEventOnTheStepItIsRaisedFor) {
+  // A Signal trigger (the episode raises it, e.g. when a controller enters "close"): the push waits
+  // until it is raised and starts on the next step.
+  WorldSpec scene = scene_with_panda();
   scene.objects.push_back(pringles_can({0.5, 0.1, 0.115}));
   PushObject push;
   push.object = "can";
   push.direction = {0.0, -1.0, 0.0};
   push.distance_m = 0.05;
   push.speed_mps = 0.25;
-  Trigger during_close;
-  during_close.kind = Trigger::Kind::Phase;
-  during_close.phase = "close";
-  during_close.robot = "panda";
-  scene.perturbations.push_back(PerturbationSpec{"shove", during_close, push});
+  Trigger signal;
+  signal.kind = Trigger::Kind::Signal;
+  scene.perturbations.push_back(PerturbationSpec{"shove", signal, push});
   World world(scene);
-  world.set_phase(0, "approach");
   run_for(world, 1.0);
   EXPECT_EQ(world.events()[0].status, EventState::Status::Waiting);
-  const double close_s = world.time_s();
-  world.set_phase(0, "close");
+  const double raised_s = world.time_s();
+  world.raise(0);
   run_for(world, 0.1);
   ASSERT_NE(world.events()[0].status, EventState::Status::Waiting);
-  EXPECT_NEAR(world.events()[0].start_s, close_s, world.dt_s() + 1e-9);
+  EXPECT_NEAR(world.events()[0].start_s, raised_s, world.dt_s() + 1e-9);
 }
 
 TEST(World, DisplaceArmMovesTheLinkByAboutTheDisplacementAndTheArmReturns) {
-  Scene scene = scene_with_panda();
+  WorldSpec scene = scene_with_panda();
   DisplaceArm drag;
   drag.robot = "panda";
   drag.link = "panda_link4";
@@ -172,7 +170,7 @@ TEST(World, DisplaceArmMovesTheLinkByAboutTheDisplacementAndTheArmReturns) {
 }
 
 TEST(World, MoveObjectCarriesTheObjectToTheGoalPose) {
-  Scene scene = scene_with_panda();
+  WorldSpec scene = scene_with_panda();
   scene.objects.push_back(pringles_can({0.5, 0.1, 0.115}));
   MoveObject move;
   move.object = "can";
@@ -188,7 +186,7 @@ TEST(World, MoveObjectCarriesTheObjectToTheGoalPose) {
 }
 
 TEST(World, TcpWithinTriggerFiresWhenTheGripperComesClose) {
-  Scene scene = scene_with_panda();
+  WorldSpec scene = scene_with_panda();
   World probe(scene);
   const Eigen::Vector3d tcp0 = probe.robot_state(0).T_world_tcp.translation();
   // A can under the home TCP; the arm is driven down towards it by a joint target.
@@ -214,7 +212,7 @@ TEST(World, TcpWithinTriggerFiresWhenTheGripperComesClose) {
 }
 
 TEST(World, NonCollidingOccluderLeavesObjectsAlone) {
-  Scene scene = scene_with_panda();
+  WorldSpec scene = scene_with_panda();
   scene.objects.push_back(pringles_can({0.5, 0.0, 0.115}));
   Occluder occluder;
   occluder.waypoints_m = {{0.5, 0.0, 0.6}, {0.5, 0.0, 0.115}, {0.5, 0.0, 0.6}};
@@ -232,7 +230,7 @@ TEST(World, NonCollidingOccluderLeavesObjectsAlone) {
 
 TEST(World, ClosingGripperHoldsABoxAndReportsItsWidth) {
   // Weightless, so that the box floats between the open fingers while they close.
-  Scene scene = scene_with_panda();
+  WorldSpec scene = scene_with_panda();
   scene.physics.gravity_mps2 = Eigen::Vector3d::Zero();
   World probe(scene);
   const Eigen::Isometry3d T_tcp = probe.robot_state(0).T_world_tcp;
@@ -258,7 +256,7 @@ TEST(World, AGripperClosedOnABoxOpensAtItsFingerSpeedAtOnce) {
   // Closed on a 5 cm box for a second (the command, 0, lies 2.5 cm inside the box per finger),
   // then told to open: the fingers leave the box at once, each at the gripper's 0.05 m/s, so
   // 0.2 s later the width is 5 cm + 2 x 0.05 m/s x 0.2 s = 7 cm.
-  Scene scene = scene_with_panda();
+  WorldSpec scene = scene_with_panda();
   scene.physics.gravity_mps2 = Eigen::Vector3d::Zero();
   World probe(scene);
   ObjectSpec box;
@@ -279,7 +277,7 @@ TEST(World, AGripperClosedOnABoxOpensAtItsFingerSpeedAtOnce) {
 }
 
 TEST(World, TwoRobotsStandWhereTheirBasesArePlaced) {
-  Scene scene = scene_with_panda();
+  WorldSpec scene = scene_with_panda();
   RobotSpec second = scene.robots[0];
   second.name = "panda2";
   second.T_world_base = Eigen::Translation3d(1.0, 0.0, 0.0) * Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitZ());
@@ -296,7 +294,7 @@ TEST(World, TwoRobotsStandWhereTheirBasesArePlaced) {
 
 // The shipped scenes do what their descriptions say.
 TEST(ShippedScenes, DisplaceArmDragsTheElbowSidewaysAndTheArmComesBack) {
-  const Scene scene = load_scene(std::filesystem::path(THORGRASP_SOURCE_DIR) / "scenes/displace_arm.json");
+  const app::Scene scene = app::load_scene(std::filesystem::path(THORGRASP_SOURCE_DIR) / "scenes/displace_arm.json");
   World world(scene);
   const auto& drag = std::get<DisplaceArm>(scene.perturbations[0].action);
   const int link = world.robot_model(0).link_index(drag.link);
@@ -310,7 +308,7 @@ TEST(ShippedScenes, DisplaceArmDragsTheElbowSidewaysAndTheArmComesBack) {
 }
 
 TEST(ShippedScenes, PringlesPushMovesTheCanSidewaysAndItStaysUpright) {
-  const Scene scene = load_scene(std::filesystem::path(THORGRASP_SOURCE_DIR) / "scenes/pringles_push.json");
+  const app::Scene scene = app::load_scene(std::filesystem::path(THORGRASP_SOURCE_DIR) / "scenes/pringles_push.json");
   World world(scene);
   const auto& push = std::get<PushObject>(scene.perturbations[0].action);
   run_for(world, scene.duration_s);

@@ -18,11 +18,13 @@
 #include <string>
 #include <vector>
 
+#include "app/scene.hpp"
 #include "perception/thor_memory.hpp"
-#include "physics/scene.hpp"
 
-namespace thorgrasp::physics {
+namespace thorgrasp::app {
 namespace {
+
+using namespace thorgrasp::physics;  // the world's types the scene fills
 
 namespace fs = std::filesystem;
 using nlohmann::json;
@@ -598,10 +600,12 @@ TEST_F(SceneFiles, BaseSceneParsesWithDefaults) {
   EXPECT_EQ(panda.motor_max_torque_nm, (std::vector<double>{12, 12, 12, 12, 4, 4, 4}));
   EXPECT_DOUBLE_EQ(panda.gripper_width_home_m, 0.08);
   EXPECT_DOUBLE_EQ(panda.grip_force_n, 30.0);
-  ASSERT_EQ(panda.script.size(), 2u);
-  EXPECT_DOUBLE_EQ(panda.script[0].gripper_width_m, 0.08);
-  EXPECT_DOUBLE_EQ(panda.script[1].gripper_width_m, 0.02);
-  EXPECT_DOUBLE_EQ(panda.script[1].q_rad[0], 0.1);
+  ASSERT_EQ(scene.tasks.size(), 1u);
+  const std::vector<JointKeyframe>& script = scene.tasks[0].script;
+  ASSERT_EQ(script.size(), 2u);
+  EXPECT_DOUBLE_EQ(script[0].gripper_width_m, 0.08);
+  EXPECT_DOUBLE_EQ(script[1].gripper_width_m, 0.02);
+  EXPECT_DOUBLE_EQ(script[1].q_rad[0], 0.1);
 
   // Camera defaults.
   ASSERT_EQ(scene.cameras.size(), 1u);
@@ -643,7 +647,7 @@ TEST_F(SceneFiles, ZeroFrictionIsAllowed) {
 TEST_F(SceneFiles, GraspSettingsDefaultToTheControllersStructs) {
   const Scene scene = parse(base());
   const grasp::GraspConfig defaults;
-  EXPECT_FALSE(scene.robots[0].grasp.has_value());
+  EXPECT_FALSE(scene.tasks[0].grasp.has_value());
   EXPECT_EQ(scene.grasp.observer.candidates, defaults.observer.candidates);
   EXPECT_EQ(scene.grasp.observer.candidates, 10);
   EXPECT_DOUBLE_EQ(scene.grasp.observer.alpha_ticks, 40.0);
@@ -671,10 +675,10 @@ TEST_F(SceneFiles, GraspSettingsFromJsonReachTheScene) {
   const Scene scene = parse(document);
 
   // The task names the object; given settings are taken, the others keep their defaults.
-  ASSERT_TRUE(scene.robots[0].grasp.has_value());
-  EXPECT_EQ(scene.robots[0].grasp->object, "box");
-  EXPECT_EQ(scene.robots[0].grasp->min_approach_alignment, 0.6);
-  EXPECT_TRUE(scene.robots[0].script.empty());
+  ASSERT_TRUE(scene.tasks[0].grasp.has_value());
+  EXPECT_EQ(scene.tasks[0].grasp->object, "box");
+  EXPECT_EQ(scene.tasks[0].grasp->min_approach_alignment, 0.6);
+  EXPECT_TRUE(scene.tasks[0].script.empty());
   const grasp::GraspConfig defaults;
   EXPECT_DOUBLE_EQ(scene.grasp.control_rate_hz, 60.0);
   EXPECT_DOUBLE_EQ(scene.grasp.lift_m, 0.15);
@@ -884,9 +888,11 @@ TEST_F(SceneFiles, EveryPerturbationTypeAndTrigger) {
   // Displace on a controller phase.
   const PerturbationSpec& displace = scene.perturbations[2];
   EXPECT_EQ(displace.type_name(), "displace_arm");
-  EXPECT_EQ(displace.trigger.kind, Trigger::Kind::Phase);
-  EXPECT_EQ(displace.trigger.phase, "lift");
-  EXPECT_EQ(displace.trigger.robot, "panda");
+  EXPECT_EQ(displace.trigger.kind, Trigger::Kind::Signal);   // raised by the episode
+  ASSERT_EQ(scene.phase_triggers.size(), 1u);
+  EXPECT_EQ(scene.phase_triggers[0].event, 2u);
+  EXPECT_EQ(scene.phase_triggers[0].robot, std::optional<std::size_t>(0));
+  EXPECT_EQ(scene.phase_triggers[0].phase, grasp::GraspPhase::Lift);
   const auto& displace_action = std::get<DisplaceArm>(displace.action);
   EXPECT_EQ(displace_action.link, "panda_hand_tcp");
   EXPECT_DOUBLE_EQ(displace_action.hold_s, 0.0);
@@ -1089,8 +1095,8 @@ TEST(ShippedScenes, DocumentedGraspExampleParses) {
   const json document = documented_example("## Grasping (`grasp` and `success`)");
   ASSERT_TRUE(document.is_object());
   const Scene scene = parse_scene(document.dump(), source_dir() / "scenes/grasp_example.json");
-  ASSERT_TRUE(scene.robots.at(0).grasp.has_value());
-  EXPECT_EQ(scene.robots[0].grasp->object, "can");
+  ASSERT_TRUE(scene.tasks.at(0).grasp.has_value());
+  EXPECT_EQ(scene.tasks[0].grasp->object, "can");
   EXPECT_EQ(scene.grasp.observer.candidates, 10);
   EXPECT_DOUBLE_EQ(scene.success.lift_m, 0.1);
 }
@@ -1098,10 +1104,10 @@ TEST(ShippedScenes, DocumentedGraspExampleParses) {
 TEST(ShippedScenes, YellowCuboidGraspsAGraspableCuboid) {
   const Scene scene = load_scene(source_dir() / "scenes/yellow_cuboid.json");
   ASSERT_EQ(scene.robots.size(), 1u);
-  ASSERT_TRUE(scene.robots[0].grasp.has_value());
-  const std::optional<std::size_t> target = scene.find_object(scene.robots[0].grasp->object);
+  ASSERT_TRUE(scene.tasks[0].grasp.has_value());
+  const std::optional<std::size_t> target = scene.find_object(scene.tasks[0].grasp->object);
   ASSERT_TRUE(target.has_value());
-  EXPECT_TRUE(scene.robots[0].script.empty());
+  EXPECT_TRUE(scene.tasks[0].script.empty());
   // The 0.05 x 0.05 x 0.15 m cuboid fits the gripper across its 0.05 m faces, and the success
   // height is below the controller's lift.
   EXPECT_EQ(scene.objects[*target].shape.kind, ShapeSpec::Kind::Mesh);
@@ -1381,4 +1387,4 @@ TEST(ObjectMeshes, ClosedOutwardAndSized) {
 }
 
 }  // namespace
-}  // namespace thorgrasp::physics
+}  // namespace thorgrasp::app

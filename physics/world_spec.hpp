@@ -1,40 +1,26 @@
 #pragma once
-// A scene: the static description of one episode, loaded from JSON and validated once.
+// The description of the physical world a World is built from: the table, the objects, the
+// robots (URDF, base, home, motors), the cameras and the perturbation timeline. The experiment
+// around it (the tracker's and the grasp controllers' settings, the robots' tasks, the success
+// criteria) is app::Scene, which extends this with them; its loader fills both from JSON.
 //
 // Every field has a default and a unit; docs/scene-format.md documents the JSON that fills it.
 
 #include <Eigen/Geometry>
+#include <array>
 #include <cstdint>
 #include <filesystem>
 #include <optional>
-#include <stdexcept>
 #include <string>
+#include <string_view>
 #include <variant>
 #include <vector>
 
-#include "grasp/grasp_controller.hpp"
 #include "perception/camera_model.hpp"
-#include "perception/tracker_config.hpp"
 #include "physics/camera_noise.hpp"
 #include "physics/renderer.hpp"
 
 namespace thorgrasp::physics {
-
-/// A scene file that cannot be used: names the file, the JSON pointer and what was expected.
-class SceneError : public std::runtime_error {
- public:
-  SceneError(std::filesystem::path file, std::string pointer, std::string message)
-      : std::runtime_error(file.string() + ": " + (pointer.empty() ? "/" : pointer) + ": " + message),
-        file_(std::move(file)), pointer_(std::move(pointer)), message_(std::move(message)) {}
-  const std::filesystem::path& file() const { return file_; }
-  const std::string& pointer() const { return pointer_; }  ///< RFC 6901 pointer, "" for the root
-  const std::string& message() const { return message_; }  ///< what was expected
-
- private:
-  std::filesystem::path file_;
-  std::string pointer_;
-  std::string message_;
-};
 
 /// Geometry of an object or a proxy body.
 struct ShapeSpec {
@@ -92,30 +78,6 @@ struct TableSpec {
   double floor_z_m = -0.75;                    ///< a static ground plane below the table
 };
 
-/// A scripted joint-space keyframe for a robot (used until the grasp controller drives it).
-struct JointKeyframe {
-  double t_s = 0.0;
-  std::vector<double> q_rad;  ///< arm joints, one per actuated revolute joint
-  double gripper_width_m = 0.08;
-};
-
-/// The grasp controller's task for a robot: grasp this object and lift it, then optionally carry it
-/// through poses and hand it over to another robot.
-struct GraspTask {
-  std::string object;                          ///< the target (tracked by the tracking camera)
-  std::vector<Eigen::Isometry3d> carry_to;     ///< object poses (world) after the lift; the last one is the goal
-  std::string give_to;                         ///< robot that takes the object over at the last carry_to pose
-  std::string take_from;                       ///< robot that hands the object over to this one
-  /// Where along the object's height to grasp: the grasp point is the centre moved along the box
-  /// axis nearest vertical by this share of that extent (-0.5 bottom .. 0.5 top). A hand-over
-  /// gives from one half and takes at the other, so the hands do not meet.
-  double height_fraction = 0.0;
-  /// This robot's min_approach_alignment (see grasp::ObserverConfig), replacing the scene-wide
-  /// value of grasp.observer; absent: that value. Lets a hand-over taker approach straight towards
-  /// its partner while the giver keeps the half-space.
-  std::optional<double> min_approach_alignment;
-};
-
 /// One robot: a URDF, where it stands, and how it starts.
 struct RobotSpec {
   std::string name;
@@ -125,14 +87,6 @@ struct RobotSpec {
   double gripper_width_home_m = 0.08;
   std::vector<double> motor_max_torque_nm;  ///< per arm joint (Nm): above this the arm yields; empty = URDF effort limits
   double grip_force_n = 30.0;            ///< gripper force limit
-  std::vector<JointKeyframe> script;     ///< joint targets over time (interpolated); empty = hold home
-  std::optional<GraspTask> grasp;        ///< set: the grasp controller drives the robot (no script then)
-};
-
-/// When an episode counts as a success.
-struct SuccessSpec {
-  double lift_m = 0.10;   ///< the target must end held by the robot, at least this far above where it was when the grasp closed
-  double goal_tolerance_m = 0.03;  ///< with carry_to poses: the target must end held this near the last one
 };
 
 /// A pinhole RGB-D camera in the scene.
@@ -147,13 +101,13 @@ struct CameraSpec {
 
 /// When a perturbation starts.
 struct Trigger {
-  enum class Kind { AtTime, TcpWithin, Phase, After };
+  enum class Kind { AtTime, TcpWithin, Signal, After };
   Kind kind = Kind::AtTime;
   double at_s = 0.0;          ///< AtTime: simulated time (s)
-  std::string robot;          ///< TcpWithin: whose TCP
+  std::string robot;          ///< TcpWithin: whose TCP (Signal: raised by the episode with World::raise, e.g. when
+                              ///< a robot's controller enters a phase; physics knows no controller)
   std::string object;         ///< TcpWithin: which object
   double distance_m = 0.1;    ///< TcpWithin: fires when |p_tcp - p_object| < distance
-  std::string phase;          ///< Phase: fires when the grasp controller enters this phase
   std::string after;          ///< After: fires when this perturbation has ended
   double delay_s = 0.0;       ///< added to any condition before the perturbation starts
 
@@ -230,6 +184,11 @@ struct PerturbationSpec {
   std::string type_name() const;
 };
 
+/// Perturbation type names (the JSON's "type"), in the order of PerturbationSpec::action's alternatives.
+inline constexpr std::array<std::string_view, 4> kPerturbationTypes = {"push_object", "move_object", "displace_arm",
+                                                                       "occluder"};
+static_assert(kPerturbationTypes.size() == std::variant_size_v<decltype(PerturbationSpec::action)>);
+
 /// Bullet settings (see docs/design.md for why these defaults).
 struct PhysicsSpec {
   double dt_s = 1.0 / 240.0;
@@ -237,13 +196,9 @@ struct PhysicsSpec {
   Eigen::Vector3d gravity_mps2{0.0, 0.0, -9.81};
 };
 
-/// The whole scene.
-struct Scene {
-  std::filesystem::path file;  ///< the JSON file it came from
-  std::string name;
-  std::string description;
-  double duration_s = 10.0;
-  std::uint64_t seed = 1;
+/// The physical world.
+struct WorldSpec {
+  std::filesystem::path file;  ///< the JSON file it came from (for messages and relative paths)
   PhysicsSpec physics;
   TableSpec table;
   Light light;
@@ -251,9 +206,6 @@ struct Scene {
   std::vector<RobotSpec> robots;
   std::vector<CameraSpec> cameras;
   std::vector<PerturbationSpec> perturbations;
-  perception::TrackerConfig tracker;  ///< settings of the trackers and the detection ("tracker" section)
-  grasp::GraspConfig grasp;  ///< settings of every robot's grasp controller
-  SuccessSpec success;
 
   /// Index of the named object, or nullopt.
   std::optional<std::size_t> find_object(const std::string& name) const;
@@ -261,18 +213,5 @@ struct Scene {
   /// The first camera with this role, or nullptr.
   const CameraSpec* camera_with_role(CameraSpec::Role role) const;
 };
-
-/// Whether the scene's `random` ranges are sampled (stress tests) or the nominal values used.
-enum class Randomize { No, Yes };
-
-/// Loads and validates a scene. `seed` overrides the file's seed (Scene::seed holds the effective
-/// one). With Randomize::Yes the `random` section is sampled with that seed before validation; with
-/// Randomize::No the section is checked but the nominal values are kept. Throws SceneError.
-Scene load_scene(const std::filesystem::path& file, std::optional<std::uint64_t> seed = std::nullopt,
-                 Randomize randomize = Randomize::No);
-
-/// Same, from JSON text; `file` is used for messages and to resolve relative paths.
-Scene parse_scene(const std::string& json_text, const std::filesystem::path& file,
-                  std::optional<std::uint64_t> seed = std::nullopt, Randomize randomize = Randomize::No);
 
 }  // namespace thorgrasp::physics

@@ -1,0 +1,516 @@
+// The world keys of a scene: physics, table, light, objects, robots, cameras, perturbations
+// (docs/scene-format.md), read into physics::WorldSpec.
+#include <fstream>
+#include <map>
+#include <numbers>
+#include <set>
+
+#include "app/scene_parts.hpp"
+#include "grasp/grasp_phase.hpp"
+
+namespace thorgrasp::app::scene_io {
+
+using nlohmann::json;
+using namespace thorgrasp::physics;  // the world keys fill physics::WorldSpec
+
+namespace {
+
+/// Grasp controller phases a trigger can wait for: all of them.
+std::vector<std::string_view> phase_names() {
+  std::vector<std::string_view> names;
+  for (grasp::GraspPhase phase : grasp::kGraspPhases) names.emplace_back(grasp::phase_name(phase));
+  return names;
+}
+
+}  // namespace
+
+// ---- Geometry ----
+
+/// R = Rz(yaw) Ry(pitch) Rx(roll), angles in degrees.
+Eigen::Matrix3d rotation_from_rpy_deg(const Eigen::Vector3d& rpy_deg) {
+  const Eigen::Vector3d rpy_rad = rpy_deg * std::numbers::pi / 180.0;
+  return (Eigen::AngleAxisd(rpy_rad.z(), Eigen::Vector3d::UnitZ()) *
+          Eigen::AngleAxisd(rpy_rad.y(), Eigen::Vector3d::UnitY()) *
+          Eigen::AngleAxisd(rpy_rad.x(), Eigen::Vector3d::UnitX()))
+      .toRotationMatrix();
+}
+
+/// {"position": [x, y, z], "rpy_deg": [r, p, y]}.
+Eigen::Isometry3d read_pose(const Node& node) {
+  node.expect_keys({"position", "rpy_deg"});
+  Eigen::Vector3d rpy_deg = Eigen::Vector3d::Zero();
+  node.read("rpy_deg", rpy_deg);
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.translation() = node.at("position").vector<3>();
+  T.linear() = rotation_from_rpy_deg(rpy_deg);
+  return T;
+}
+
+/// A direction that is not zero, normalized.
+Eigen::Vector3d read_direction(const Node& node) {
+  const Eigen::Vector3d v = node.vector<3>();
+  if (v.norm() < 1e-9) node.fail("expected a non-zero direction vector");
+  return v.normalized();
+}
+
+/// {"eye": [...], "target": [...], "up": [0, 0, 1]} -> camera pose (x right, y down, z forward).
+perception::Pose read_look_at(const Node& node) {
+  node.expect_keys({"eye", "target", "up"});
+  const Eigen::Vector3d eye = node.at("eye").vector<3>();
+  const Eigen::Vector3d target = node.at("target").vector<3>();
+  if ((target - eye).norm() < 1e-6) node.at("target").fail("expected a target different from the eye");
+  Eigen::Vector3d up = Eigen::Vector3d::UnitZ();
+  node.read("up", up);
+  if (up.norm() < 1e-9 || (target - eye).normalized().cross(up.normalized()).norm() < 1e-6) {
+    (node.has("up") ? node.at("up") : node)
+        .fail("expected an up vector [" + format_number(up.x()) + ", " + format_number(up.y()) + ", " +
+              format_number(up.z()) + "] that is not parallel to the viewing direction (target - eye)");
+  }
+  return perception::look_at(eye, target, up);
+}
+
+// ---- Scene parts ----
+
+/// {"box": {...}} | {"cylinder": {...}} | {"sphere": {...}} | {"capsule": {...}} | {"mesh": {...}}.
+ShapeSpec read_shape(const Node& node) {
+  const std::vector<std::string_view> kinds = {"box", "cylinder", "sphere", "capsule", "mesh"};
+  node.expect_keys(kinds);
+  const std::string kind = node.exactly_one_of(kinds);
+  const Node body = node.at(kind);
+  ShapeSpec shape;
+  if (kind == "box") {
+    body.expect_keys({"size_m"});
+    shape.kind = ShapeSpec::Kind::Box;
+    shape.size_m = body.at("size_m").vector<3>(Range::positive());
+  } else if (kind == "cylinder") {
+    body.expect_keys({"radius_m", "height_m"});
+    shape.kind = ShapeSpec::Kind::Cylinder;
+    shape.radius_m = body.at("radius_m").number(Range::positive());
+    shape.height_m = body.at("height_m").number(Range::positive());
+  } else if (kind == "sphere") {
+    body.expect_keys({"radius_m"});
+    shape.kind = ShapeSpec::Kind::Sphere;
+    shape.radius_m = body.at("radius_m").number(Range::positive());
+  } else if (kind == "capsule") {
+    body.expect_keys({"radius_m", "length_m"});
+    shape.kind = ShapeSpec::Kind::Capsule;
+    shape.radius_m = body.at("radius_m").number(Range::positive());
+    shape.height_m = body.at("length_m").number(Range::positive());
+  } else {
+    body.expect_keys({"file", "scale"});
+    shape.kind = ShapeSpec::Kind::Mesh;
+    shape.mesh_file = body.at("file").existing_file();
+    body.read("scale", shape.mesh_scale, Range::positive());
+  }
+  return shape;
+}
+
+Surface read_surface(const Node& node) {
+  return node.one_of(std::array{"matte", "reflective"}) == "matte" ? Surface::Matte : Surface::Reflective;
+}
+
+ObjectSpec read_object(const Node& node) {
+  node.expect_keys({"name", "shape", "mass_kg", "friction", "spinning_friction", "rolling_friction", "restitution",
+                    "color_rgb", "texture", "surface", "symmetry", "pose"});
+  ObjectSpec object;
+  object.name = node.at("name").name();
+  object.shape = read_shape(node.at("shape"));
+  node.read("mass_kg", object.mass_kg, Range::positive());
+  node.read("friction", object.friction, Range::non_negative());
+  node.read("spinning_friction", object.spinning_friction, Range::non_negative());
+  node.read("rolling_friction", object.rolling_friction, Range::non_negative());
+  node.read("restitution", object.restitution, Range::unit());
+  node.read_color("color_rgb", object.color_rgb);
+  if (const auto texture = node.find("texture")) object.texture_file = texture->existing_file();
+  if (const auto surface = node.find("surface")) object.surface = read_surface(*surface);
+  object.symmetry = object.shape.kind == ShapeSpec::Kind::Cylinder ? Symmetry::Axial : Symmetry::None;
+  if (const auto symmetry = node.find("symmetry")) {
+    object.symmetry = symmetry->one_of(std::array{"none", "axial"}) == "none" ? Symmetry::None : Symmetry::Axial;
+  }
+  object.T_world_object = read_pose(node.at("pose"));
+  return object;
+}
+
+void read_physics(const Node& node, PhysicsSpec& physics) {
+  node.expect_keys({"dt_s", "solver_iterations", "gravity_mps2"});
+  node.read("dt_s", physics.dt_s, Range::interval(0.0, true, 0.01, false));
+  node.read("solver_iterations", physics.solver_iterations, 1, 1000);
+  node.read("gravity_mps2", physics.gravity_mps2);
+}
+
+void read_table(const Node& node, TableSpec& table) {
+  node.expect_keys({"size_m", "center_xy_m", "top_z_m", "friction", "color_rgb", "floor_z_m"});
+  node.read("size_m", table.size_m, Range::positive());
+  node.read("center_xy_m", table.center_xy_m);
+  node.read("top_z_m", table.top_z_m);
+  node.read("friction", table.friction, Range::non_negative());
+  node.read_color("color_rgb", table.color_rgb);
+  const double bottom_z_m = table.top_z_m - table.size_m.z();
+  node.read("floor_z_m", table.floor_z_m, Range::at_most(bottom_z_m, "the table's bottom face"));
+  if (table.floor_z_m > bottom_z_m) {
+    node.fail("expected the table's bottom face (top_z_m - size_m[2] = " + format_number(bottom_z_m) +
+              ") above the floor at floor_z_m = " + format_number(table.floor_z_m));
+  }
+}
+
+void read_light(const Node& node, Light& light) {
+  node.expect_keys({"direction_world", "ambient", "diffuse", "specular", "shininess"});
+  if (const auto direction = node.find("direction_world")) light.direction_world = read_direction(*direction);
+  node.read("ambient", light.ambient, Range::unit());
+  node.read("diffuse", light.diffuse, Range::unit());
+  node.read("specular", light.specular, Range::non_negative());
+  node.read("shininess", light.shininess, Range::positive());
+}
+
+/// Yield torques of the arm's motors for `dof` joints: shoulder and elbow 12 Nm, wrist 4 Nm. Gravity is
+/// compensated separately, so these only resist motion; a firm human pull (~100 N) displaces the arm.
+std::vector<double> default_motor_torques_nm(std::size_t dof) {
+  std::vector<double> torques(dof, 4.0);
+  std::fill_n(torques.begin(), std::min<std::size_t>(dof, 4), 12.0);
+  return torques;
+}
+
+/// Fails unless the array at `node` has one value per arm joint.
+void expect_joint_count(const Node& node, std::size_t count, std::size_t dof) {
+  if (count != dof) {
+    node.fail("expected " + std::to_string(dof) + " values (one per joint in q_home_rad), got " +
+              std::to_string(count));
+  }
+}
+
+RobotSpec read_robot(const Node& node) {
+  node.expect_keys({"name", "urdf", "base", "q_home_rad", "gripper_width_m", "motor_max_torque_nm", "grip_force_n",
+                    "script", "grasp"});
+  RobotSpec robot;
+  robot.name = node.at("name").name();
+  robot.urdf_file = node.at("urdf").existing_file();
+  if (const auto base = node.find("base")) robot.T_world_base = read_pose(*base);
+
+  // Home configuration; its length is the number of arm joints.
+  robot.q_home_rad = node.at("q_home_rad").numbers();
+  const std::size_t dof = robot.q_home_rad.size();
+  node.read("gripper_width_m", robot.gripper_width_home_m, Range::non_negative());
+  robot.motor_max_torque_nm = default_motor_torques_nm(dof);
+  if (const auto torques = node.find("motor_max_torque_nm")) {
+    robot.motor_max_torque_nm = torques->numbers(Range::positive());
+    expect_joint_count(*torques, robot.motor_max_torque_nm.size(), dof);
+  }
+  node.read("grip_force_n", robot.grip_force_n, Range::positive());
+  return robot;
+}
+
+std::vector<JointKeyframe> read_script(const Node& node, const RobotSpec& robot) {
+  // Keyframes strictly increasing in time; the gripper keeps its last width unless given.
+  std::vector<JointKeyframe> keyframes;
+  if (const auto script = node.find("script")) {
+    double gripper_width_m = robot.gripper_width_home_m;
+    for (const Node& entry : script->elements()) {
+      entry.expect_keys({"t_s", "q_rad", "gripper_width_m"});
+      JointKeyframe keyframe;
+      keyframe.t_s = entry.at("t_s").number(keyframes.empty()
+                                                ? Range::non_negative()
+                                                : Range::above(keyframes.back().t_s, "the previous keyframe's t_s"));
+      const Node q = entry.at("q_rad");
+      keyframe.q_rad = q.numbers();
+      expect_joint_count(q, keyframe.q_rad.size(), robot.q_home_rad.size());
+      entry.read("gripper_width_m", gripper_width_m, Range::non_negative());
+      keyframe.gripper_width_m = gripper_width_m;
+      keyframes.push_back(std::move(keyframe));
+    }
+  }
+  return keyframes;
+}
+
+perception::CameraIntrinsics read_intrinsics(const Node& node) {
+  node.expect_keys({"fx", "fy", "cx", "cy", "width", "height", "fov_y_deg"});
+  perception::CameraIntrinsics K;
+  K.width = node.at("width").integer(16, 8192);
+  K.height = node.at("height").integer(16, 8192);
+
+  // Either a vertical field of view (square pixels, centred principal point) or all four numbers.
+  const std::vector<std::string_view> pinhole = {"fx", "fy", "cx", "cy"};
+  const bool any_pinhole = std::any_of(pinhole.begin(), pinhole.end(), [&](auto key) { return node.has(key); });
+  if (node.has("fov_y_deg")) {
+    if (any_pinhole) node.fail("expected either \"fov_y_deg\" or \"fx\", \"fy\", \"cx\", \"cy\", not both");
+    const double fov_y_deg = node.at("fov_y_deg").number(Range::interval(0.0, true, 180.0, true));
+    K.fy = 0.5 * K.height / std::tan(0.5 * fov_y_deg * std::numbers::pi / 180.0);
+    K.fx = K.fy;
+    K.cx = 0.5 * (K.width - 1);
+    K.cy = 0.5 * (K.height - 1);
+  } else if (!any_pinhole) {
+    node.fail("expected either \"fov_y_deg\" or \"fx\", \"fy\", \"cx\", \"cy\"");
+  } else {
+    K.fx = node.at("fx").number();
+    K.fy = node.at("fy").number();
+    K.cx = node.at("cx").number();
+    K.cy = node.at("cy").number();
+  }
+  if (const std::string problem = perception::intrinsics_problem(K); !problem.empty()) node.fail(problem);
+  return K;
+}
+
+NoiseModel read_noise(const Node& node) {
+  node.expect_keys({"enabled", "depth_sigma_k_per_m", "edge_threshold_m", "edge_dropout_prob", "rgb_sigma"});
+  NoiseModel noise;
+  node.read("enabled", noise.enabled);
+  node.read("depth_sigma_k_per_m", noise.depth_sigma_k_per_m, Range::non_negative());
+  node.read("edge_threshold_m", noise.edge_threshold_m, Range::positive());
+  node.read("edge_dropout_prob", noise.edge_dropout_prob, Range::unit());
+  node.read("rgb_sigma", noise.rgb_sigma, Range::non_negative());
+  return noise;
+}
+
+CameraSpec::Role read_role(const Node& node) {
+  const std::string role = node.one_of(std::array{"tracking", "detection", "overview"});
+  if (role == "tracking") return CameraSpec::Role::Tracking;
+  return role == "detection" ? CameraSpec::Role::Detection : CameraSpec::Role::Overview;
+}
+
+CameraSpec read_camera(const Node& node) {
+  node.expect_keys({"name", "role", "intrinsics", "pose", "look_at", "rate_hz", "min_range_m", "max_range_m", "noise"});
+  CameraSpec camera;
+  camera.name = node.at("name").name();
+  camera.role = read_role(node.at("role"));
+  if (const auto intrinsics = node.find("intrinsics")) camera.model.K = read_intrinsics(*intrinsics);
+  camera.model.T_world_cam =
+      node.exactly_one_of({"pose", "look_at"}) == "pose" ? read_pose(node.at("pose")) : read_look_at(node.at("look_at"));
+  node.read("rate_hz", camera.rate_hz, Range::positive());
+
+  // Depth range: 0 < min < max.
+  node.read("min_range_m", camera.model.min_range_m, Range::positive());
+  node.read("max_range_m", camera.model.max_range_m, Range::above(camera.model.min_range_m, "min_range_m"));
+  if (camera.model.max_range_m <= camera.model.min_range_m) {
+    node.at("min_range_m")
+        .fail("expected a number below max_range_m (" + format_number(camera.model.max_range_m) + "), got " +
+              format_number(camera.model.min_range_m));
+  }
+  if (const auto noise = node.find("noise")) camera.noise = read_noise(*noise);
+  return camera;
+}
+
+/// {"shape": {...}, "color_rgb": [...]}; absent = the default hand.
+HandSpec read_hand(const Node& perturbation) {
+  HandSpec hand;
+  if (const auto node = perturbation.find("hand")) {
+    node->expect_keys({"shape", "color_rgb"});
+    if (const auto shape = node->find("shape")) hand.shape = read_shape(*shape);
+    node->read_color("color_rgb", hand.color_rgb);
+  }
+  return hand;
+}
+
+/// Link names of a URDF (comments skipped); empty when the file cannot be read. A plain scan of
+/// the <link name="..."> tags: the robot loader parses the URDF fully, this only checks references.
+std::vector<std::string> urdf_link_names(const std::filesystem::path& urdf_file) {
+  std::ifstream in(urdf_file);
+  std::stringstream buffer;
+  buffer << in.rdbuf();
+  const std::string text = buffer.str();
+  std::vector<std::string> names;
+  std::size_t at = 0;
+  while ((at = text.find('<', at)) != std::string::npos) {
+    // Skip comments whole.
+    if (text.compare(at, 4, "<!--") == 0) {
+      const std::size_t end = text.find("-->", at + 4);
+      if (end == std::string::npos) break;
+      at = end + 3;
+      continue;
+    }
+    // A <link ...> tag: read its name attribute.
+    const std::size_t tag_end = text.find('>', at);
+    if (tag_end == std::string::npos) break;
+    const bool is_link = text.compare(at, 5, "<link") == 0 && at + 5 < text.size() &&
+                         std::isspace(static_cast<unsigned char>(text[at + 5]));
+    if (is_link) {
+      const std::string tag = text.substr(at, tag_end - at);
+      for (std::size_t key = tag.find("name"); key != std::string::npos; key = tag.find("name", key + 4)) {
+        std::size_t i = key + 4;
+        while (i < tag.size() && std::isspace(static_cast<unsigned char>(tag[i]))) ++i;
+        if (i >= tag.size() || tag[i] != '=' || !std::isspace(static_cast<unsigned char>(tag[key - 1]))) continue;
+        ++i;
+        while (i < tag.size() && std::isspace(static_cast<unsigned char>(tag[i]))) ++i;
+        if (i >= tag.size() || (tag[i] != '"' && tag[i] != '\'')) continue;
+        const std::size_t close = tag.find(tag[i], i + 1);
+        if (close == std::string::npos) break;
+        names.push_back(tag.substr(i + 1, close - i - 1));
+        break;
+      }
+    }
+    at = tag_end + 1;
+  }
+  return names;
+}
+
+
+Trigger read_trigger(const Node& node, std::size_t index, Timeline& timeline) {
+  Trigger trigger;
+  if (node.exactly_one_of({"at_s", "when"}) == "at_s") {
+    trigger.kind = Trigger::Kind::AtTime;
+    trigger.at_s = node.at("at_s").number(
+        Range::interval(0.0, false, timeline.scene.duration_s, true, "within duration_s"));
+  } else {
+    // The condition's kind is the key it has; each kind allows only its own keys.
+    const Node when = node.at("when");
+    when.expect_object();
+    const std::string kind = when.exactly_one_of({"tcp_within_m", "phase", "after"});
+    if (kind == "tcp_within_m") {
+      when.expect_keys({"tcp_within_m", "robot", "object"});
+      trigger.kind = Trigger::Kind::TcpWithin;
+      trigger.distance_m = when.at("tcp_within_m").number(Range::positive());
+      trigger.robot = reference(when.at("robot"), timeline.robot_names, "a robot");
+      trigger.object = reference(when.at("object"), timeline.object_names, "an object");
+    } else if (kind == "phase") {
+      // Physics knows no controller: the episode raises the trigger when the phase is entered.
+      when.expect_keys({"phase", "robot"});
+      trigger.kind = Trigger::Kind::Signal;
+      PhaseTrigger waits{index, std::nullopt, *grasp::parse_phase(when.at("phase").one_of(phase_names()))};
+      if (const auto robot = when.find("robot")) {
+        waits.robot = timeline.scene.find_robot(reference(*robot, timeline.robot_names, "a robot"));
+      }
+      timeline.phase_triggers.push_back(waits);
+    } else {
+      when.expect_keys({"after"});
+      trigger.kind = Trigger::Kind::After;
+      const Node after = when.at("after");
+      trigger.after = after.name();
+      timeline.after_pointers.emplace_back(index, after.pointer());
+    }
+  }
+  node.read("delay_s", trigger.delay_s, Range::non_negative());
+  return trigger;
+}
+
+PushObject read_push(const Node& node, const Timeline& timeline) {
+  PushObject push;
+  push.object = reference(node.at("object"), timeline.object_names, "an object");
+  if (const auto direction = node.find("direction")) push.direction = read_direction(*direction);
+  node.read("distance_m", push.distance_m, Range::positive());
+  node.read("speed_mps", push.speed_mps, Range::positive());
+  node.read("height_m", push.height_m);
+  node.read("clearance_m", push.clearance_m, Range::non_negative());
+  push.hand = read_hand(node);
+  return push;
+}
+
+MoveObject read_move(const Node& node, const Timeline& timeline) {
+  MoveObject move;
+  move.object = reference(node.at("object"), timeline.object_names, "an object");
+  move.T_world_goal = read_pose(node.at("goal"));
+  node.read("duration_s", move.duration_s, Range::positive());
+  node.read("max_force_n", move.max_force_n, Range::positive());
+  move.hand = read_hand(node);
+  return move;
+}
+
+DisplaceArm read_displace(const Node& node, const Timeline& timeline) {
+  DisplaceArm displace;
+  displace.robot = reference(node.at("robot"), timeline.robot_names, "a robot");
+
+  // The link must exist in that robot's URDF.
+  const Node link = node.at("link");
+  displace.link = link.name();
+  const RobotSpec& robot = timeline.scene.robots[*timeline.scene.find_robot(displace.robot)];
+  const std::vector<std::string> links = urdf_link_names(robot.urdf_file);
+  if (links.empty()) {
+    link.fail("expected a link of robot " + quote_json(robot.name) + ", but " + robot.urdf_file.string() +
+              " has no <link> elements");
+  }
+  if (std::find(links.begin(), links.end(), displace.link) == links.end()) {
+    link.fail("expected a link of robot " + quote_json(robot.name) + " (one of " + join_quoted(links) + "), got " +
+              quote_json(displace.link));
+  }
+
+  node.read("offset_m", displace.offset_m);
+  node.read("displacement_m", displace.displacement_m);
+  node.read("move_s", displace.move_s, Range::positive());
+  node.read("hold_s", displace.hold_s, Range::non_negative());
+  node.read("stiffness_n_per_m", displace.stiffness_n_per_m, Range::positive());
+  node.read("damping_n_s_per_m", displace.damping_n_s_per_m, Range::non_negative());
+  node.read("max_force_n", displace.max_force_n, Range::positive());
+  displace.hand = read_hand(node);
+  return displace;
+}
+
+Occluder read_occluder(const Node& node) {
+  Occluder occluder;
+  if (const auto shape = node.find("shape")) occluder.shape = read_shape(*shape);
+  node.read_color("color_rgb", occluder.color_rgb);
+  const Node waypoints = node.at("waypoints_m");
+  for (const Node& waypoint : waypoints.elements()) occluder.waypoints_m.push_back(waypoint.vector<3>());
+  if (occluder.waypoints_m.size() < 2) {
+    waypoints.fail("expected at least 2 waypoints, got " + std::to_string(occluder.waypoints_m.size()));
+  }
+  node.read("segment_s", occluder.segment_s, Range::positive());
+  node.read("hold_s", occluder.hold_s, Range::non_negative());
+  node.read("collides", occluder.collides);
+  return occluder;
+}
+
+PerturbationSpec read_perturbation(const Node& node, std::size_t index, Timeline& timeline) {
+  // The type decides which keys are allowed besides the common ones.
+  node.expect_object();
+  const std::string type = node.at("type").one_of(kPerturbationTypes);
+  std::vector<std::string_view> keys = {"type", "name", "at_s", "when", "delay_s"};
+  const std::map<std::string_view, std::vector<std::string_view>> specific = {
+      {"push_object", {"object", "direction", "distance_m", "speed_mps", "height_m", "clearance_m", "hand"}},
+      {"move_object", {"object", "goal", "duration_s", "max_force_n", "hand"}},
+      {"displace_arm",
+       {"robot", "link", "offset_m", "displacement_m", "move_s", "hold_s", "stiffness_n_per_m", "damping_n_s_per_m",
+        "max_force_n", "hand"}},
+      {"occluder", {"shape", "color_rgb", "waypoints_m", "segment_s", "hold_s", "collides"}}};
+  const auto& own = specific.at(type);
+  keys.insert(keys.end(), own.begin(), own.end());
+  node.expect_keys(keys);
+
+  // Name, trigger, then the action itself.
+  PerturbationSpec perturbation;
+  perturbation.name = type + std::to_string(index);
+  if (const auto name = node.find("name")) perturbation.name = name->name();
+  perturbation.trigger = read_trigger(node, index, timeline);
+  if (type == "push_object") {
+    perturbation.action = read_push(node, timeline);
+  } else if (type == "move_object") {
+    perturbation.action = read_move(node, timeline);
+  } else if (type == "displace_arm") {
+    perturbation.action = read_displace(node, timeline);
+  } else {
+    perturbation.action = read_occluder(node);
+  }
+  return perturbation;
+}
+
+/// "after" triggers must name another perturbation and must not wait on each other in a cycle.
+void resolve_after(const Context& context, const std::vector<PerturbationSpec>& perturbations,
+                   const Timeline& timeline) {
+  std::map<std::string, std::size_t> index_of;
+  for (std::size_t i = 0; i < perturbations.size(); ++i) index_of[perturbations[i].name] = i;
+  for (const auto& [i, pointer] : timeline.after_pointers) {
+    const std::string& after = perturbations[i].trigger.after;
+    if (!index_of.contains(after) || index_of.at(after) == i) {
+      std::vector<std::string> others;
+      for (const auto& other : perturbations) {
+        if (other.name != perturbations[i].name) others.push_back(other.name);
+      }
+      context.fail(pointer, "expected the name of another perturbation (" +
+                                (others.empty() ? std::string("the scene has none") : "one of " + join_quoted(others)) +
+                                "), got " + quote_json(after));
+    }
+  }
+  for (const auto& [i, pointer] : timeline.after_pointers) {
+    std::vector<std::string> chain = {perturbations[i].name};
+    std::set<std::size_t> seen = {i};
+    std::size_t current = i;
+    while (perturbations[current].trigger.kind == Trigger::Kind::After) {
+      current = index_of.at(perturbations[current].trigger.after);
+      chain.push_back(perturbations[current].name);
+      if (current == i) {
+        std::string cycle;
+        for (const auto& name : chain) cycle += (cycle.empty() ? "" : " -> ") + name;
+        context.fail(pointer, "expected a chain of \"after\" triggers that starts somewhere, got the cycle " + cycle);
+      }
+      if (!seen.insert(current).second) break;
+    }
+  }
+}
+
+}  // namespace thorgrasp::app::scene_io
