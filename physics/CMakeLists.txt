@@ -1,16 +1,18 @@
-# The simulated world. Bullet stays inside this module: no public header includes it
-# (world_impl.hpp is private to physics/).
+# The simulated world: its description, Bullet (the robots built from their URDFs by physics
+# itself), the perturbation actors, the EGL renderer. Bullet stays inside this module: no public
+# header includes it (world_impl.hpp is private to physics/). It knows nothing of grasp/.
 add_library(thorgrasp_physics
   camera_noise.cpp
   mesh.cpp
   perturbation.cpp
   renderer.cpp
+  robot_description.cpp
   world.cpp
   world_spec.cpp
   world_view.cpp
 )
 target_include_directories(thorgrasp_physics PUBLIC "${PROJECT_SOURCE_DIR}")
 target_link_libraries(thorgrasp_physics
-  PUBLIC thorgrasp_perception thorgrasp_grasp Eigen3::Eigen opencv_core
-  PRIVATE thorgrasp_bullet assimp::assimp OpenGL::EGL OpenGL::OpenGL
+  PUBLIC thorgrasp_perception Eigen3::Eigen opencv_core
+  PRIVATE thorgrasp_bullet assimp::assimp OpenGL::EGL OpenGL::OpenGL urdfdom::urdfdom_model
           opencv_imgproc opencv_imgcodecs thorgrasp_warnings)

@@ -184,7 +184,7 @@ class DisplaceActor final : public Actor {
 
   void begin(World::Impl& w) override {
     robot_ = *w.scene.find_robot(spec_.robot);
-    link_ = w.robots[robot_].model.link_index(spec_.link);
+    link_ = w.robots[robot_].description.link_index(spec_.link);
     grab_start_ = grab_point(w);
     previous_ = grab_start_;
     target_ = grab_start_;
@@ -202,7 +202,7 @@ class DisplaceActor final : public Actor {
     previous_ = p;
     Eigen::Vector3d force = spec_.stiffness_n_per_m * (target_ - p) - spec_.damping_n_s_per_m * v;
     if (force.norm() > spec_.max_force_n) force *= spec_.max_force_n / force.norm();
-    const Eigen::Vector3d com = w.link_poses(robot_)[link_] * robot.model.links[link_].com_m;
+    const Eigen::Vector3d com = w.link_poses(robot_)[link_] * robot.description.links[static_cast<std::size_t>(link_)].com_m;
     const int bullet_link = SimRobot::bullet_link(link_);
     robot.body->addLinkForce(bullet_link, to_bt(force));
     robot.body->addLinkTorque(bullet_link, to_bt(Eigen::Vector3d((p - com).cross(force))));

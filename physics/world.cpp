@@ -100,37 +100,60 @@ double SimRobot::finger_position_m() const {
   return finger_links.empty() ? 0.0 : body->getJointPos(finger_links.front());
 }
 
+std::vector<Eigen::Isometry3d> SimRobot::link_poses() const {
+  // The multibody's links sit at their centres of mass with the URDF link's axes.
+  std::vector<Eigen::Isometry3d> T(description.links.size());
+  T[0] = to_eigen(body->getBaseWorldTransform()) * Eigen::Translation3d(-description.links[0].com_m);
+  for (std::size_t l = 1; l < T.size(); ++l) {
+    const int i = bullet_link(static_cast<int>(l));
+    Eigen::Isometry3d T_world_com = Eigen::Isometry3d::Identity();
+    T_world_com.linear() = to_eigen(body->localFrameToWorld(i, btMatrix3x3::getIdentity()));
+    T_world_com.translation() = to_eigen(body->localPosToWorld(i, btVector3(0.0, 0.0, 0.0)));
+    T[l] = T_world_com * Eigen::Translation3d(-description.links[l].com_m);
+  }
+  return T;
+}
+
+Eigen::VectorXd SimRobot::gravity_torques(const Eigen::Vector3d& gravity_mps2) const {
+  // tau_i = -a_i . sum over the links k moved by joint i of (c_k - p_i) x m_k g, with the joint's
+  // world axis a_i and pivot p_i and the links' centres c_k, all from the multibody's state.
+  const int n = body->getNumLinks();
+  std::vector<Eigen::Vector3d> com_world(static_cast<std::size_t>(n));
+  for (int k = 0; k < n; ++k) com_world[static_cast<std::size_t>(k)] = to_eigen(body->localPosToWorld(k, btVector3(0.0, 0.0, 0.0)));
+  Eigen::VectorXd tau = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(arm_links.size()));
+  for (std::size_t a = 0; a < arm_links.size(); ++a) {
+    const int i = arm_links[a];
+    const btMultibodyLink& joint = body->getLink(i);
+    const Eigen::Vector3d axis = to_eigen(body->localDirToWorld(i, joint.getAxisTop(0)));
+    const Eigen::Vector3d pivot = to_eigen(body->localPosToWorld(i, -joint.m_dVector));
+    Eigen::Vector3d moment = Eigen::Vector3d::Zero();
+    for (int k = 0; k < n; ++k) {
+      int up = k;
+      while (up != -1 && up != i) up = body->getParent(up);
+      if (up == i) moment += (com_world[static_cast<std::size_t>(k)] - pivot).cross(body->getLinkMass(k) * gravity_mps2);
+    }
+    tau[static_cast<Eigen::Index>(a)] = -axis.dot(moment);
+  }
+  return tau;
+}
+
 namespace {
 
-// A btCollisionShape for one URDF geometry (primitives exact, meshes as convex hulls).
-std::unique_ptr<btCollisionShape> urdf_shape(const grasp::Geometry& g) {
-  ShapeSpec spec;
-  switch (g.kind) {
-    case grasp::Geometry::Kind::Box: spec.kind = ShapeSpec::Kind::Box; spec.size_m = g.size_m; break;
-    case grasp::Geometry::Kind::Cylinder:
-      spec.kind = ShapeSpec::Kind::Cylinder;
-      spec.radius_m = g.radius_m;
-      spec.height_m = g.length_m;
-      break;
-    case grasp::Geometry::Kind::Sphere: spec.kind = ShapeSpec::Kind::Sphere; spec.radius_m = g.radius_m; break;
-    case grasp::Geometry::Kind::Mesh: {
-      // Non-uniform URDF mesh scales: build the hull unscaled and scale the shape.
-      spec.kind = ShapeSpec::Kind::Mesh;
-      spec.mesh_file = g.mesh_file;
-      BuiltShape built = build_shape(spec);
-      auto hull = std::make_unique<btConvexHullShape>();
-      const auto* src = static_cast<const btConvexHullShape*>(built.shape.get());
-      const Eigen::Vector3d offset = built.T_body_shape.inverse().translation();
-      for (int i = 0; i < src->getNumPoints(); ++i) {
-        const Eigen::Vector3d p = (to_eigen(src->getUnscaledPoints()[i]) + offset).cwiseProduct(g.mesh_scale);
-        hull->addPoint(to_bt(p), false);
-      }
-      hull->setMargin(kMargin_m);
-      hull->recalcLocalAabb();
-      return hull;
-    }
+// A btCollisionShape for one URDF shape (primitives exact, meshes as convex hulls).
+std::unique_ptr<btCollisionShape> urdf_shape(const LinkShape& link_shape) {
+  if (link_shape.shape.kind != ShapeSpec::Kind::Mesh) return build_shape(link_shape.shape).shape;
+  // Non-uniform URDF mesh scales: build the hull unscaled and scale the shape.
+  BuiltShape built = build_shape(link_shape.shape);
+  auto hull = std::make_unique<btConvexHullShape>();
+  const auto* src = static_cast<const btConvexHullShape*>(built.shape.get());
+  const Eigen::Vector3d offset = built.T_body_shape.inverse().translation();
+  for (int i = 0; i < src->getNumPoints(); ++i) {
+    const Eigen::Vector3d p = (to_eigen(src->getUnscaledPoints()[i]) + offset).cwiseProduct(link_shape.scale);
+    hull->addPoint(to_bt(p), false);
   }
-  return build_shape(spec).shape;
+  hull->setMargin(kMargin_m);
+  hull->recalcLocalAabb();
+  return hull;
 }
 
 void configure_material(btCollisionObject& body, double friction, double spinning, double rolling, double restitution) {
@@ -199,11 +222,11 @@ World::Impl::Impl(const WorldSpec& scene_in) : scene(scene_in) {
     SimRobot robot;
     robot.name = spec.name;
     try {
-      robot.model = grasp::load_urdf(spec.urdf_file);
-    } catch (const grasp::RobotModelError& e) {
+      robot.description = read_robot_description(spec.urdf_file);
+    } catch (const std::runtime_error& e) {
       throw std::runtime_error(scene.file.string() + ": robot '" + spec.name + "': " + e.what());
     }
-    const grasp::RobotModel& m = robot.model;
+    const RobotDescription& m = robot.description;
     if (static_cast<int>(spec.q_home_rad.size()) != m.dof()) {
       throw std::runtime_error(scene.file.string() + ": robot '" + spec.name + "' has " + std::to_string(m.dof()) +
                                " arm joints but q_home_rad has " + std::to_string(spec.q_home_rad.size()));
@@ -211,7 +234,7 @@ World::Impl::Impl(const WorldSpec& scene_in) : scene(scene_in) {
     robot.T_world_base = spec.T_world_base;
 
     // Links: Bullet's link frame sits at the URDF link's COM with the URDF link's orientation.
-    auto inertia_of = [](const grasp::Link& link) {
+    auto inertia_of = [](const RobotLink& link) {
       return btVector3(std::max(link.inertia_kgm2(0, 0), kMinInertia_kgm2), std::max(link.inertia_kgm2(1, 1), kMinInertia_kgm2),
                        std::max(link.inertia_kgm2(2, 2), kMinInertia_kgm2));
     };
@@ -220,25 +243,24 @@ World::Impl::Impl(const WorldSpec& scene_in) : scene(scene_in) {
                                                inertia_of(m.links[0]), true, false);
     robot.body->setBaseWorldTransform(to_bt(spec.T_world_base * Eigen::Translation3d(m.links[0].com_m)));
     for (int l = 1; l <= n_links; ++l) {
-      const grasp::Link& link = m.links[l];
-      const grasp::Joint& joint = m.joints[link.parent_joint];
-      const grasp::Link& parent = m.links[joint.parent_link];
-      const Eigen::Quaterniond q_child_parent(joint.T_parent_joint.linear().transpose());
+      const RobotLink& link = m.links[l];
+      const RobotLink& parent = m.links[link.parent];
+      const Eigen::Quaterniond q_child_parent(link.T_parent_joint.linear().transpose());
       const btQuaternion rot(q_child_parent.x(), q_child_parent.y(), q_child_parent.z(), q_child_parent.w());
-      const btVector3 parent_com_to_pivot = to_bt(Eigen::Vector3d(joint.T_parent_joint.translation() - parent.com_m));
+      const btVector3 parent_com_to_pivot = to_bt(Eigen::Vector3d(link.T_parent_joint.translation() - parent.com_m));
       const btVector3 pivot_to_com = to_bt(link.com_m);
       const double mass = std::max(link.mass_kg, kMinLinkMass_kg);
-      const int parent_index = SimRobot::bullet_link(joint.parent_link);
-      switch (joint.type) {
-        case grasp::Joint::Type::Revolute:
-          robot.body->setupRevolute(l - 1, mass, inertia_of(link), parent_index, rot, to_bt(joint.axis),
+      const int parent_index = SimRobot::bullet_link(link.parent);
+      switch (link.joint) {
+        case RobotLink::Joint::Revolute:
+          robot.body->setupRevolute(l - 1, mass, inertia_of(link), parent_index, rot, to_bt(link.axis),
                                     parent_com_to_pivot, pivot_to_com, true);
           break;
-        case grasp::Joint::Type::Prismatic:
-          robot.body->setupPrismatic(l - 1, mass, inertia_of(link), parent_index, rot, to_bt(joint.axis),
+        case RobotLink::Joint::Prismatic:
+          robot.body->setupPrismatic(l - 1, mass, inertia_of(link), parent_index, rot, to_bt(link.axis),
                                      parent_com_to_pivot, pivot_to_com, true);
           break;
-        case grasp::Joint::Type::Fixed:
+        case RobotLink::Joint::Fixed:
           robot.body->setupFixed(l - 1, mass, inertia_of(link), parent_index, rot, parent_com_to_pivot, pivot_to_com);
           break;
       }
@@ -251,8 +273,8 @@ World::Impl::Impl(const WorldSpec& scene_in) : scene(scene_in) {
     robot.body->setUseGyroTerm(true);
 
     // Initial configuration: home.
-    for (int j : m.arm_joints) robot.arm_links.push_back(SimRobot::bullet_link(m.joints[j].child_link));
-    for (int j : m.finger_joints) robot.finger_links.push_back(SimRobot::bullet_link(m.joints[j].child_link));
+    for (int l : m.arm_links) robot.arm_links.push_back(SimRobot::bullet_link(l));
+    for (int l : m.finger_links) robot.finger_links.push_back(SimRobot::bullet_link(l));
     robot.q_target = Eigen::Map<const Eigen::VectorXd>(spec.q_home_rad.data(), m.dof());
     for (int i = 0; i < m.dof(); ++i) robot.body->setJointPos(robot.arm_links[i], robot.q_target[i]);
     robot.finger_target_m = robot.finger_ramped_m = 0.5 * spec.gripper_width_home_m;
@@ -261,19 +283,18 @@ World::Impl::Impl(const WorldSpec& scene_in) : scene(scene_in) {
 
     // Colliders: one compound per link, children placed relative to the link's COM.
     for (int l = 0; l <= n_links; ++l) {
-      const grasp::Link& link = m.links[l];
+      const RobotLink& link = m.links[l];
       if (link.collisions.empty()) continue;
       auto compound = std::make_unique<btCompoundShape>();
-      for (const grasp::Geometry& g : link.collisions) {
-        robot.shapes.push_back(urdf_shape(g));
-        compound->addChildShape(to_bt(Eigen::Translation3d(-link.com_m) * g.T_link_geometry), robot.shapes.back().get());
+      for (const LinkShape& shape : link.collisions) {
+        robot.shapes.push_back(urdf_shape(shape));
+        compound->addChildShape(to_bt(Eigen::Translation3d(-link.com_m) * shape.T_link_shape), robot.shapes.back().get());
       }
       compound->setMargin(kMargin_m);
       auto collider = std::make_unique<btMultiBodyLinkCollider>(robot.body.get(), SimRobot::bullet_link(l));
       collider->setCollisionShape(compound.get());
       collider->setActivationState(DISABLE_DEACTIVATION);  // a sleeping link would freeze the whole arm
-      const bool finger = std::any_of(m.finger_joints.begin(), m.finger_joints.end(),
-                                      [&](int j) { return m.joints[j].child_link == l; });
+      const bool finger = std::find(m.finger_links.begin(), m.finger_links.end(), l) != m.finger_links.end();
       configure_material(*collider, finger ? 1.0 : 0.5, 0.005, 0.0, 0.0);
       if (finger) collider->setCollisionFlags(collider->getCollisionFlags() | btCollisionObject::CF_HAS_FRICTION_ANCHOR);
       world->addCollisionObject(collider.get(), btBroadphaseProxy::DefaultFilter, btBroadphaseProxy::AllFilter);
@@ -288,17 +309,26 @@ World::Impl::Impl(const WorldSpec& scene_in) : scene(scene_in) {
     }
 
     // Joint limits and force-limited position motors (above the limit torque the arm yields).
+    Eigen::VectorXd effort_limits(m.dof()), dq_max(m.dof());
+    robot.q_lower.resize(m.dof());
+    robot.q_upper.resize(m.dof());
+    for (int i = 0; i < m.dof(); ++i) {
+      const RobotLink& joint = m.links[m.arm_links[i]];
+      effort_limits[i] = joint.max_effort;
+      dq_max[i] = joint.max_velocity;
+      robot.q_lower[i] = joint.lower;
+      robot.q_upper[i] = joint.upper;
+    }
     robot.motor_max_torque_nm = spec.motor_max_torque_nm.empty()
-                                    ? m.effort_limits()
+                                    ? effort_limits
                                     : Eigen::VectorXd(Eigen::Map<const Eigen::VectorXd>(spec.motor_max_torque_nm.data(),
                                                                                       static_cast<Eigen::Index>(spec.motor_max_torque_nm.size())));
     if (robot.motor_max_torque_nm.size() != m.dof()) {
       throw std::runtime_error(scene.file.string() + ": robot '" + spec.name + "' needs " + std::to_string(m.dof()) +
                                " motor torque limits");
     }
-    const Eigen::VectorXd dq_max = m.velocity_limits();
     for (int i = 0; i < m.dof(); ++i) {
-      const grasp::Joint& joint = m.joints[m.arm_joints[i]];
+      const RobotLink& joint = m.links[m.arm_links[i]];
       robot.constraints.push_back(
           std::make_unique<btMultiBodyJointLimitConstraint>(robot.body.get(), robot.arm_links[i], joint.lower, joint.upper));
       auto motor = std::make_unique<btMultiBodyJointMotor>(robot.body.get(), robot.arm_links[i], 0.0,
@@ -310,7 +340,7 @@ World::Impl::Impl(const WorldSpec& scene_in) : scene(scene_in) {
     // Gripper: limits on each finger, one force-limited motor, fingers geared together.
     robot.grip_force_n = spec.grip_force_n;
     for (std::size_t f = 0; f < robot.finger_links.size(); ++f) {
-      const grasp::Joint& joint = m.joints[m.finger_joints[f]];
+      const RobotLink& joint = m.links[m.finger_links[f]];
       robot.constraints.push_back(std::make_unique<btMultiBodyJointLimitConstraint>(
           robot.body.get(), robot.finger_links[f], joint.lower, joint.upper));
     }
@@ -321,7 +351,7 @@ World::Impl::Impl(const WorldSpec& scene_in) : scene(scene_in) {
       robot.finger_motor = motor.get();
       robot.constraints.push_back(std::move(motor));
       for (std::size_t f = 1; f < robot.finger_links.size(); ++f) {
-        const grasp::Joint& joint = m.joints[m.finger_joints[f]];
+        const RobotLink& joint = m.links[m.finger_links[f]];
         auto gear = std::make_unique<btMultiBodyGearConstraint>(
             robot.body.get(), robot.finger_links[0], robot.body.get(), robot.finger_links[f], btVector3(0, 0, 0),
             btVector3(0, 0, 0), btMatrix3x3::getIdentity(), btMatrix3x3::getIdentity());
@@ -372,12 +402,7 @@ Eigen::Isometry3d World::Impl::object_pose(std::size_t i) const {
   return to_eigen(obj.body->getWorldTransform()) * obj.T_body_object;
 }
 
-std::vector<Eigen::Isometry3d> World::Impl::link_poses(std::size_t r) const {
-  const SimRobot& robot = robots.at(r);
-  std::vector<Eigen::Isometry3d> T = grasp::forward_kinematics(robot.model, robot.q(), robot.finger_position_m());
-  for (auto& t : T) t = robot.T_world_base * t;
-  return T;
-}
+std::vector<Eigen::Isometry3d> World::Impl::link_poses(std::size_t r) const { return robots.at(r).link_poses(); }
 
 void World::Impl::update_timeline() {
   for (std::size_t i = 0; i < events.size(); ++i) {
@@ -392,7 +417,7 @@ void World::Impl::update_timeline() {
         case Trigger::Kind::AtTime: holds = time_s + 1e-9 >= trigger.at_s; break;
         case Trigger::Kind::TcpWithin: {
           const std::size_t r = *scene.find_robot(trigger.robot);
-          const Eigen::Vector3d tcp = link_poses(r)[robots[r].model.tcp_link].translation();
+          const Eigen::Vector3d tcp = link_poses(r)[robots[r].description.tcp_link].translation();
           holds = (tcp - object_pose(*scene.find_object(trigger.object)).translation()).norm() < trigger.distance_m;
           break;
         }
@@ -437,9 +462,7 @@ void World::step() {
 
   // Robots: gravity compensation plus force-limited position motors; the gripper target ramps.
   for (SimRobot& robot : w.robots) {
-    const Eigen::VectorXd q = robot.q();
-    const Eigen::Vector3d g_base = robot.T_world_base.linear().transpose() * w.scene.physics.gravity_mps2;
-    const Eigen::VectorXd tau_g = grasp::gravity_torques(robot.model, q, g_base, robot.finger_position_m());
+    const Eigen::VectorXd tau_g = robot.gravity_torques(w.scene.physics.gravity_mps2);
     for (std::size_t i = 0; i < robot.arm_links.size(); ++i) {
       robot.body->addJointTorque(robot.arm_links[i], tau_g[static_cast<Eigen::Index>(i)]);
       robot.arm_motors[i]->setPositionTarget(robot.q_target[static_cast<Eigen::Index>(i)], kArmMotorGain);
@@ -463,7 +486,11 @@ double World::time_s() const { return impl_->time_s; }
 double World::dt_s() const { return impl_->scene.physics.dt_s; }
 const WorldSpec& World::scene() const { return impl_->scene; }
 std::size_t World::robot_count() const { return impl_->robots.size(); }
-const grasp::RobotModel& World::robot_model(std::size_t robot) const { return impl_->robots.at(robot).model; }
+const RobotDescription& World::robot_description(std::size_t robot) const { return impl_->robots.at(robot).description; }
+
+Eigen::VectorXd World::gravity_torques(std::size_t robot) const {
+  return impl_->robots.at(robot).gravity_torques(impl_->scene.physics.gravity_mps2);
+}
 
 RobotState World::robot_state(std::size_t r) const {
   const SimRobot& robot = impl_->robots.at(r);
@@ -474,7 +501,7 @@ RobotState World::robot_state(std::size_t r) const {
     state.dq_radps[static_cast<Eigen::Index>(i)] = robot.body->getJointVel(robot.arm_links[i]);
   }
   state.gripper_width_m = 2.0 * robot.finger_position_m();
-  state.T_world_tcp = impl_->link_poses(r)[robot.model.tcp_link];
+  state.T_world_tcp = impl_->link_poses(r)[robot.description.tcp_link];
   return state;
 }
 
@@ -483,7 +510,7 @@ void World::command(std::size_t r, const RobotCommand& command) {
   if (command.q_target_rad.size() != robot.q_target.size()) {
     throw std::invalid_argument("World::command: expected " + std::to_string(robot.q_target.size()) + " joint targets");
   }
-  robot.q_target = command.q_target_rad.cwiseMax(robot.model.lower_limits()).cwiseMin(robot.model.upper_limits());
+  robot.q_target = command.q_target_rad.cwiseMax(robot.q_lower).cwiseMin(robot.q_upper);
   robot.finger_target_m = std::clamp(0.5 * command.gripper_width_m, 0.0, 0.04);
 }
 
@@ -512,14 +539,36 @@ std::vector<Contact> World::contacts() const {
   return out;
 }
 
+void World::set_joint_positions(std::size_t r, const Eigen::VectorXd& q_rad, double finger_m) {
+  SimRobot& robot = impl_->robots.at(r);
+  if (q_rad.size() != static_cast<Eigen::Index>(robot.arm_links.size()) || !q_rad.allFinite() || !std::isfinite(finger_m)) {
+    throw std::invalid_argument("set_joint_positions: robot '" + robot.name + "' needs " +
+                                std::to_string(robot.arm_links.size()) + " finite joint angles and a finite finger position");
+  }
+  robot.q_target = q_rad.cwiseMax(robot.q_lower).cwiseMin(robot.q_upper);
+  for (std::size_t i = 0; i < robot.arm_links.size(); ++i) {
+    robot.body->setJointPos(robot.arm_links[i], robot.q_target[static_cast<Eigen::Index>(i)]);
+    robot.body->setJointVel(robot.arm_links[i], 0.0);
+  }
+  robot.finger_target_m = robot.finger_ramped_m = finger_m;
+  for (int link : robot.finger_links) {
+    robot.body->setJointPos(link, finger_m);
+    robot.body->setJointVel(link, 0.0);
+  }
+  btAlignedObjectArray<btQuaternion> world_to_local;
+  btAlignedObjectArray<btVector3> local_origin;
+  robot.body->forwardKinematics(world_to_local, local_origin);
+  robot.body->updateCollisionObjectWorldTransforms(world_to_local, local_origin);
+}
+
 std::optional<std::size_t> World::held_object(std::size_t r) const {
   const SimRobot& robot = impl_->robots.at(r);
-  if (robot.model.finger_joints.empty()) return std::nullopt;
+  if (robot.finger_links.empty()) return std::nullopt;
   const std::vector<Contact> touching = contacts();
   for (std::size_t o = 0; o < impl_->objects.size(); ++o) {
     const std::string& object = impl_->objects[o].name;
-    const bool all_fingers = std::all_of(robot.model.finger_joints.begin(), robot.model.finger_joints.end(), [&](int j) {
-      const std::string finger = robot.name + "/" + robot.model.links[robot.model.joints[j].child_link].name;
+    const bool all_fingers = std::all_of(robot.description.finger_links.begin(), robot.description.finger_links.end(), [&](int l) {
+      const std::string finger = robot.name + "/" + robot.description.links[static_cast<std::size_t>(l)].name;
       return std::any_of(touching.begin(), touching.end(), [&](const Contact& c) {
         return (c.a == object && c.b == finger) || (c.b == object && c.a == finger);
       });

@@ -8,7 +8,7 @@
 #include <string>
 #include <vector>
 
-#include "grasp/robot_model.hpp"
+#include "physics/robot_description.hpp"
 #include "physics/world_spec.hpp"
 
 namespace thorgrasp::physics {
@@ -70,10 +70,16 @@ class World {
 
   // ---- robots ----
   std::size_t robot_count() const;
-  const grasp::RobotModel& robot_model(std::size_t robot) const;
+  /// The robot as the simulator read it from its URDF.
+  const RobotDescription& robot_description(std::size_t robot) const;
+  /// The arm torques that gravity compensation adds now (Nm), computed by Bullet's multibody.
+  Eigen::VectorXd gravity_torques(std::size_t robot) const;
   RobotState robot_state(std::size_t robot) const;
   void command(std::size_t robot, const RobotCommand& command);
-  /// World poses of all links of a robot (indexed like RobotModel::links), from the simulation.
+  /// Puts the arm at q_rad and each finger at finger_m, at rest, with the motors holding there
+  /// (a reset of the robot, not a motion: nothing in between is simulated).
+  void set_joint_positions(std::size_t robot, const Eigen::VectorXd& q_rad, double finger_m);
+  /// World poses of all links of a robot (indexed like RobotDescription::links), from the simulation.
   std::vector<Eigen::Isometry3d> link_poses(std::size_t robot) const;
 
   // ---- ground truth (evaluation only: never handed to perception or grasp) ----

@@ -11,6 +11,7 @@
 #include <memory>
 #include <unordered_map>
 
+#include "physics/robot_description.hpp"
 #include "physics/world.hpp"
 
 namespace thorgrasp::physics {
@@ -19,6 +20,11 @@ inline btVector3 to_bt(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()};
 inline Eigen::Vector3d to_eigen(const btVector3& v) { return {v.x(), v.y(), v.z()}; }
 btTransform to_bt(const Eigen::Isometry3d& T);
 Eigen::Isometry3d to_eigen(const btTransform& T);
+inline Eigen::Matrix3d to_eigen(const btMatrix3x3& R) {
+  Eigen::Matrix3d out;
+  for (int r = 0; r < 3; ++r) out.row(r) << R[r].x(), R[r].y(), R[r].z();
+  return out;
+}
 
 /// Builds the Bullet collision shape of a ShapeSpec (margin 1 mm). For meshes, the convex hull of
 /// the file's vertices, shifted so that the body frame sits at the hull's centroid.
@@ -42,7 +48,7 @@ struct SimObject {
 /// One robot as a btMultiBody with its motors.
 struct SimRobot {
   std::string name;
-  grasp::RobotModel model;
+  RobotDescription description;   ///< read from the URDF by physics (physics/robot_description.hpp)
   Eigen::Isometry3d T_world_base = Eigen::Isometry3d::Identity();
   std::unique_ptr<btMultiBody> body;
   std::vector<std::unique_ptr<btCollisionShape>> shapes;
@@ -53,15 +59,20 @@ struct SimRobot {
   std::vector<int> arm_links;     ///< Bullet link index of each arm joint
   std::vector<int> finger_links;  ///< Bullet link index of each finger joint
   Eigen::VectorXd q_target;
+  Eigen::VectorXd q_lower, q_upper;  ///< arm joint limits
   Eigen::VectorXd motor_max_torque_nm;
   double finger_target_m = 0.04;   ///< commanded position of one finger
   double finger_ramped_m = 0.04;   ///< what the motor is asked for now (ramped at finger_speed)
   double grip_force_n = 30.0;
 
-  /// Bullet link index of a model link (the root is the base, -1).
-  static int bullet_link(int model_link) { return model_link - 1; }
+  /// Bullet link index of a description link (the root is the base, -1).
+  static int bullet_link(int link) { return link - 1; }
   Eigen::VectorXd q() const;
   double finger_position_m() const;
+  /// World poses of the description's links, from the multibody's state (Bullet's kinematics).
+  std::vector<Eigen::Isometry3d> link_poses() const;
+  /// Arm joint torques that hold the multibody still against gravity, from its own masses and frames.
+  Eigen::VectorXd gravity_torques(const Eigen::Vector3d& gravity_mps2) const;
 };
 
 struct World::Impl {

@@ -42,27 +42,11 @@ WorldView::WorldView(Renderer& renderer, const World& world) : renderer_(rendere
 
   // Robot links: their URDF visuals.
   for (std::size_t r = 0; r < world.robot_count(); ++r) {
-    const grasp::RobotModel& model = world.robot_model(r);
-    for (std::size_t l = 0; l < model.links.size(); ++l) {
-      for (const grasp::Geometry& g : model.links[l].visuals) {
-        ShapeSpec shape;
-        Eigen::Vector3d scale = Eigen::Vector3d::Ones();
-        switch (g.kind) {
-          case grasp::Geometry::Kind::Box: shape = ShapeSpec::box(g.size_m); break;
-          case grasp::Geometry::Kind::Sphere: shape = ShapeSpec::sphere(g.radius_m); break;
-          case grasp::Geometry::Kind::Cylinder:
-            shape.kind = ShapeSpec::Kind::Cylinder;
-            shape.radius_m = g.radius_m;
-            shape.height_m = g.length_m;
-            break;
-          case grasp::Geometry::Kind::Mesh:
-            shape.kind = ShapeSpec::Kind::Mesh;
-            shape.mesh_file = g.mesh_file;
-            scale = g.mesh_scale;
-            break;
-        }
-        link_visuals_.push_back(LinkVisual{r, static_cast<int>(l), mesh_for(shape), g.T_link_geometry, scale,
-                                           g.color_rgba.head<3>()});
+    const RobotDescription& robot = world.robot_description(r);
+    for (std::size_t l = 0; l < robot.links.size(); ++l) {
+      for (const LinkShape& visual : robot.links[l].visuals) {
+        link_visuals_.push_back(LinkVisual{r, static_cast<int>(l), mesh_for(visual.shape), visual.T_link_shape, visual.scale,
+                                           visual.color_rgb});
       }
     }
   }

@@ -173,7 +173,9 @@ TEST(Episode, APhaseTriggerStartsItsPerturbationWhenTheControllerEntersThePhase)
     const TickOutput& tick = episode.last_tick();
     if (!closed_s && tick.control.at(0).phase == grasp::GraspPhase::Close) closed_s = tick.t_s;
     // Waiting until the controller has closed.
-    if (!closed_s) EXPECT_EQ(episode.world().events()[nudge].status, physics::EventState::Status::Waiting);
+    if (!closed_s) {
+      EXPECT_EQ(episode.world().events()[nudge].status, physics::EventState::Status::Waiting);
+    }
   }
   ASSERT_TRUE(closed_s.has_value()) << "the controller never closed in 8 s";
   EXPECT_NEAR(episode.world().events()[nudge].start_s, *closed_s, 1e-9);

@@ -155,7 +155,7 @@ TEST(World, DisplaceArmMovesTheLinkByAboutTheDisplacementAndTheArmReturns) {
   drag.hold_s = 1.0;
   scene.perturbations.push_back(PerturbationSpec{"drag", Trigger::at_time(0.2), drag});
   World world(scene);
-  const int link4 = world.robot_model(0).link_index("panda_link4");
+  const int link4 = world.robot_description(0).link_index("panda_link4");
   const Eigen::Vector3d p0 = world.link_poses(0)[link4].translation();
   const Eigen::VectorXd q0 = world.robot_state(0).q_rad;
   run_for(world, 2.1);  // the end of the hold
@@ -297,7 +297,7 @@ TEST(ShippedScenes, DisplaceArmDragsTheElbowSidewaysAndTheArmComesBack) {
   const app::Scene scene = app::load_scene(std::filesystem::path(THORGRASP_SOURCE_DIR) / "scenes/displace_arm.json");
   World world(scene);
   const auto& drag = std::get<DisplaceArm>(scene.perturbations[0].action);
-  const int link = world.robot_model(0).link_index(drag.link);
+  const int link = world.robot_description(0).link_index(drag.link);
   const Eigen::Vector3d p0 = world.link_poses(0)[link] * drag.offset_m;
   const double t_hold_end = scene.perturbations[0].trigger.at_s + drag.move_s + drag.hold_s;
   run_for(world, t_hold_end - 0.05);
