@@ -11,6 +11,11 @@ Episode::~Episode() = default;
 
 double Episode::time() const { return world_->time_s(); }
 
+void Episode::subscribe(EpisodeSubscriber& subscriber) {
+  subscribers_.push_back(&subscriber);
+  subscriber.on_reset(*this);
+}
+
 void Episode::reset() { reset(model_->scene.seed); }
 
 void Episode::reset(std::uint64_t seed) {

@@ -75,8 +75,9 @@ class Episode {
   bool done() const { return step_ >= model_->total_steps; }
   std::uint64_t seed() const { return seed_; }
 
-  /// Adds a subscriber (not owned; it must outlive the episode's steps).
-  void subscribe(EpisodeSubscriber& subscriber) { subscribers_.push_back(&subscriber); }
+  /// Adds a subscriber (not owned; it must outlive the episode's steps) and tells it of the
+  /// episode as it is now (on_reset), so that its records start here.
+  void subscribe(EpisodeSubscriber& subscriber);
 
   // ---- read access to the state and to what each stage produced ----
   const EpisodeModel& model() const { return *model_; }

@@ -4,7 +4,11 @@ add_library(thorgrasp_grasp
   backstepping.cpp
   carry_plan.cpp
   collision_model.cpp
+  grasp_approach.cpp
+  grasp_carry.cpp
+  grasp_close.cpp
   grasp_controller.cpp
+  grasp_hand_over.cpp
   ik.cpp
   kinematics.cpp
   observer.cpp

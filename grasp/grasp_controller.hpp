@@ -104,7 +104,7 @@ class GraspController {
   /// Whether the gripper holds the object now (closed on it and not released).
   bool holding() const;
   /// Hand-over giver: let go and backed off to the stand-off (or home), so the object may move.
-  bool let_go() const { return phase_ == GraspPhase::Done || (phase_ == GraspPhase::Retreat && backed_off_); }
+  bool let_go() const { return phase_ == GraspPhase::Done || (phase_ == GraspPhase::Retreat && hand_over_.backed_off); }
 
   /// First half of a control tick of dt_s: reads the measurements (complies with a person moving
   /// the arm, times tracking loss and the fingers' speed) and says what the observer is to observe
@@ -120,10 +120,10 @@ class GraspController {
   GraspFailure last_retry_reason() const { return last_retry_reason_; }
   int retries() const { return retries_; }
   int backsteps() const { return motion_.backsteps(); }
-  int detours() const { return detours_; }   ///< stalls that sent T over the object
+  int detours() const { return approach_.detours; }   ///< stalls that sent T over the object
   std::optional<double> time_lifted_s() const { return time_lifted_s_; }   ///< first time the lift completed
-  const std::vector<double>& carry_plan_ms() const { return carry_plan_ms_; }   ///< wall time of each carry plan
-  std::optional<int> chosen() const { return chosen_; }       ///< the candidate being followed
+  const std::vector<double>& carry_plan_ms() const { return carry_.plan_ms; }   ///< wall time of each carry plan
+  std::optional<int> chosen() const { return approach_.chosen; }       ///< the candidate being followed
   const Kinematics& kinematics() const { return kin_; }
   const GraspConfig& config() const { return config_; }
   /// The kinematic map while the robot holds the object: T_world_tcp(q) * T_tcp_object (captured
@@ -133,7 +133,27 @@ class GraspController {
  private:
   void enter(GraspPhase phase, double t_s);
   void retry(GraspFailure reason, double t_s);
+  // One function per phase, each in the file of its concern.
+  void approach(const GraspInput& in, const GraspObserver& observer, double dt_s, GraspOutput& out);  // grasp_approach.cpp
+  void close(const GraspInput& in);                                   // grasp_close.cpp
+  void hold_object(const GraspInput& in, double dt_s);                // verify, lift, carry, present, hold
+  void wait(const GraspInput& in);                                    // grasp_hand_over.cpp
+  void take_over(const GraspInput& in);
+  void present(const GraspInput& in);
+  void release(const GraspInput& in);
+  void retreat(const GraspInput& in, double dt_s);
+  /// What the partners' messages say this tick.
+  struct PartnerSignals {
+    bool coming = false;      ///< taker: the giver lifts, carries or presents the object
+    bool presenting = false;  ///< taker: the giver holds it still at the hand-over pose
+    bool released = false;    ///< taker: the giver has let go and backed off
+    bool holding = false;     ///< giver: the taker has closed on the object
+  };
+  static PartnerSignals partner_signals(const GraspInput& in);
+  /// Hand-over taker while the giver still moves the object: only as far as the stand-off.
+  static bool waits_at_standoff(const GraspPlan& plan, const GraspInput& in);
   void choose_candidate(const GraspObserver& observer, double t_s);
+  void give_up_candidate(GraspOutput& out, double t_s);
   std::vector<Eigen::VectorXd> pregrasp_path(const GraspCandidate& candidate);
   std::vector<Eigen::VectorXd> detour_above(const TrackedCuboid& object);
   Eigen::VectorXd lift_target(double height_m);
@@ -146,59 +166,77 @@ class GraspController {
   GraspConfig config_;
   BacksteppingController motion_;
   Kinematics kin_;
+  GraspPlan plan_;
   Eigen::VectorXd q_home_, q_cmd_;
   double gripper_cmd_m_;
   GraspPhase phase_ = GraspPhase::Approach;
+  double phase_start_s_ = 0.0;
   GraspFailure failure_ = GraspFailure::None;
   GraspFailure last_retry_reason_ = GraspFailure::None;
-  std::optional<int> chosen_;
-  int unusable_ticks_ = 0;
-  int chosen_age_ = 0;
-  std::optional<int> last_chosen_;
-  int blocked_approaches_ = 0;   // final approaches of the followed candidate that ended in a backstep
-  // Stall detection: the nearest the command came to q* since stall_since_s_; a stall turns on the detour.
-  double stall_gap_rad_ = 0.0;
-  double stall_since_s_ = 0.0;
-  std::vector<Eigen::VectorXd> detour_;   // T's extra configurations above the object, while stalled (else empty)
-  Eigen::VectorXd q_detour_start_;        // where the detour started: the hand rises from there first
-  int detours_ = 0;
-  int blocked_candidates_ = 0;   // candidates given up because the way to them collided
-  double given_up_s_ = -1e9;     // when the last one was given up
-  void give_up_candidate(GraspOutput& out, double t_s);
-  Eigen::VectorXd q_star_, q_pre_;
-  std::vector<Eigen::VectorXd> via_;                                     // the pre-grasp path of the target
-  Eigen::Isometry3d T_world_tcp_target_ = Eigen::Isometry3d::Identity();  // the grasp pose being approached
-  std::optional<TrackedCuboid> last_object_;
-  std::optional<Observation> observation_;   // what sense() asked the observer to observe this tick
-  double finger_speed_mps_ = 0.0;            // measured by sense()
-  double t_s_ = 0.0;                         // time of the last tick
-  bool sensed_ = false;                      // sense() ran and act() has not yet
-  double phase_start_s_ = 0.0;
-  double lost_since_s_ = -1.0;
-  double no_grasp_since_s_ = -1.0;
-  double last_width_m_ = 0.0;
-  double stopped_since_s_ = -1.0;
-  double grasp_width_m_ = 0.0;
-  double extent_m_ = 0.0;
-  Eigen::Isometry3d T_world_tcp_grasp_ = Eigen::Isometry3d::Identity();
-  double tcp_z_grasp_m_ = 0.0, object_z_grasp_m_ = 0.0;
-  Eigen::Isometry3d T_tcp_grasp_object_ = Eigen::Isometry3d::Identity();
-  std::optional<Eigen::Isometry3d> T_tcp_object_;
-  Eigen::Vector3d held_size_m_ = Eigen::Vector3d::Zero();   // the tracked cuboid's size at the grasp
-  bool started_ = false;
-  GraspPlan plan_;
-  std::size_t carry_index_ = 0;
-  double carry_arrived_s_ = -1.0;   // when the carry command reached the current pose
-  bool backed_off_ = false;  // hand-over giver: at the stand-off after letting go
-  CarryPath carry_;        // the current carry segment's plan
-  double carry_s_ = 0.0;   // the command's share of it
-  std::future<CarryPath> carry_plan_;   // the next segment's plan while it is computed
-  double carry_plan_due_s_ = 0.0;       // when it is taken up
-  int carry_replans_ = 0;               // plans of the current pose after the first
-  std::vector<double> carry_plan_ms_;   // how long each plan took to compute
-  double lift_height_m_ = 0.0;
   int retries_ = 0;
   std::optional<double> time_lifted_s_;
+
+  // What sense() measured this tick.
+  bool started_ = false;
+  bool sensed_ = false;                      // sense() ran and act() has not yet
+  double t_s_ = 0.0;                         // time of the last tick
+  std::optional<TrackedCuboid> last_object_;
+  std::optional<Observation> observation_;   // what sense() asked the observer to observe this tick
+  double lost_since_s_ = -1.0;
+  double last_width_m_ = 0.0;
+  double finger_speed_mps_ = 0.0;
+
+  /// Approach and pre-grasp (grasp/grasp_approach.cpp): the followed candidate, T, stalls and detours.
+  struct ApproachState {
+    std::optional<int> chosen;             // the candidate being followed
+    int unusable_ticks = 0;
+    int chosen_age = 0;
+    std::optional<int> last_chosen;
+    int blocked_approaches = 0;            // final approaches of the followed candidate that ended in a backstep
+    // Stall detection: the nearest the command came to q* since stall_since_s; a stall turns on the detour.
+    double stall_gap_rad = 0.0;
+    double stall_since_s = 0.0;
+    std::vector<Eigen::VectorXd> detour;   // T's extra configurations above the object, while stalled (else empty)
+    Eigen::VectorXd q_detour_start;        // where the detour started: the hand rises from there first
+    int detours = 0;
+    int blocked_candidates = 0;            // candidates given up because the way to them collided
+    double given_up_s = -1e9;              // when the last one was given up
+    Eigen::VectorXd q_star, q_pre;
+    std::vector<Eigen::VectorXd> via;                                     // the pre-grasp path of the target
+    Eigen::Isometry3d T_world_tcp_target = Eigen::Isometry3d::Identity();  // the grasp pose being approached
+    double no_grasp_since_s = -1.0;
+  } approach_;
+
+  /// Close, verify and lift (grasp/grasp_close.cpp): the grasp as it closed, the kinematic map.
+  struct GripState {
+    double stopped_since_s = -1.0;         // fingers stopped since
+    double extent_m = 0.0;                 // the candidate's closing extent
+    double width_m = 0.0;                  // the width it closed at
+    Eigen::Isometry3d T_world_tcp = Eigen::Isometry3d::Identity();   // the commanded TCP at the grasp
+    double tcp_z_m = 0.0, object_z_m = 0.0;                          // measured TCP and tracked object heights then
+    Eigen::Isometry3d T_tcp_object_at_grasp = Eigen::Isometry3d::Identity();
+    std::optional<Eigen::Isometry3d> T_tcp_object;                   // the kinematic map while holding
+    Eigen::Vector3d held_size_m = Eigen::Vector3d::Zero();           // the tracked cuboid's size at the grasp
+    double lift_height_m = 0.0;
+  } grip_;
+
+  /// Carrying through the plan's poses (grasp/grasp_carry.cpp).
+  struct CarryState {
+    std::size_t index = 0;                 // the pose being carried to
+    double arrived_s = -1.0;               // when the carry command reached the current pose
+    CarryPath path;                        // the current segment's plan
+    double s = 0.0;                        // the command's share of it
+    std::future<CarryPath> next_plan;      // the next segment's plan while it is computed
+    double plan_due_s = 0.0;               // when it is taken up
+    int replans = 0;                       // plans of the current pose after the first
+    std::vector<double> plan_ms;           // how long each plan took to compute
+  } carry_;
+
+  /// Hand-over giver after letting go (grasp/grasp_hand_over.cpp).
+  struct HandOverState {
+    Eigen::VectorXd q_backoff;             // the stand-off it backs off to before going home
+    bool backed_off = false;
+  } hand_over_;
 };
 
 }  // namespace thorgrasp::grasp

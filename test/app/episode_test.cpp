@@ -54,6 +54,8 @@ TEST(Episode, ATickIsTheControlPeriodWithTheCameraAtItsRate) {
       make_episode_model(app::load_scene(kScenes / "yellow_cuboid.json"), {1.0, TrackerKind::ThorGicp, {}, false});
   ASSERT_EQ(model.steps_per_control, 2);
   Episode episode(model);
+  EpisodeMetrics metrics;
+  episode.subscribe(metrics);
   int ticks = 0;
   while (!episode.done()) {
     const double t0 = episode.time();
@@ -71,6 +73,11 @@ TEST(Episode, ATickIsTheControlPeriodWithTheCameraAtItsRate) {
   EXPECT_EQ(ticks, 120);
   EXPECT_EQ(episode.frames(), 30u);
   EXPECT_NEAR(episode.time(), 1.0, 1e-9);
+  // No grasp closed in the first second: the target's lift is its rise from where the scene put
+  // it, about nothing for a cuboid at rest (not its height above the table).
+  const json summary = metrics.summary(episode, 1.0);
+  EXPECT_EQ(summary["success"], false);
+  EXPECT_LT(std::abs(summary["target_lift_m"].get<double>()), 0.002) << summary["target_lift_m"];
 }
 
 TEST(Episode, SteppedTickByTickItIsTheBatchRun) {

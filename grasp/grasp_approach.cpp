@@ -1,0 +1,248 @@
+#include "grasp/grasp_controller.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+// Approach and pre-grasp: the candidate to follow, T = q0 -> [detour] -> q_pre -> q*, the final
+// approach at the TCP speed, stalls, detours and given-up candidates (docs/grasping.md, "Phases").
+namespace thorgrasp::grasp {
+
+// Hand-over taker while the giver still moves the object: it goes only as far as the stand-off;
+// the final approach waits until the object is held still at the hand-over pose. Once the giver
+// has let go (the object fell in the hand-over, say), the taker picks it up wherever it is.
+bool GraspController::waits_at_standoff(const GraspPlan& plan, const GraspInput& in) {
+  const bool released = in.giver && in.giver->released;
+  const bool presenting = in.giver && in.giver->presenting;
+  return plan.take && !released && !presenting;
+}
+
+void GraspController::give_up_candidate(GraspOutput& out, double t_s) {
+  // The way to the followed candidate collides (stalled after the detour, or its final approach
+  // keeps running into the object): the observer re-seeds it. When that keeps happening the object
+  // cannot be reached without collision.
+  out.given_up = GiveUp{*approach_.chosen, q_cmd_};
+  approach_.chosen.reset();
+  approach_.given_up_s = t_s;
+  approach_.detour.clear();
+  approach_.blocked_approaches = 0;
+  if (++approach_.blocked_candidates > config_.max_blocked_candidates) {
+    failure_ = GraspFailure::Collision;
+    enter(GraspPhase::Failed, t_s);
+  }
+}
+
+int nearest_good_candidate(const std::vector<GraspCandidate>& candidates, int best, const Eigen::VectorXd& q,
+                           double window_m) {
+  const double limit_m = candidates[static_cast<std::size_t>(best)].centre_distance_m + window_m;
+  int chosen = best;
+  double chosen_gap = (candidates[static_cast<std::size_t>(best)].q - q).squaredNorm();
+  for (int i = 0; i < static_cast<int>(candidates.size()); ++i) {
+    const GraspCandidate& c = candidates[static_cast<std::size_t>(i)];
+    if (!c.usable() || c.centre_distance_m > limit_m) continue;
+    const double gap = (c.q - q).squaredNorm();
+    if (gap < chosen_gap) chosen = i, chosen_gap = gap;
+  }
+  return chosen;
+}
+
+void GraspController::choose_candidate(const GraspObserver& observer, double t_s) {
+  const std::vector<GraspCandidate>& c = observer.candidates();
+  const auto at = [&](int i) -> const GraspCandidate& { return c[static_cast<std::size_t>(i)]; };
+  const auto usable = [&](int i) { return at(i).usable(); };
+  // A followed candidate that was re-seeded is a new candidate: drop it at once.
+  if (approach_.chosen && at(*approach_.chosen).age < approach_.chosen_age) approach_.chosen.reset();
+  // The followed candidate survives short lapses (tracking noise flickers feasibility).
+  if (approach_.chosen) {
+    approach_.unusable_ticks = usable(*approach_.chosen) ? 0 : approach_.unusable_ticks + 1;
+    if (approach_.unusable_ticks > config_.chosen_patience_ticks) approach_.chosen.reset();
+  }
+  const std::optional<int> best = observer.best();
+  if (!best) return;
+  const bool recently_given_up = t_s - approach_.given_up_s < config_.stall_s;
+  // Hysteresis: a settled candidate takes over only when clearly nearer the centre, and never
+  // during the final approach (the hand is at the object: a new target would sweep it across).
+  const bool settled = at(*best).age >= config_.observer.alpha_ticks && phase_ != GraspPhase::PreGrasp;
+  if (!approach_.chosen || (settled && usable(*approach_.chosen) &&
+                   at(*best).centre_distance_m < at(*approach_.chosen).centre_distance_m - config_.switch_improvement_m) ||
+      (!usable(*approach_.chosen) && approach_.unusable_ticks > config_.chosen_patience_ticks / 2)) {
+    // Just after a give-up the nearest posture is mostly the given-up grasp again (re-seeded at
+    // the arm): then the best.
+    approach_.chosen = recently_given_up ? *best : nearest_good_candidate(c, *best, q_cmd_, config_.posture_window_m);
+    approach_.unusable_ticks = 0;
+  } else if (phase_ != GraspPhase::PreGrasp && !recently_given_up && usable(*approach_.chosen)) {
+    // About as good a grasp in a settled posture much nearer the arm (the arm was dragged away,
+    // say): take it, rather than going round to the far posture.
+    const int nearer = nearest_good_candidate(c, *best, q_cmd_, config_.posture_window_m);
+    if (nearer != *approach_.chosen && at(nearer).age >= config_.observer.alpha_ticks &&
+        (at(nearer).q - q_cmd_).norm() < (at(*approach_.chosen).q - q_cmd_).norm() - config_.switch_posture_rad) {
+      approach_.chosen = nearer;
+      approach_.unusable_ticks = 0;
+    }
+  }
+  approach_.chosen_age = approach_.chosen ? at(*approach_.chosen).age : 0;
+}
+
+std::vector<Eigen::VectorXd> GraspController::pregrasp_path(const GraspCandidate& candidate) {
+  // Configurations whose TCP lies on the straight line from the stand-off to the grasp (the
+  // candidate's orientation), from the stand-off inwards, each solved from the next one.
+  const int n = std::max(1, config_.pregrasp_waypoints);
+  std::vector<Eigen::VectorXd> path(static_cast<std::size_t>(n));
+  Eigen::VectorXd q = candidate.q;
+  for (int i = n - 1; i >= 0; --i) {
+    Eigen::Isometry3d T = candidate.T_world_tcp;
+    const double back_m = config_.pregrasp_distance_m * (n - i) / n;
+    T.translation() -= back_m * candidate.T_world_tcp.linear().col(2);
+    q = solve_tcp_pose(kin_, q, T, config_.ik).q;
+    path[static_cast<std::size_t>(i)] = q;
+  }
+  return path;
+}
+
+std::vector<Eigen::VectorXd> GraspController::detour_above(const TrackedCuboid& object) {
+  // First the hand straight up from where it stalled (approach_.q_detour_start) until the TCP is
+  // detour_clearance_m above the object's highest corner; then the stand-off pose raised as high,
+  // and configurations on the vertical line down from there to the stand-off (each solved from the
+  // one below): T then reaches the stand-off from straight above, over whatever blocked the direct line.
+  Eigen::Isometry3d T = approach_.T_world_tcp_target;
+  T.translation() -= config_.pregrasp_distance_m * approach_.T_world_tcp_target.linear().col(2);
+  const Eigen::Matrix3d& R = object.T_world_box.linear();
+  const double clear_z = object.T_world_box.translation().z() + 0.5 * (R.row(2).cwiseAbs().dot(object.size_m)) +
+                         config_.detour_clearance_m;
+  const double z_pre = T.translation().z();
+  const double rise_m = std::max(0.0, clear_z - z_pre);
+  const int n = std::max(1, config_.pregrasp_waypoints - 1);
+  std::vector<Eigen::VectorXd> path(static_cast<std::size_t>(n) + 1);
+  Eigen::VectorXd q = approach_.via.front();
+  for (int i = n - 1; i >= 0; --i) {
+    T.translation().z() = z_pre + rise_m * (n - i) / n;
+    q = solve_tcp_pose(kin_, q, T, config_.ik).q;
+    path[static_cast<std::size_t>(i) + 1] = q;
+  }
+  kin_.update(approach_.q_detour_start);
+  Eigen::Isometry3d T_lift = kin_.tcp_pose();
+  T_lift.translation().z() = std::max(T_lift.translation().z(), clear_z);
+  path.front() = solve_tcp_pose(kin_, approach_.q_detour_start, T_lift, config_.ik).q;
+  return path;
+}
+
+Eigen::VectorXd GraspController::tcp_speed_limited(const Eigen::VectorXd& q_next, double speed_mps, double dt_s) {
+  // Over one tick the TCP's displacement is linear in the joint step.
+  kin_.update(q_cmd_);
+  const Eigen::Vector3d p_from = kin_.tcp_pose().translation();
+  kin_.update(q_next);
+  const double moved_m = (kin_.tcp_pose().translation() - p_from).norm();
+  const double max_m = speed_mps * dt_s;
+  return moved_m > max_m ? Eigen::VectorXd(q_cmd_ + (max_m / moved_m) * (q_next - q_cmd_)) : q_next;
+}
+
+void GraspController::approach(const GraspInput& in, const GraspObserver& observer, double dt_s, GraspOutput& out) {
+  const double t = in.t_s;
+  gripper_cmd_m_ = config_.gripper_open_m;
+  if (!in.object) {
+    if (t - lost_since_s_ > config_.lost_timeout_s) {
+      failure_ = GraspFailure::TrackingLost;
+      enter(GraspPhase::Failed, t);
+    }
+    // Hold still until the tracker has the object again; if that takes long, the hand itself
+    // may hide the object from the camera: back off slowly towards home.
+    if (t - lost_since_s_ > config_.lost_backoff_s) {
+      q_cmd_ = tcp_speed_limited(motion_.limited_step(q_cmd_, q_home_, dt_s), config_.pregrasp_speed_mps, dt_s);
+    }
+    return;
+  }
+  // Follow the chosen one of the candidates the observer stepped towards `observed` this tick.
+  const bool wait_at_standoff = waits_at_standoff(plan_, in);
+  const TrackedCuboid& observed = observation_->object;
+  choose_candidate(observer, t);
+  if (!approach_.chosen) {
+    if (approach_.no_grasp_since_s < 0.0) approach_.no_grasp_since_s = t;
+    if (t - approach_.no_grasp_since_s > config_.no_grasp_timeout_s) {
+      failure_ = GraspFailure::NoFeasibleGrasp;
+      enter(GraspPhase::Failed, t);
+    }
+    return;
+  }
+  approach_.no_grasp_since_s = -1.0;
+  if (approach_.chosen != approach_.last_chosen) {
+    approach_.blocked_approaches = 0;
+    approach_.detour.clear();
+    approach_.stall_gap_rad = std::numeric_limits<double>::infinity();
+    approach_.stall_since_s = t;
+  }
+  approach_.last_chosen = approach_.chosen;
+  const GraspCandidate& candidate = observer.candidates()[static_cast<std::size_t>(*approach_.chosen)];
+  // The target follows the candidate; during pre-grasp it is held (a candidate still settling
+  // in its null space would keep moving the end of T) unless the grasp pose itself moved.
+  const bool target_moved =
+      (candidate.T_world_tcp.translation() - approach_.T_world_tcp_target.translation()).norm() > config_.retarget_m ||
+      Eigen::AngleAxisd(candidate.T_world_tcp.linear().transpose() * approach_.T_world_tcp_target.linear()).angle() >
+          config_.retarget_rad;
+  if (phase_ != GraspPhase::PreGrasp || target_moved || approach_.via.empty()) {
+    approach_.q_star = candidate.q;
+    approach_.T_world_tcp_target = candidate.T_world_tcp;
+    approach_.via = pregrasp_path(candidate);
+    if (!approach_.detour.empty()) approach_.detour = detour_above(observed);
+  }
+  approach_.q_pre = approach_.via.front();
+
+  // Move along T = q0 -> [detour] -> q_pre -> (straight line of the TCP) -> q*, slower after
+  // q_pre (pre-grasp).
+  std::vector<Eigen::VectorXd> via;
+  via.reserve(approach_.detour.size() + approach_.via.size());
+  via.insert(via.end(), approach_.detour.begin(), approach_.detour.end());
+  via.insert(via.end(), approach_.via.begin(), approach_.via.end());
+  std::vector<Eigen::VectorXd> T = {q_home_};
+  T.insert(T.end(), via.begin(), via.end());
+  T.push_back(approach_.q_star);
+  const PolylinePoint at = closest_on_polyline(T, q_cmd_);
+  // Arc length of T up to q_pre: where the final segment starts.
+  double s_pre = 0.0;
+  for (std::size_t k = 0; k <= approach_.detour.size(); ++k) s_pre += (T[k + 1] - T[k]).norm();
+  const bool final_segment = at.s >= s_pre - motion_.config().tau_rad;
+  const MotionStep m = wait_at_standoff
+                           ? motion_.step(q_cmd_, approach_.q_pre, approach_.detour, &*in.object, in.environment, dt_s)   // T = q0 -> [detour] -> q_pre
+                           : motion_.step(q_cmd_, approach_.q_star, via, &*in.object, in.environment, dt_s);
+  // The final approach at the pre-grasp TCP speed (within the joint limits of the step).
+  q_cmd_ = final_segment && !wait_at_standoff ? tcp_speed_limited(m.q_next, config_.pregrasp_speed_mps, dt_s) : m.q_next;
+  out.backstep = m.backstep;
+  out.blocking = m.blocking;
+  // Stalled: backstepping at the same place, T blocked and q* not moving (the backstep limit
+  // cycle). First send T over the object; stalled again, give the candidate up.
+  const double gap_rad = (q_cmd_ - approach_.q_star).norm();
+  if (gap_rad < approach_.stall_gap_rad - config_.stall_progress_rad) {
+    approach_.stall_gap_rad = gap_rad;
+    approach_.stall_since_s = t;
+  } else if (m.backstep && t - approach_.stall_since_s > config_.stall_s) {
+    if (approach_.detour.empty()) {
+      approach_.q_detour_start = q_cmd_;
+      approach_.detour = detour_above(observed);
+      ++approach_.detours;
+    } else {
+      give_up_candidate(out, t);
+    }
+    approach_.stall_gap_rad = gap_rad;
+    approach_.stall_since_s = t;
+  }
+  const GraspPhase now =
+      final_segment && !m.backstep && !wait_at_standoff ? GraspPhase::PreGrasp : GraspPhase::Approach;
+  // A final approach that keeps running into the object: that candidate cannot be executed.
+  if (approach_.chosen && phase_ == GraspPhase::PreGrasp && now == GraspPhase::Approach && ++approach_.blocked_approaches >= config_.max_blocked_approaches) {
+    give_up_candidate(out, t);
+  }
+  if (phase_ == GraspPhase::Failed) return;
+  if (now != phase_) enter(now, t);
+
+  // At the grasp configuration, with the measured TCP there too: close.
+  kin_.update(in.q);
+  const double tcp_error_m = (kin_.tcp_pose().translation() - approach_.T_world_tcp_target.translation()).norm();
+  const bool usable = candidate.usable();
+  if (phase_ == GraspPhase::PreGrasp && usable && m.arrived && tcp_error_m < config_.grasp_position_tolerance_m) {
+    grip_.extent_m = candidate.closing_extent_m;
+    gripper_cmd_m_ = config_.gripper_closed_m;
+    grip_.stopped_since_s = -1.0;
+    enter(GraspPhase::Close, t);
+  }
+}
+
+}  // namespace thorgrasp::grasp
