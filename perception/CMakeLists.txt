@@ -5,7 +5,9 @@ add_library(thorgrasp_perception
   detection.cpp
   fast_gicp.cpp
   features.cpp
+  fft_correlation.cpp
   particle_tracker.cpp
+  peak_refinement.cpp
   pcl_registration.cpp
   point_cloud.cpp
   siamese_tracker.cpp
