@@ -27,13 +27,21 @@ double box_frame_angle_rad(const Eigen::Matrix3d& R_detected, const Eigen::Matri
   return best;
 }
 
+double percentile(std::vector<double> values, double q) {
+  if (values.empty()) return 0.0;
+  std::sort(values.begin(), values.end());
+  const double rank = std::clamp(q, 0.0, 1.0) * static_cast<double>(values.size() - 1);
+  const std::size_t lo = static_cast<std::size_t>(std::floor(rank));
+  const std::size_t hi = std::min(lo + 1, values.size() - 1);
+  return values[lo] + (rank - static_cast<double>(lo)) * (values[hi] - values[lo]);
+}
+
 Stats stats(std::vector<double> values) {
   Stats s;
   if (values.empty()) return s;
   std::sort(values.begin(), values.end());
-  const auto at = [&](double q) { return values[static_cast<std::size_t>(std::lround(q * (values.size() - 1)))]; };
-  s.median = at(0.5);
-  s.p95 = at(0.95);
+  s.median = percentile(values, 0.5);
+  s.p95 = percentile(values, 0.95);
   s.max = values.back();
   return s;
 }

@@ -23,7 +23,11 @@ PoseError pose_error(const Eigen::Isometry3d& T_estimate, const Eigen::Isometry3
 /// first (a box's edges do not say which is x): how far a detected box frame is from a true frame.
 double box_frame_angle_rad(const Eigen::Matrix3d& R_detected, const Eigen::Matrix3d& R_true);
 
-/// Median, 95th percentile and maximum of a sample (0 for an empty one).
+/// Percentile q in [0, 1] of a sample with linear interpolation between order statistics (0 for
+/// an empty sample): the one definition of every "median" and "p95" that thorgrasp prints.
+double percentile(std::vector<double> values, double q);
+
+/// Median, 95th percentile (both by percentile()) and maximum of a sample (0 for an empty one).
 struct Stats {
   double median = 0.0, p95 = 0.0, max = 0.0;
 };

@@ -161,14 +161,6 @@ std::optional<json> read_summary(const fs::path& file) {
 
 }  // namespace
 
-double percentile(std::vector<double> values, double q) {
-  if (values.empty()) return 0.0;
-  std::sort(values.begin(), values.end());
-  const double rank = std::clamp(q, 0.0, 1.0) * static_cast<double>(values.size() - 1);
-  const std::size_t lo = static_cast<std::size_t>(std::floor(rank));
-  const std::size_t hi = std::min(lo + 1, values.size() - 1);
-  return values[lo] + (rank - static_cast<double>(lo)) * (values[hi] - values[lo]);
-}
 
 json aggregate_stress(const StressRunInfo& info, const std::vector<EpisodeRecord>& episodes) {
   std::vector<const EpisodeRecord*> ordered;

@@ -9,6 +9,8 @@
 #include <string>
 #include <vector>
 
+#include "app/metrics.hpp"
+
 namespace thorgrasp::app {
 
 /// What `thorgrasp stress` was asked to run and where to write it.
@@ -50,9 +52,6 @@ nlohmann::json aggregate_stress(const StressRunInfo& info, const std::vector<Epi
 /// episodes.csv: a header and one row per entry of the aggregate's per_episode.
 std::string stress_csv(const nlohmann::json& aggregate);
 
-/// Percentile q in [0, 1] of a sample with linear interpolation between order statistics
-/// (0 for an empty sample).
-double percentile(std::vector<double> values, double q);
 
 /// Loads the scene as written and, when randomizing, once per seed of the run (the random ranges
 /// sampled as the episodes will draw them), so that scene errors surface before any episode starts.

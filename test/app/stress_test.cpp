@@ -75,6 +75,12 @@ TEST(StressPercentile, InterpolatesBetweenOrderStatistics) {
   EXPECT_DOUBLE_EQ(percentile({1.0, 2.0, 3.0}, 0.5), 2.0);
   EXPECT_DOUBLE_EQ(percentile({1.0, 2.0, 3.0}, 1.0), 3.0);
   EXPECT_NEAR(percentile({5.0, 6.0, 10.0}, 0.95), 9.6, 1e-12);  // rank 1.9: 6 + 0.9 * (10 - 6)
+  // The episode summary's statistics use the same definition: one "median", one "p95".
+  const thorgrasp::app::Stats s = thorgrasp::app::stats({4.0, 1.0, 3.0, 2.0, 10.0, 6.0});
+  EXPECT_DOUBLE_EQ(s.median, 3.5);                       // between 3 and 4, not either
+  EXPECT_DOUBLE_EQ(s.p95, percentile({4.0, 1.0, 3.0, 2.0, 10.0, 6.0}, 0.95));
+  EXPECT_NEAR(s.p95, 9.0, 1e-12);                         // rank 4.75: 6 + 0.75 * (10 - 6)
+  EXPECT_DOUBLE_EQ(s.max, 10.0);
 }
 
 TEST(StressAggregate, CountsRatesAndDistributions) {
