@@ -8,14 +8,15 @@
 #include <vector>
 
 #include "perception/detection.hpp"
-#include "physics/mesh.hpp"
-#include "physics/renderer.hpp"
+#include "rendered_table.hpp"
 
 namespace thorgrasp::perception {
 namespace {
 
+using test_support::kTableZ;
+using test_support::top_down_camera;
+
 constexpr double kDeg = std::numbers::pi / 180.0;
-constexpr double kTableZ = 0.25;  // table top height (m)
 const Eigen::Vector3d kBoxSize{0.05, 0.05, 0.15};
 
 // True pose of the box after `frame` steps of 1 cm along world x
@@ -33,35 +34,13 @@ CameraModel side_camera() {
   return camera;
 }
 
-// The detector's camera 1 m above the table
-CameraModel top_down_camera() {
-  CameraModel camera;
-  camera.T_world_cam = look_at({0.0, 0.0, kTableZ + 1.0}, {0.0, 0.0, kTableZ}, Eigen::Vector3d::UnitX());
-  return camera;
-}
-
-// A table and the paper's 5 x 5 x 15 cm box
+// The rendered table (test/perception/rendered_table.hpp) and the paper's 5 x 5 x 15 cm box
 class ParticleTrackerTest : public ::testing::Test {
  protected:
-  void SetUp() override {
-    table_mesh_ = renderer_.add_mesh(physics::make_box({2.0, 2.0, 0.02}));
-    box_mesh_ = renderer_.add_mesh(physics::make_box(kBoxSize));
-  }
-
   RgbdFrame render(const CameraModel& camera, const std::optional<Pose>& T_world_box, double stamp_s = 0.0) {
-    std::vector<physics::DrawItem> items(1);
-    items[0].mesh = table_mesh_;
-    items[0].T_world_item.translation() = Eigen::Vector3d(0.0, 0.0, kTableZ - 0.01);
-    items[0].segment_id = 1;
-    if (T_world_box) {
-      physics::DrawItem box;
-      box.mesh = box_mesh_;
-      box.T_world_item = *T_world_box;
-      box.material.color_rgb = {0.2f, 0.4f, 0.8f};
-      box.segment_id = 2;
-      items.push_back(box);
-    }
-    return renderer_.render(camera, items, physics::Light{}, stamp_s).frame;
+    std::vector<physics::DrawItem> items;
+    if (T_world_box) items.push_back(test_support::object_item(box_mesh_, *T_world_box, {0.2f, 0.4f, 0.8f}, 2));
+    return table_.render(camera, items, stamp_s).frame;
   }
 
   // The detection as a perfect detector would report it
@@ -73,9 +52,8 @@ class ParticleTrackerTest : public ::testing::Test {
     return object;
   }
 
-  physics::Renderer renderer_;
-  int table_mesh_ = -1;
-  int box_mesh_ = -1;
+  test_support::RenderedTable table_;
+  int box_mesh_ = table_.add_mesh(physics::make_box(kBoxSize));
 };
 
 // The box slides 1 cm per frame for 20 frames: the baseline follows within 1 cm and is not lost

@@ -10,15 +10,15 @@
 #include <vector>
 
 #include "physics/camera_noise.hpp"
-#include "physics/mesh.hpp"
-#include "physics/renderer.hpp"
+#include "rendered_table.hpp"
 
 namespace thorgrasp::perception {
 namespace {
 
+using test_support::kTableZ;
+using test_support::top_down_camera;
+
 constexpr double kDeg = std::numbers::pi / 180.0;
-constexpr double kTableZ = 0.25;  // table top height (m), not 0 so that plane offsets matter
-constexpr std::int32_t kTableId = 1;
 
 // Yaw of a box's x axis about world z (rad)
 double yaw_of(const Pose& T) { return std::atan2(T.linear()(1, 0), T.linear()(0, 0)); }
@@ -27,13 +27,6 @@ double yaw_of(const Pose& T) { return std::atan2(T.linear()(1, 0), T.linear()(0,
 double yaw_error(double a_rad, double b_rad, double period_rad) {
   const double d = std::fmod(std::abs(a_rad - b_rad), period_rad);
   return std::min(d, period_rad - d);
-}
-
-// A camera 1 m above the table looking straight down, image right along world -y
-CameraModel top_down_camera() {
-  CameraModel camera;
-  camera.T_world_cam = look_at({0.0, 0.0, kTableZ + 1.0}, {0.0, 0.0, kTableZ}, Eigen::Vector3d::UnitX());
-  return camera;
 }
 
 // A camera beside the table looking at the objects from 35 degrees above the table
@@ -59,37 +52,26 @@ struct TrueObject {
   }
 };
 
-// Renderer with a table (the top face of a thin 2 m box) and the objects of one test
+// The rendered table (test/perception/rendered_table.hpp) and the objects of one test
 class DetectionTest : public ::testing::Test {
  protected:
-  void SetUp() override { table_mesh_ = renderer_.add_mesh(physics::make_box({2.0, 2.0, 0.02})); }
-
   TrueObject add_box(const Eigen::Vector3d& size_m, double yaw_rad, const Eigen::Vector2d& xy_m, std::int32_t id = 2) {
-    return {renderer_.add_mesh(physics::make_box(size_m)), size_m, yaw_rad, xy_m, id};
+    return {table_.add_mesh(physics::make_box(size_m)), size_m, yaw_rad, xy_m, id};
   }
   TrueObject add_cylinder(double radius_m, double height_m, const Eigen::Vector2d& xy_m, std::int32_t id = 2) {
-    return {renderer_.add_mesh(physics::make_cylinder(radius_m, height_m)),
+    return {table_.add_mesh(physics::make_cylinder(radius_m, height_m)),
             {2.0 * radius_m, 2.0 * radius_m, height_m}, 0.0, xy_m, id};
   }
 
   physics::RenderOutput render(const CameraModel& camera, const std::vector<TrueObject>& objects) {
-    std::vector<physics::DrawItem> items(1);
-    items[0].mesh = table_mesh_;
-    items[0].T_world_item.translation() = Eigen::Vector3d(0.0, 0.0, kTableZ - 0.01);
-    items[0].segment_id = kTableId;
+    std::vector<physics::DrawItem> items;
     for (const auto& object : objects) {
-      physics::DrawItem item;
-      item.mesh = object.mesh;
-      item.T_world_item = object.T_world_object();
-      item.material.color_rgb = {0.8f, 0.3f, 0.2f};
-      item.segment_id = object.id;
-      items.push_back(item);
+      items.push_back(test_support::object_item(object.mesh, object.T_world_object(), {0.8f, 0.3f, 0.2f}, object.id));
     }
-    return renderer_.render(camera, items, physics::Light{});
+    return table_.render(camera, items);
   }
 
-  physics::Renderer renderer_;
-  int table_mesh_ = -1;
+  test_support::RenderedTable table_;
 };
 
 // Checks a detection against the true box with the given tolerances (yaw modulo `period_rad`)

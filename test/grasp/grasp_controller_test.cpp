@@ -1,0 +1,130 @@
+// The grasp controller with its observer beside it: the candidate choice, the final approach at the
+// pre-grasp speed, a hand-over taker waiting at the stand-off of the grasp at the hand-over pose.
+#include "grasp/grasp_controller.hpp"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <random>
+
+#include "grasp_test_support.hpp"
+
+namespace thorgrasp::grasp {
+namespace {
+
+using namespace test_support;
+
+TEST(GraspChoice, ANewChoiceIsTheNearestPostureOfAboutTheBestGrasp) {
+  // Hand-made candidates in a 2-joint space; the command is at the origin.
+  const auto candidate = [](double centre_m, double q0, bool feasible = true, bool inside = true) {
+    GraspCandidate c;
+    c.q = Eigen::Vector2d(q0, 0.0);
+    c.centre_distance_m = centre_m, c.feasible = feasible, c.inside = inside;
+    return c;
+  };
+  const Eigen::VectorXd q = Eigen::Vector2d::Zero();
+  std::vector<GraspCandidate> c = {candidate(0.001, 3.0),           // the best, the far posture
+                                   candidate(0.015, 0.5),           // within the 2 cm window, nearer
+                                   candidate(0.025, 0.1),           // nearest, but 2.4 cm worse
+                                   candidate(0.002, 0.05, false),   // nearest, infeasible
+                                   candidate(0.002, 0.05, true, false)};   // nearest, TCP outside
+  EXPECT_EQ(nearest_good_candidate(c, 0, q, 0.02), 1);
+  EXPECT_EQ(nearest_good_candidate(c, 0, q, 0.03), 2);
+  // No window: the best, even where a posture of the same quality is nearer.
+  c[1].centre_distance_m = 0.0015;
+  EXPECT_EQ(nearest_good_candidate(c, 0, q, 0.0), 0);
+  // The best itself when it is the nearest.
+  c[0].q = Eigen::Vector2d(0.01, 0.0);
+  EXPECT_EQ(nearest_good_candidate(c, 0, q, 0.03), 0);
+}
+
+
+// Ticks of a controller and its observer whose arm follows its command exactly, the gripper open,
+// until `each` returns false or `ticks` have passed; `each` sees every tick's output.
+template <typename Each>
+void run_controller(GraspController& controller, GraspObserver& observer, const GraspInput& input_template, int ticks,
+                    Each each) {
+  const double dt = 1.0 / controller.config().control_rate_hz;
+  GraspInput in = input_template;
+  in.q = home();
+  in.gripper_width_m = 0.08;
+  for (int tick = 0; tick < ticks; ++tick) {
+    in.t_s = tick * dt;
+    const GraspOutput out = grasp_tick(controller, observer, in, dt);
+    if (!each(out)) return;
+    in.q = out.q_target;
+  }
+}
+
+TEST(GraspController, TheFinalApproachMovesTheTcpAtThePreGraspSpeed) {
+  // Approach a standing box: in pre-grasp the TCP never moves faster than pregrasp_speed_mps,
+  // while before it the arm, at its joint speed, moves the TCP faster than that.
+  const RobotModel model = load_urdf(kPandaUrdf);
+  GraspController controller(model, Eigen::Isometry3d::Identity(), home());
+  GraspObserver observer(model, Eigen::Isometry3d::Identity(), home(), controller.config().observer);
+  GraspInput input;
+  input.object = standing_box(0.5, 0.05, 0.3, {0.05, 0.05, 0.15});
+  input.environment = table_environment();
+  Kinematics kin(model);
+  kin.update(home());
+  Eigen::Vector3d p_last = kin.tcp_pose().translation();
+  const double dt = 1.0 / controller.config().control_rate_hz;
+  double approach_max_mps = 0.0, pregrasp_max_mps = 0.0;
+  int pregrasp_ticks = 0;
+  bool closed = false;
+  run_controller(controller, observer, input, 2000, [&](const GraspOutput& out) {
+    kin.update(out.q_target);
+    const double v = (kin.tcp_pose().translation() - p_last).norm() / dt;
+    p_last = kin.tcp_pose().translation();
+    if (out.phase == GraspPhase::Approach) approach_max_mps = std::max(approach_max_mps, v);
+    if (out.phase == GraspPhase::PreGrasp) pregrasp_max_mps = std::max(pregrasp_max_mps, v), ++pregrasp_ticks;
+    closed = out.phase == GraspPhase::Close;
+    return !closed;
+  });
+  ASSERT_TRUE(closed);
+  // The 8 cm stand-off at 8 cm/s: about a second of pre-grasp.
+  EXPECT_GE(pregrasp_ticks, static_cast<int>(0.9 * controller.config().control_rate_hz));
+  // The step is scaled by the TCP's displacement, which is linear in it up to second order.
+  EXPECT_LE(pregrasp_max_mps, 1.001 * controller.config().pregrasp_speed_mps);
+  EXPECT_GT(approach_max_mps, 1.5 * controller.config().pregrasp_speed_mps);
+}
+
+TEST(GraspController, AHandOverTakerHeadsForTheStandOffAtTheHandOverPose) {
+  // The giver still lifts the bar from the table, 0.3 m from where it will present it upright.
+  // The taker's grasp is one of the bar at the hand-over pose, and its arm waits at that grasp's
+  // stand-off, 8 cm back along the approach axis, without starting the final approach.
+  const RobotModel model = load_urdf(kPandaUrdf);
+  GraspController controller(model, Eigen::Isometry3d::Identity(), home());
+  GraspObserver observer(model, Eigen::Isometry3d::Identity(), home(), controller.config().observer);
+  Eigen::Isometry3d meet = Eigen::Isometry3d::Identity();
+  meet.translation() = Eigen::Vector3d(0.5, 0.0, 0.35);
+  controller.set_plan({{}, false, true});
+  GraspInput input;
+  TrackedCuboid bar = standing_box(0.45, 0.25, 0.0, {0.04, 0.04, 0.2});
+  bar.T_world_box.linear() = Eigen::AngleAxisd(M_PI / 2.0, Eigen::Vector3d::UnitX()).toRotationMatrix();   // lying
+  bar.T_world_box.translation().z() = 0.02;
+  input.object = bar;
+  input.environment = table_environment();
+  // The giver's message: lifting the bar, to be presented at `meet`.
+  input.giver = HandOverMessage{GraspPhase::Lift, meet, false, false};
+  GraspOutput last;
+  run_controller(controller, observer, input, 600, [&](const GraspOutput& out) {
+    EXPECT_NE(out.phase, GraspPhase::PreGrasp);
+    last = out;
+    return true;
+  });
+  ASSERT_TRUE(controller.chosen().has_value());
+  const GraspCandidate& c = observer.candidates()[static_cast<std::size_t>(*controller.chosen())];
+  EXPECT_TRUE(c.usable());
+  const Eigen::Vector3d grasp_m = c.T_world_tcp.translation();
+  EXPECT_LT((grasp_m - meet.translation()).head<2>().norm(), 0.02);   // on the upright bar's axis
+  EXPECT_LT(std::abs(grasp_m.z() - meet.translation().z()), 0.1);
+  Kinematics kin(model);
+  kin.update(last.q_target);
+  const Eigen::Vector3d standoff_m = grasp_m - controller.config().pregrasp_distance_m * c.T_world_tcp.linear().col(2);
+  EXPECT_LT((kin.tcp_pose().translation() - standoff_m).norm(), 0.01);
+}
+
+}  // namespace
+}  // namespace thorgrasp::grasp
