@@ -7,6 +7,7 @@
 
 #include "app/scene_parts.hpp"
 #include "grasp/grasp_phase.hpp"
+#include "physics/robot_description.hpp"
 
 namespace thorgrasp::app::scene_io {
 
@@ -186,8 +187,21 @@ RobotSpec read_robot(const Node& node) {
   robot.urdf_file = node.at("urdf").existing_file();
   if (const auto base = node.find("base")) robot.T_world_base = read_pose(*base);
 
-  // Home configuration; its length is the number of arm joints.
-  robot.q_home_rad = node.at("q_home_rad").numbers();
+  // The URDF as the simulator will read it: it must load, and it says how many arm joints there are.
+  std::size_t urdf_dof = 0;
+  try {
+    urdf_dof = static_cast<std::size_t>(read_robot_description(robot.urdf_file).dof());
+  } catch (const std::runtime_error& e) {
+    node.at("urdf").fail(std::string("expected a usable robot description: ") + e.what());
+  }
+
+  // Home configuration: one angle per arm joint of the URDF.
+  const Node q_home = node.at("q_home_rad");
+  robot.q_home_rad = q_home.numbers();
+  if (robot.q_home_rad.size() != urdf_dof) {
+    q_home.fail("expected " + std::to_string(urdf_dof) + " joint angles (the arm joints of " + robot.urdf_file.filename().string() +
+                "), got " + std::to_string(robot.q_home_rad.size()));
+  }
   const std::size_t dof = robot.q_home_rad.size();
   node.read("gripper_width_m", robot.gripper_width_home_m, Range::non_negative());
   robot.motor_max_torque_nm = default_motor_torques_nm(dof);

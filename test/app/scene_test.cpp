@@ -60,13 +60,24 @@ class TempDir {
   fs::path path_;
 };
 
-/// A URDF with the Panda's link names (the loader only reads the names).
+/// A URDF with the Panda's link names and its seven arm joints (no geometry, no inertia: the
+/// loader reads the names and counts the arm joints).
 constexpr const char* kTinyUrdf = R"(<?xml version="1.0"?>
 <robot name="panda">
   <!-- <link name="commented_out"/> -->
   <link name="panda_link0"/> <link name="panda_link1"/> <link name="panda_link2"/> <link name="panda_link3"/>
   <link name="panda_link4"/> <link name="panda_link5"/> <link name="panda_link6"/> <link name="panda_link7"/>
   <link name="panda_link8"/> <link name="panda_hand"/> <link name='panda_hand_tcp'/>
+  <joint name="j1" type="revolute"><parent link="panda_link0"/><child link="panda_link1"/><limit lower="-2.9" upper="2.9" effort="87" velocity="2.2"/></joint>
+  <joint name="j2" type="revolute"><parent link="panda_link1"/><child link="panda_link2"/><limit lower="-1.7" upper="1.7" effort="87" velocity="2.2"/></joint>
+  <joint name="j3" type="revolute"><parent link="panda_link2"/><child link="panda_link3"/><limit lower="-2.9" upper="2.9" effort="87" velocity="2.2"/></joint>
+  <joint name="j4" type="revolute"><parent link="panda_link3"/><child link="panda_link4"/><limit lower="-3.0" upper="-0.1" effort="87" velocity="2.2"/></joint>
+  <joint name="j5" type="revolute"><parent link="panda_link4"/><child link="panda_link5"/><limit lower="-2.9" upper="2.9" effort="12" velocity="2.6"/></joint>
+  <joint name="j6" type="revolute"><parent link="panda_link5"/><child link="panda_link6"/><limit lower="0.0" upper="3.7" effort="12" velocity="2.6"/></joint>
+  <joint name="j7" type="revolute"><parent link="panda_link6"/><child link="panda_link7"/><limit lower="-2.9" upper="2.9" effort="12" velocity="2.6"/></joint>
+  <joint name="f8" type="fixed"><parent link="panda_link7"/><child link="panda_link8"/></joint>
+  <joint name="fh" type="fixed"><parent link="panda_link8"/><child link="panda_hand"/></joint>
+  <joint name="ft" type="fixed"><parent link="panda_hand"/><child link="panda_hand_tcp"/></joint>
 </robot>
 )";
 
@@ -305,8 +316,8 @@ std::vector<BadScene> bad_scenes() {
       // Robots: joint vectors as long as q_home_rad, keyframes increasing in time.
       {"NonIncreasingScriptTimes", R"([{"op": "replace", "path": "/robots/0/script/1/t_s", "value": 0.0}])",
        "/robots/0/script/1/t_s", "expected a number > 0 (the previous keyframe's t_s), got 0"},
-      {"WrongQHomeLength", R"([{"op": "remove", "path": "/robots/0/q_home_rad/6"}])", "/robots/0/script/0/q_rad",
-       "expected 6 values (one per joint in q_home_rad), got 7"},
+      {"WrongQHomeLength", R"([{"op": "remove", "path": "/robots/0/q_home_rad/6"}])", "/robots/0/q_home_rad",
+       "expected 7 joint angles (the arm joints of robot.urdf), got 6"},
       {"WrongScriptQLength", R"([{"op": "add", "path": "/robots/0/script/1/q_rad/-", "value": 0}])",
        "/robots/0/script/1/q_rad", "expected 7 values (one per joint in q_home_rad), got 8"},
       {"WrongTorqueLength", R"([{"op": "add", "path": "/robots/0/motor_max_torque_nm", "value": [40, 40]}])",
@@ -636,6 +647,22 @@ TEST_F(SceneFiles, BaseSceneParsesWithDefaults) {
   EXPECT_EQ(scene.find_robot("panda"), std::optional<std::size_t>(0));
   EXPECT_EQ(scene.camera_with_role(CameraSpec::Role::Tracking), &scene.cameras[0]);
   EXPECT_EQ(scene.camera_with_role(CameraSpec::Role::Overview), nullptr);
+}
+
+TEST_F(SceneFiles, ARobotDescriptionWithoutArmJointsFailsAtItsUrdf) {
+  // The loader reads the URDF as the simulator will: one that loads but has no revolute joint is
+  // an error at /robots/0/urdf naming the file, before anything is built (exit code 2, not 1).
+  dir_.write("frame.urdf", R"(<?xml version="1.0"?><robot name="frame"><link name="base"/></robot>)");
+  json document = base();
+  document["robots"][0]["urdf"] = "frame.urdf";
+  try {
+    parse(document);
+    FAIL() << "expected a SceneError";
+  } catch (const SceneError& e) {
+    EXPECT_EQ(e.pointer(), "/robots/0/urdf");
+    EXPECT_NE(e.message().find("expected a usable robot description"), std::string::npos) << e.message();
+    EXPECT_NE(e.message().find("frame.urdf: the robot has no revolute joints"), std::string::npos) << e.message();
+  }
 }
 
 TEST_F(SceneFiles, ZeroFrictionIsAllowed) {
