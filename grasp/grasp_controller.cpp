@@ -145,7 +145,7 @@ std::optional<Observation> GraspController::sense(const GraspInput& in, double d
   observation_.reset();
   if ((phase_ == GraspPhase::Approach || phase_ == GraspPhase::PreGrasp) && in.object) {
     const std::optional<Eigen::Isometry3d> meet_at = in.giver ? in.giver->present_pose : std::nullopt;
-    observation_ = Observation{q_cmd_, waits_at_standoff(plan_, in) && meet_at ? TrackedCuboid{*meet_at, in.object->size_m}
+    observation_ = Observation{in.q, waits_at_standoff(plan_, in) && meet_at ? TrackedCuboid{*meet_at, in.object->size_m}
                                                                                  : *in.object};
   }
   return observation_;

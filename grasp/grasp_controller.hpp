@@ -62,7 +62,7 @@ struct GraspInput {
 
 /// What the controller asks the observer to observe this tick.
 struct Observation {
-  Eigen::VectorXd q_t;    ///< the arm's configuration: new and re-seeded candidates start here
+  Eigen::VectorXd q_t;    ///< the measured joint angles: re-seeded candidates start here
   TrackedCuboid object;   ///< the cuboid to grasp (a hand-over taker: placed at the hand-over pose while it comes)
 };
 
