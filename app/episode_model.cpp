@@ -89,8 +89,7 @@ EpisodeModel make_episode_model(Scene scene, EpisodeSettings settings) {
     const GraspTask& task = *scene.tasks[r].grasp;
     ControlledRobotModel c;
     c.robot = r;
-    c.config = scene.grasp;
-    c.config.observer.seed = observer_seed(scene.seed, r);
+    c.config = scene.grasp;   // the observer's seed is the episode's: set at each reset (make_controlled_robot)
     c.config.observer.grasp_height_fraction = task.height_fraction;
     if (task.min_approach_alignment) c.config.observer.min_approach_alignment = *task.min_approach_alignment;
     // In a hand-over each robot grasps from its own side, approaching towards the partner's base,

@@ -1,6 +1,5 @@
 // The world keys of a scene: physics, table, light, objects, robots, cameras, perturbations
 // (docs/scene-format.md), read into physics::WorldSpec.
-#include <fstream>
 #include <map>
 #include <numbers>
 #include <set>
@@ -313,47 +312,6 @@ HandSpec read_hand(const Node& perturbation) {
   return hand;
 }
 
-/// Link names of a URDF (comments skipped); empty when the file cannot be read. A plain scan of
-/// the <link name="..."> tags: the robot loader parses the URDF fully, this only checks references.
-std::vector<std::string> urdf_link_names(const std::filesystem::path& urdf_file) {
-  std::ifstream in(urdf_file);
-  std::stringstream buffer;
-  buffer << in.rdbuf();
-  const std::string text = buffer.str();
-  std::vector<std::string> names;
-  std::size_t at = 0;
-  while ((at = text.find('<', at)) != std::string::npos) {
-    // Skip comments whole.
-    if (text.compare(at, 4, "<!--") == 0) {
-      const std::size_t end = text.find("-->", at + 4);
-      if (end == std::string::npos) break;
-      at = end + 3;
-      continue;
-    }
-    // A <link ...> tag: read its name attribute.
-    const std::size_t tag_end = text.find('>', at);
-    if (tag_end == std::string::npos) break;
-    const bool is_link = text.compare(at, 5, "<link") == 0 && at + 5 < text.size() &&
-                         std::isspace(static_cast<unsigned char>(text[at + 5]));
-    if (is_link) {
-      const std::string tag = text.substr(at, tag_end - at);
-      for (std::size_t key = tag.find("name"); key != std::string::npos; key = tag.find("name", key + 4)) {
-        std::size_t i = key + 4;
-        while (i < tag.size() && std::isspace(static_cast<unsigned char>(tag[i]))) ++i;
-        if (i >= tag.size() || tag[i] != '=' || !std::isspace(static_cast<unsigned char>(tag[key - 1]))) continue;
-        ++i;
-        while (i < tag.size() && std::isspace(static_cast<unsigned char>(tag[i]))) ++i;
-        if (i >= tag.size() || (tag[i] != '"' && tag[i] != '\'')) continue;
-        const std::size_t close = tag.find(tag[i], i + 1);
-        if (close == std::string::npos) break;
-        names.push_back(tag.substr(i + 1, close - i - 1));
-        break;
-      }
-    }
-    at = tag_end + 1;
-  }
-  return names;
-}
 
 
 Trigger read_trigger(const Node& node, std::size_t index, Timeline& timeline) {
@@ -424,11 +382,9 @@ DisplaceArm read_displace(const Node& node, const Timeline& timeline) {
   const Node link = node.at("link");
   displace.link = link.name();
   const RobotSpec& robot = timeline.scene.robots[*timeline.scene.find_robot(displace.robot)];
-  const std::vector<std::string> links = urdf_link_names(robot.urdf_file);
-  if (links.empty()) {
-    link.fail("expected a link of robot " + quote_json(robot.name) + ", but " + robot.urdf_file.string() +
-              " has no <link> elements");
-  }
+  // (read_robot has already loaded this URDF: it reads again here)
+  std::vector<std::string> links;
+  for (const RobotLink& l : read_robot_description(robot.urdf_file).links) links.push_back(l.name);
   if (std::find(links.begin(), links.end(), displace.link) == links.end()) {
     link.fail("expected a link of robot " + quote_json(robot.name) + " (one of " + join_quoted(links) + "), got " +
               quote_json(displace.link));

@@ -58,8 +58,9 @@ grasp::GraspInput control_input(const EpisodeModel& model, std::size_t controlle
 
 void observe(ControlledRobotState& robot, const grasp::GraspInput& input, double dt_s) {
   const auto start = std::chrono::steady_clock::now();
-  if (const std::optional<grasp::Observation> wanted = robot.controller.sense(input, dt_s)) {
-    robot.observer.update(wanted->q_t, wanted->object, input.environment);
+  // From the measured joint angles q_t, as in the paper.
+  if (const std::optional<grasp::TrackedCuboid> wanted = robot.controller.sense(input, dt_s)) {
+    robot.observer.update(input.q, *wanted, input.environment);
   }
   robot.control_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
 }

@@ -153,7 +153,7 @@ void GraspController::approach(const GraspInput& in, const GraspObserver& observ
   }
   // Follow the chosen one of the candidates the observer stepped towards `observed` this tick.
   const bool wait_at_standoff = waits_at_standoff(plan_, in);
-  const TrackedCuboid& observed = observation_->object;
+  const TrackedCuboid& observed = *observation_;
   choose_candidate(observer, t);
   if (!approach_.chosen) {
     if (approach_.no_grasp_since_s < 0.0) approach_.no_grasp_since_s = t;

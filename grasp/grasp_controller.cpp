@@ -106,15 +106,15 @@ std::optional<Eigen::Isometry3d> GraspController::kinematic_map(const Eigen::Vec
 }
 
 GraspOutput grasp_tick(GraspController& controller, GraspObserver& observer, const GraspInput& input, double dt_s) {
-  if (const std::optional<Observation> wanted = controller.sense(input, dt_s)) {
-    observer.update(wanted->q_t, wanted->object, input.environment);
+  if (const std::optional<TrackedCuboid> wanted = controller.sense(input, dt_s)) {
+    observer.update(input.q, *wanted, input.environment);
   }
   GraspOutput out = controller.act(input, observer, dt_s);
   if (out.given_up) observer.reseed(out.given_up->candidate, out.given_up->q);
   return out;
 }
 
-std::optional<Observation> GraspController::sense(const GraspInput& in, double dt_s) {
+std::optional<TrackedCuboid> GraspController::sense(const GraspInput& in, double dt_s) {
   const double t = in.t_s;
   sensed_ = true;
   if (!started_) {
@@ -145,8 +145,7 @@ std::optional<Observation> GraspController::sense(const GraspInput& in, double d
   observation_.reset();
   if ((phase_ == GraspPhase::Approach || phase_ == GraspPhase::PreGrasp) && in.object) {
     const std::optional<Eigen::Isometry3d> meet_at = in.giver ? in.giver->present_pose : std::nullopt;
-    observation_ = Observation{in.q, waits_at_standoff(plan_, in) && meet_at ? TrackedCuboid{*meet_at, in.object->size_m}
-                                                                                 : *in.object};
+    observation_ = waits_at_standoff(plan_, in) && meet_at ? TrackedCuboid{*meet_at, in.object->size_m} : *in.object;
   }
   return observation_;
 }

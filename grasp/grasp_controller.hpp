@@ -7,7 +7,7 @@
 //
 // The observer is a stage of its own beside the controller; one control tick of a robot is
 //   wanted = controller.sense(input)            // measurements; what to observe, if anything
-//   if (wanted) observer.update(wanted->q_t, wanted->object, input.environment)
+//   if (wanted) observer.update(input.q, *wanted, input.environment)   // from the measured q_t
 //   out = controller.act(input, observer)       // follow the candidates
 //   if (out.given_up) observer.reseed(...)      // a candidate whose way collides starts anew
 // (grasp_tick() below, and the episode's observe and control stages in app/).
@@ -60,12 +60,6 @@ struct GraspInput {
   std::optional<HandOverMessage> taker;     ///< hand-over giver: the taker's latest message
 };
 
-/// What the controller asks the observer to observe this tick.
-struct Observation {
-  Eigen::VectorXd q_t;    ///< the measured joint angles: re-seeded candidates start here
-  TrackedCuboid object;   ///< the cuboid to grasp (a hand-over taker: placed at the hand-over pose while it comes)
-};
-
 /// A candidate the controller gave up because the way to it collides: the observer re-seeds it at q.
 struct GiveUp {
   int candidate = 0;
@@ -107,9 +101,11 @@ class GraspController {
   bool let_go() const { return phase_ == GraspPhase::Done || (phase_ == GraspPhase::Retreat && hand_over_.backed_off); }
 
   /// First half of a control tick of dt_s: reads the measurements (complies with a person moving
-  /// the arm, times tracking loss and the fingers' speed) and says what the observer is to observe
-  /// this tick: nullopt while the controller is not looking for a grasp or the object is lost.
-  std::optional<Observation> sense(const GraspInput& input, double dt_s);
+  /// the arm, times tracking loss and the fingers' speed) and says which cuboid the observer is to
+  /// step its candidates towards this tick, from the measured q (a hand-over taker's is placed at
+  /// the hand-over pose while the object comes): nullopt while the controller is not looking for a
+  /// grasp or the object is lost.
+  std::optional<TrackedCuboid> sense(const GraspInput& input, double dt_s);
   /// Second half: follows the observer's candidates (updated since sense()) through the phases.
   GraspOutput act(const GraspInput& input, const GraspObserver& observer, double dt_s);
   /// What it tells its hand-over partner now (after its last tick).
@@ -181,7 +177,7 @@ class GraspController {
   bool sensed_ = false;                      // sense() ran and act() has not yet
   double t_s_ = 0.0;                         // time of the last tick
   std::optional<TrackedCuboid> last_object_;
-  std::optional<Observation> observation_;   // what sense() asked the observer to observe this tick
+  std::optional<TrackedCuboid> observation_;   // what sense() asked the observer to observe this tick
   double lost_since_s_ = -1.0;
   double last_width_m_ = 0.0;
   double finger_speed_mps_ = 0.0;
