@@ -4,6 +4,7 @@
 
 #include <memory>
 
+#include "physics/camera_noise.hpp"
 #include "physics/renderer.hpp"
 #include "app/scene.hpp"
 #include "physics/world.hpp"
@@ -35,6 +36,23 @@ int run_bench(const std::filesystem::path& scene_file, const std::vector<std::st
     state.SetLabel(std::to_string(tracking->model.K.width) + "x" + std::to_string(tracking->model.K.height) + " " +
                    renderer.description());
   })->Unit(benchmark::kMillisecond)->UseRealTime();  // llvmpipe renders on its own threads
+
+  // The tracking camera's noise model alone, on a rendered frame.
+  benchmark::RegisterBenchmark("camera/noise", [&](benchmark::State& state) {
+    physics::World world(scene);
+    physics::Renderer renderer;
+    physics::WorldView view(renderer, world);
+    const perception::RgbdFrame clean = view.render_clean(tracking->model, world).frame;
+    std::mt19937_64 rng(1);
+    perception::RgbdFrame frame = clean;
+    for (auto _ : state) {
+      state.PauseTiming();
+      clean.rgb.copyTo(frame.rgb);
+      clean.depth_m.copyTo(frame.depth_m);
+      state.ResumeTiming();
+      physics::apply_noise(tracking->noise, frame, rng);
+    }
+  })->Unit(benchmark::kMillisecond)->UseRealTime();
 
   // The episode loop without outputs: one simulated second (physics + tracking camera).
   benchmark::RegisterBenchmark("episode/one_sim_second", [&](benchmark::State& state) {

@@ -28,6 +28,15 @@ json optional_json(const std::optional<double>& value) { return value ? json(*va
 
 }  // namespace
 
+json StageTimes::to_json() const {
+  json out = json::object();
+  for (const auto& [stage, samples] : samples_) {
+    const Stats s = stats(samples);
+    out[stage] = {{"median", s.median}, {"p95", s.p95}, {"max", s.max}, {"count", samples.size()}};
+  }
+  return out;
+}
+
 double TargetVisibility::fraction(const CameraFrame& frame) {
   const double visible_px = cv::countNonZero(frame.render.segmentation == physics::segment::object(target_));
   if (frame.index == 0) reference_px_ = std::max(1.0, visible_px);
@@ -43,11 +52,17 @@ void EpisodeMetrics::on_reset(const Episode& episode) {
 
 void EpisodeMetrics::on_frame(const Episode& episode, const SensedFrame& frame) {
   render_ms_.push_back(frame.camera.render_ms);
+  stages_.add("camera_render", frame.camera.render_ms - frame.camera.noise_ms);
+  stages_.add("camera_noise", frame.camera.noise_ms);
   min_visible_fraction_ = std::min(min_visible_fraction_, visibility_.fraction(frame.camera));
   // Tracking errors against ground truth, after the detection's fixed offset from the true frame.
   if (frame.track && frame.camera.index > 0) {
     const EpisodeModel& m = episode.model();
     tracker_ms_.push_back(frame.track->ms);
+    const perception::TrackResult& r = frame.track->result;
+    stages_.add("tracker_2d", r.ms_2d);
+    stages_.add("registration", r.ms_registration);
+    stages_.add("tracker_mask_cloud", std::max(0.0, r.ms_total - r.ms_2d - r.ms_registration));
     const PoseError e = pose_error(frame.track->result.T_world_object * episode.tracker().detection->T_detected_true,
                                    episode.world().object_pose(m.target), m.scene.objects[m.target].symmetry);
     position_errors_.push_back(e.position_m);
@@ -59,7 +74,10 @@ void EpisodeMetrics::on_frame(const Episode& episode, const SensedFrame& frame) 
 void EpisodeMetrics::on_control(const Episode& episode, const TickOutput& tick) {
   const EpisodeModel& m = episode.model();
   for (std::size_t i = 0; i < tick.control.size(); ++i) {
-    control_ms_.push_back(episode.robots()[i].control_ms);
+    const ControlledRobotState& robot = episode.robots()[i];
+    control_ms_.push_back(robot.control_ms);
+    stages_.add("observer", robot.observe_ms);
+    stages_.add("controller", robot.control_ms - robot.observe_ms);
     if (i == m.main && tick.control[i].phase == grasp::GraspPhase::Close) {
       z_at_close_ = episode.world().object_pose(m.target).translation().z();
     }
@@ -68,6 +86,7 @@ void EpisodeMetrics::on_control(const Episode& episode, const TickOutput& tick) 
 
 void EpisodeMetrics::on_tick(const Episode&, const TickOutput& tick) {
   physics_us_.insert(physics_us_.end(), tick.physics_us.begin(), tick.physics_us.end());
+  for (const double us : tick.physics_us) stages_.add("physics_step", 1e-3 * us);
 }
 
 json EpisodeMetrics::summary(const Episode& episode, double wall_s) const {
@@ -86,7 +105,8 @@ json EpisodeMetrics::summary(const Episode& episode, double wall_s) const {
                   {"camera_rate_hz", m.tracking().rate_hz},
                   {"render_ms_per_frame_median", stats(render_ms_).median},
                   {"physics_us_per_step_median", stats(physics_us_).median},
-                  {"renderer", episode.renderer()}};
+                  {"renderer", episode.renderer()},
+                  {"stages_ms", stages_.to_json()}};
   summary["events"] = json::array();
   for (const physics::EventState& e : world.events()) {
     summary["events"].push_back({{"name", e.name},

@@ -3,7 +3,9 @@
 // (timings, tracking errors against ground truth, where the grasp closed) and, at the end, judges
 // the grasp from ground truth. The only place where ground truth meets the controllers' results.
 
+#include <map>
 #include <nlohmann/json.hpp>
+#include <string>
 #include <vector>
 
 #include "app/episode.hpp"
@@ -22,6 +24,18 @@ class TargetVisibility {
   double reference_px_ = 1.0;
 };
 
+/// Wall time of each stage, one sample per run of it (ms), for the summary's `stages_ms`
+/// (docs/performance.md names each stage).
+class StageTimes {
+ public:
+  void add(const std::string& stage, double ms) { samples_[stage].push_back(ms); }
+  /// {stage: {"median", "p95", "max", "count"}}.
+  nlohmann::json to_json() const;
+
+ private:
+  std::map<std::string, std::vector<double>> samples_;
+};
+
 class EpisodeMetrics : public EpisodeSubscriber {
  public:
   void on_reset(const Episode& episode) override;
@@ -36,6 +50,7 @@ class EpisodeMetrics : public EpisodeSubscriber {
   TargetVisibility visibility_{0};
   double min_visible_fraction_ = 1.0;
   std::vector<double> render_ms_, physics_us_, tracker_ms_, control_ms_;
+  StageTimes stages_;
   std::vector<double> position_errors_, rotation_errors_;
   int lost_frames_ = 0;
   double z_at_close_ = 0.0;   // the target's height when the main robot's last grasp closed

@@ -1,69 +1,207 @@
 #include "app/episode_video.hpp"
 
+#include <chrono>
 #include <cmath>
 #include <cstdio>
+
+#include "app/metrics.hpp"
 
 namespace thorgrasp::app {
 
 namespace {
+using Clock = std::chrono::steady_clock;
+double ms_since(Clock::time_point t) { return std::chrono::duration<double, std::milli>(Clock::now() - t).count(); }
+
 // The video panel: the tracking view beside the overview scaled to the same height (even sizes for H.264).
 cv::Size panel_size(const perception::CameraIntrinsics& tracking, const perception::CameraIntrinsics& overview) {
   const int overview_width = 2 * static_cast<int>(std::lround(0.5 * overview.width * tracking.height / overview.height));
   return {tracking.width + overview_width, tracking.height};
 }
+
+// The same camera with its image scaled to `size` (pixel centres map onto pixel centres), so that
+// the overview is rendered at the size the panel shows it instead of being resized.
+perception::CameraModel scaled_to(perception::CameraModel camera, cv::Size size) {
+  perception::CameraIntrinsics& K = camera.K;
+  const double sx = static_cast<double>(size.width) / K.width;
+  const double sy = static_cast<double>(size.height) / K.height;
+  K.fx *= sx;
+  K.fy *= sy;
+  K.cx = (K.cx + 0.5) * sx - 0.5;
+  K.cy = (K.cy + 0.5) * sy - 0.5;
+  K.width = size.width;
+  K.height = size.height;
+  return camera;
+}
 }  // namespace
 
 EpisodeVideo::EpisodeVideo(const std::filesystem::path& file, const EpisodeModel& model)
-    : file_(file), writer_(file, model.tracking().rate_hz, panel_size(model.tracking().model.K, model.overview.K)) {}
+    : file_(file),
+      writer_(file, model.tracking().rate_hz, panel_size(model.tracking().model.K, model.overview.K)),
+      tracking_camera_(model.tracking().model),
+      overview_camera_(scaled_to(model.overview, {writer_.size().width - model.tracking().model.K.width,
+                                                  model.tracking().model.K.height})) {}
+
+EpisodeVideo::~EpisodeVideo() {
+  try {
+    finish();
+  } catch (...) {
+    // the caller did not ask; the file stays as far as it was written
+  }
+}
+
+void EpisodeVideo::on_reset(const Episode& episode) {
+  if (worker_.joinable()) return;
+  // The worker's renderer and view are built before this returns: the world is read only then.
+  worker_ = std::thread([this, &world = episode.world()] { work(world); });
+  std::unique_lock lock(mutex_);
+  changed_.wait(lock, [&] { return ready_ || error_; });
+  if (error_) {
+    lock.unlock();
+    finish();  // rethrows
+  }
+}
 
 void EpisodeVideo::on_frame(const Episode& episode, const SensedFrame& frame) {
+  const auto start = Clock::now();
   const EpisodeModel& m = episode.model();
   const physics::World& world = episode.world();
-  const perception::CameraModel& tracking = m.tracking().model;
-  const physics::RenderOutput overview_out = episode.view().render_clean(m.overview, world);
+  Job job;
+  job.world = physics::snapshot(world);
+  job.tracking_view = frame.camera.render.frame.rgb.clone();
 
   // The HUD: time, active perturbations, each controller's phase, the tracker.
   const std::vector<std::string> active = world.active_events();
-  Hud hud{frame.camera.t_s, {}};
-  hud.lines.push_back(active.empty() ? "no perturbation" : "perturbation: " + active.front());
-  for (std::size_t i = 1; i < active.size(); ++i) hud.lines.push_back("              " + active[i]);
-  if (m.controlled.empty()) hud.lines.push_back("controller: scripted joint targets");
-  cv::Mat tracking_view = frame.camera.render.frame.rgb.clone();
-  cv::Mat overview_view = overview_out.frame.rgb.clone();
+  job.hud.time_s = frame.camera.t_s;
+  job.hud.lines.push_back(active.empty() ? "no perturbation" : "perturbation: " + active.front());
+  for (std::size_t i = 1; i < active.size(); ++i) job.hud.lines.push_back("              " + active[i]);
+  if (m.controlled.empty()) job.hud.lines.push_back("controller: scripted joint targets");
 
   // The grasp candidates while approaching (the followed one highlighted).
   for (std::size_t i = 0; i < episode.robots().size(); ++i) {
     const ControlledRobotState& c = episode.robots()[i];
-    std::vector<CandidateMarker> markers;
-    for (const grasp::GraspCandidate& candidate : c.observer.candidates()) markers.push_back({candidate.T_world_tcp, candidate.usable()});
     const bool approaching = c.last.phase == grasp::GraspPhase::Approach || c.last.phase == grasp::GraspPhase::PreGrasp;
     if (approaching) {
-      const int chosen = c.controller.chosen().value_or(-1);
-      draw_candidates(tracking_view, tracking, markers, chosen, 0.04);
-      draw_candidates(overview_view, m.overview, markers, chosen, 0.04);
+      Job::Candidates& shown = job.candidates.emplace_back();
+      for (const grasp::GraspCandidate& candidate : c.observer.candidates()) shown.markers.push_back({candidate.T_world_tcp, candidate.usable()});
+      shown.chosen = c.controller.chosen().value_or(-1);
     }
     char text[160];
     std::snprintf(text, sizeof text, "%s: %s%s  retries %d  backsteps %d", m.scene.robots[m.controlled[i].robot].name.c_str(),
                   grasp::phase_name(c.last.phase), c.last.backstep ? (" BACKSTEP: " + c.last.blocking).c_str() : "",
                   c.controller.retries(), c.controller.backsteps());
-    hud.lines.push_back(text);
+    job.hud.lines.push_back(text);
   }
 
   // The tracker's box, mask and estimated axes over the true ones.
   if (frame.track) {
     const perception::TrackResult& tracked = frame.track->result;
-    draw_tracking(tracking_view, tracked, tracking, tracked.T_world_object * episode.tracker().detection->T_detected_true,
-                  world.object_pose(m.target), 0.06);
+    job.track = Job::Track{tracked, tracked.T_world_object * episode.tracker().detection->T_detected_true,
+                           world.object_pose(m.target)};
+    job.track->result.mask = tracked.mask.clone();
     char text[128];
     std::snprintf(text, sizeof text, "%s: %s  score %.2f  rmse %.1f mm", episode.tracker().tracker->name().c_str(),
                   tracked.lost ? "LOST" : "tracking", tracked.score_2d, 1e3 * tracked.fitness_rmse_m);
-    hud.lines.push_back(text);
+    job.hud.lines.push_back(text);
   }
-  writer_.write(compose_panel(tracking_view, overview_view, hud, writer_.size()));
+
+  // Hand over; wait while the worker is kQueueCapacity frames behind.
+  {
+    std::unique_lock lock(mutex_);
+    changed_.wait(lock, [&] { return queue_.size() < kQueueCapacity || error_ || closing_; });
+    if (!error_ && !closing_) queue_.push_back(std::move(job));
+  }
+  changed_.notify_all();
+  handover_ms_.push_back(ms_since(start));
+  if (error_) finish();  // rethrows the worker's error
+}
+
+void EpisodeVideo::finish() {
+  {
+    std::lock_guard lock(mutex_);
+    closing_ = true;
+  }
+  changed_.notify_all();
+  if (worker_.joinable()) worker_.join();
+  if (!finished_) writer_.close();
+  finished_ = true;
+  if (error_) {
+    const std::exception_ptr error = error_;
+    error_ = nullptr;
+    std::rethrow_exception(error);
+  }
+}
+
+void EpisodeVideo::work(const physics::World& world) {
+  // Own EGL context and meshes, current on this thread only.
+  std::optional<physics::Renderer> renderer;
+  std::optional<physics::WorldView> view;
+  try {
+    renderer.emplace();
+    view.emplace(*renderer, world);
+  } catch (...) {
+    std::lock_guard lock(mutex_);
+    error_ = std::current_exception();
+    changed_.notify_all();
+    return;
+  }
+  {
+    std::lock_guard lock(mutex_);
+    ready_ = true;
+  }
+  changed_.notify_all();
+
+  // Frame by frame in order, until finish() and the queue is empty.
+  for (;;) {
+    Job job;
+    {
+      std::unique_lock lock(mutex_);
+      changed_.wait(lock, [&] { return !queue_.empty() || closing_; });
+      if (queue_.empty()) break;
+      job = std::move(queue_.front());
+      queue_.pop_front();
+    }
+    changed_.notify_all();
+    try {
+      draw(*view, job);
+    } catch (...) {
+      std::lock_guard lock(mutex_);
+      error_ = std::current_exception();
+      queue_.clear();
+      changed_.notify_all();
+      return;
+    }
+  }
+}
+
+void EpisodeVideo::draw(physics::WorldView& view, Job& job) {
+  const auto start = Clock::now();
+  cv::Mat overview_view = view.render_clean(overview_camera_, job.world, physics::RenderImages::Colour).frame.rgb;
+  overview_ms_.push_back(ms_since(start));
+
+  const auto drawing = Clock::now();
+  for (const Job::Candidates& c : job.candidates) {
+    draw_candidates(job.tracking_view, tracking_camera_, c.markers, c.chosen, 0.04);
+    draw_candidates(overview_view, overview_camera_, c.markers, c.chosen, 0.04);
+  }
+  if (job.track) draw_tracking(job.tracking_view, job.track->result, tracking_camera_, job.track->T_world_estimate, job.track->T_world_true, 0.06);
+  writer_.write(compose_panel(job.tracking_view, overview_view, job.hud, writer_.size()));
+  encode_ms_.push_back(ms_since(drawing));
 }
 
 nlohmann::json EpisodeVideo::summary() const {
   return {{"file", file_.string()}, {"codec", writer_.codec()}, {"frames", writer_.frames()}};
+}
+
+nlohmann::json EpisodeVideo::stage_times() const {
+  nlohmann::json out;
+  const auto add = [&](const char* name, const std::vector<double>& samples) {
+    const Stats s = stats(samples);
+    out[name] = {{"median", s.median}, {"p95", s.p95}, {"max", s.max}, {"count", samples.size()}};
+  };
+  add("overview_render", overview_ms_);
+  add("video_encode", encode_ms_);
+  add("video_handover", handover_ms_);
+  return out;
 }
 
 }  // namespace thorgrasp::app

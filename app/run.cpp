@@ -39,8 +39,12 @@ nlohmann::json run_episode(const Scene& scene, const RunOptions& options) {
   }
   if (options.progress && last_progress_s > 0.0) std::fprintf(stderr, "\n");
 
+  if (video) video->finish();  // every frame encoded: the wall time includes the video's tail
   nlohmann::json summary = metrics.summary(episode, wall_s());
-  if (video) summary["video"] = video->summary();
+  if (video) {
+    summary["video"] = video->summary();
+    summary["stages_ms"].update(video->stage_times());
+  }
   if (options.summary) open_output(*options.summary, "summary") << summary.dump(2) << '\n';
   return summary;
 }

@@ -2,6 +2,7 @@
 #include <chrono>
 
 #include "app/stages.hpp"
+#include "physics/camera_noise.hpp"
 
 namespace thorgrasp::app {
 
@@ -11,12 +12,18 @@ bool camera_due(const EpisodeModel& model, double t_s, std::uint64_t next_frame)
 
 CameraFrame render_camera(const EpisodeModel& model, const physics::World& world, physics::WorldView& view,
                           std::mt19937_64& rng, std::uint64_t index) {
-  const auto start = std::chrono::steady_clock::now();
+  using Clock = std::chrono::steady_clock;
+  const auto ms_since = [](Clock::time_point t) { return std::chrono::duration<double, std::milli>(Clock::now() - t).count(); };
+  const physics::CameraSpec& camera = model.tracking();
   CameraFrame frame;
   frame.index = index;
   frame.t_s = world.time_s();
-  frame.render = view.render(model.tracking(), world, rng);
-  frame.render_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+  const auto start = Clock::now();
+  frame.render = view.render_clean(camera.model, world);
+  const auto rendered = Clock::now();
+  physics::apply_noise(camera.noise, frame.render.frame, rng);
+  frame.noise_ms = ms_since(rendered);
+  frame.render_ms = ms_since(start);
   return frame;
 }
 

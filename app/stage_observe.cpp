@@ -62,7 +62,8 @@ void observe(ControlledRobotState& robot, const grasp::GraspInput& input, double
   if (const std::optional<grasp::TrackedCuboid> wanted = robot.controller.sense(input, dt_s)) {
     robot.observer.update(input.q, *wanted, input.environment);
   }
-  robot.control_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+  robot.observe_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+  robot.control_ms = robot.observe_ms;
 }
 
 }  // namespace thorgrasp::app

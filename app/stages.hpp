@@ -36,7 +36,8 @@ struct CameraFrame {
   std::uint64_t index = 0;          ///< 0: the frame the tracker is initialized with
   double t_s = 0.0;                 ///< simulated time it was taken at
   physics::RenderOutput render;     ///< RGB-D as a camera driver gives it, and the segmentation (ground truth)
-  double render_ms = 0.0;           ///< wall time of the render
+  double render_ms = 0.0;           ///< wall time of the render, noise included
+  double noise_ms = 0.0;            ///< of which the noise model
 };
 
 /// Whether the tracking camera takes its next frame at time t_s.
@@ -76,6 +77,7 @@ struct ControlledRobotState {
   grasp::GraspOutput last;            ///< the controller's output of the last control tick
   grasp::HandOverMessage message;     ///< what it published to its hand-over partner last
   double control_ms = 0.0;            ///< wall time of its last observe + control
+  double observe_ms = 0.0;            ///< of which observe
 };
 
 /// A controlled robot as the episode starts: candidates seeded at home, the controller at rest.

@@ -18,7 +18,10 @@ VideoWriter::VideoWriter(const std::filesystem::path& file, double fps, cv::Size
   throw std::runtime_error(file.string() + ": cannot open an MP4 writer (neither H.264 'avc1' nor MPEG-4 'mp4v')");
 }
 
+void VideoWriter::close() { writer_.release(); }
+
 void VideoWriter::write(const cv::Mat& bgr) {
+  if (!writer_.isOpened()) throw std::logic_error("VideoWriter::write: the file is closed");
   if (bgr.size() != size_ || bgr.type() != CV_8UC3) throw std::invalid_argument("VideoWriter::write: wrong frame size or type");
   writer_.write(bgr);
   ++frames_;

@@ -18,6 +18,8 @@ class VideoWriter {
   /// Opens the file. Throws std::runtime_error naming the file when no codec can write it.
   VideoWriter(const std::filesystem::path& file, double fps, cv::Size size);
   void write(const cv::Mat& bgr);
+  /// Finishes the file (also done on destruction); later writes are refused.
+  void close();
   const std::string& codec() const { return codec_; }
   int frames() const { return frames_; }
   cv::Size size() const { return size_; }

@@ -210,7 +210,9 @@ TrackResult ThorGicpTracker::track(const RgbdFrame& frame, const std::optional<P
   // 2D: track around the last box (or the prior's projection); after a loss, search the whole image.
   const std::optional<cv::Rect2d> prior_box =
       guess ? std::optional<cv::Rect2d>(project_bounds(template_min_, template_max_, prior, camera)) : std::nullopt;
+  const auto t_2d = Clock::now();
   const SiameseResult found = lost_ ? siamese_->redetect(frame.rgb) : siamese_->track(frame.rgb, prior_box);
+  const double ms_2d = ms_since(t_2d);
 
   // 6-DoF from the prediction. The alternatives below run only when that fit is not trusted; a
   // trusted fit beats an untrusted one, and among equals the lower cost wins.
@@ -265,6 +267,7 @@ TrackResult ThorGicpTracker::track(const RgbdFrame& frame, const std::optional<P
   T_world_object_ = attempt.result.T_world_object;
   attempt.result.lost = lost_;
   attempt.result.ms_total = ms_since(t0);
+  attempt.result.ms_2d = ms_2d;
   return attempt.result;
 }
 

@@ -33,6 +33,7 @@ struct TrackResult {
   int observed_points = 0;                 ///< after the voxel filter
   double ms_total = 0.0;                   ///< wall time of track()
   double ms_registration = 0.0;            ///< of which registration
+  double ms_2d = 0.0;                      ///< of which the 2D tracker (THOR: Siamese matching and the template memory)
 };
 
 /// A 6-DoF tracker of one unknown object, fed camera frames.

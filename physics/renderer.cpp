@@ -11,6 +11,7 @@
 #include <EGL/eglext.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -30,7 +31,7 @@ namespace {
 constexpr double kNearPlaneMax_m = 0.01;
 /// Far clipping plane (m) at least this far; surfaces beyond max_range still show in colour.
 constexpr double kFarPlaneMin_m = 100.0;
-/// Segment ids travel through a float channel, exact up to this magnitude.
+/// Largest segment id magnitude (the documented range of DrawItem::segment_id).
 constexpr std::int32_t kMaxSegmentId = 1 << 24;
 /// Strength of the fake environment reflection added to reflective surfaces.
 constexpr float kEnvironmentStrength = 0.12f;
@@ -108,15 +109,15 @@ void main() {
 }
 )";
 
-// Fragment stage: two-sided ambient + Lambert, Phong and a faint sky reflection on reflective
-// surfaces, optional texture; linear depth (0 outside the range) and the segment id
-constexpr const char* kFragmentShader = R"(#version 330 core
+// Fragment stage: two-sided ambient + Lambert; with REFLECTIVE also Phong and a faint sky
+// reflection, with TEXTURED a texture; linear depth (0 outside the range) and the segment id.
+// One program per (reflective, textured) variant: a matte untextured surface, most of every image,
+// pays for neither branch.
+constexpr const char* kFragmentShaderBody = R"(
 in vec3 v_position_cam;
 in vec3 v_normal_cam;
 in vec2 v_uv;
 uniform vec3 u_color;
-uniform bool u_reflective;
-uniform bool u_textured;
 uniform sampler2D u_texture;
 uniform vec3 u_to_light_cam;
 uniform vec3 u_up_cam;
@@ -127,27 +128,43 @@ uniform float u_shininess;
 uniform float u_environment;
 uniform float u_min_range;
 uniform float u_max_range;
-uniform float u_segment_id;
+uniform int u_segment_id;
 layout(location = 0) out vec4 o_color;
-layout(location = 1) out vec2 o_depth_id;
+layout(location = 1) out float o_depth;
+layout(location = 2) out int o_segment;
 void main() {
-  vec3 to_eye = normalize(-v_position_cam);
   vec3 n = normalize(v_normal_cam);
+#ifdef REFLECTIVE
+  vec3 to_eye = normalize(-v_position_cam);
   if (dot(n, to_eye) < 0.0) n = -n;
+#else
+  if (dot(n, v_position_cam) > 0.0) n = -n;
+#endif
   vec3 base = u_color;
-  if (u_textured) base *= texture(u_texture, vec2(v_uv.x, 1.0 - v_uv.y)).rgb;
+#ifdef TEXTURED
+  base *= texture(u_texture, vec2(v_uv.x, 1.0 - v_uv.y)).rgb;
+#endif
   vec3 c = base * (u_ambient + u_diffuse * max(dot(n, u_to_light_cam), 0.0));
-  if (u_reflective) {
-    vec3 mirrored_light = reflect(-u_to_light_cam, n);
-    c += vec3(u_specular * pow(max(dot(mirrored_light, to_eye), 0.0), u_shininess));
-    vec3 mirrored_view = reflect(-to_eye, n);
-    c += vec3(u_environment * (0.5 + 0.5 * dot(mirrored_view, u_up_cam)));
-  }
+#ifdef REFLECTIVE
+  vec3 mirrored_light = reflect(-u_to_light_cam, n);
+  c += vec3(u_specular * pow(max(dot(mirrored_light, to_eye), 0.0), u_shininess));
+  vec3 mirrored_view = reflect(-to_eye, n);
+  c += vec3(u_environment * (0.5 + 0.5 * dot(mirrored_view, u_up_cam)));
+#endif
   o_color = vec4(c, 1.0);
   float z = v_position_cam.z;
-  o_depth_id = vec2((z >= u_min_range && z <= u_max_range) ? z : 0.0, u_segment_id);
+  o_depth = (z >= u_min_range && z <= u_max_range) ? z : 0.0;
+  o_segment = u_segment_id;
 }
 )";
+
+/// The fragment shader of one variant.
+std::string fragment_shader(bool reflective, bool textured) {
+  std::string source = "#version 330 core\n";
+  if (reflective) source += "#define REFLECTIVE\n";
+  if (textured) source += "#define TEXTURED\n";
+  return source + kFragmentShaderBody;
+}
 
 /// Compiles one shader stage; throws with the compiler log.
 GLuint compile_shader(GLenum stage, const char* source) {
@@ -189,22 +206,22 @@ struct GpuMesh {
   GLsizei index_count = 0;
 };
 
-/// Offscreen targets for one resolution: colour, linear depth + id, depth test buffer.
+/// Offscreen targets for one resolution: colour, linear depth, segment id, depth test buffer.
 struct Framebuffer {
   GLuint fbo = 0;
   GLuint color_rb = 0;
-  GLuint depth_id_rb = 0;
+  GLuint depth_rb = 0;
+  GLuint segment_rb = 0;
   GLuint depth_test_rb = 0;
 };
 
-/// Uniform locations of the one shader program.
+
+/// Uniform locations of a shader program.
 struct Uniforms {
   GLint cam_from_item = -1;
   GLint normal_cam_from_item = -1;
   GLint clip_from_cam = -1;
   GLint color = -1;
-  GLint reflective = -1;
-  GLint textured = -1;
   GLint texture = -1;
   GLint to_light_cam = -1;
   GLint up_cam = -1;
@@ -218,6 +235,12 @@ struct Uniforms {
   GLint segment_id = -1;
 };
 
+/// A linked shader program and its uniforms.
+struct Program {
+  GLuint id = 0;
+  Uniforms uniforms;
+};
+
 }  // namespace
 
 struct Renderer::Impl {
@@ -225,8 +248,7 @@ struct Renderer::Impl {
   EGLContext context = EGL_NO_CONTEXT;
   std::string platform;  ///< "EGL device" or "EGL surfaceless"
   std::string gl_renderer;
-  GLuint program = 0;
-  Uniforms uniforms;
+  std::array<Program, 4> programs;  ///< by variant: 2 * reflective + textured
   std::vector<GpuMesh> meshes;
   std::vector<GLuint> textures;
   std::map<std::pair<int, int>, Framebuffer> framebuffers;  ///< by (width, height)
@@ -244,10 +266,12 @@ struct Renderer::Impl {
       if (!textures.empty()) glDeleteTextures(static_cast<GLsizei>(textures.size()), textures.data());
       for (const auto& [size, fb] : framebuffers) {
         glDeleteFramebuffers(1, &fb.fbo);
-        const GLuint rbs[] = {fb.color_rb, fb.depth_id_rb, fb.depth_test_rb};
-        glDeleteRenderbuffers(3, rbs);
+        const GLuint rbs[] = {fb.color_rb, fb.depth_rb, fb.segment_rb, fb.depth_test_rb};
+        glDeleteRenderbuffers(4, rbs);
       }
-      if (program != 0) glDeleteProgram(program);
+      for (const Program& program : programs) {
+        if (program.id != 0) glDeleteProgram(program.id);
+      }
     }
     eglMakeCurrent(display, EGL_NO_SURFACE, EGL_NO_SURFACE, EGL_NO_CONTEXT);
     eglDestroyContext(display, context);
@@ -330,50 +354,58 @@ struct Renderer::Impl {
     return true;
   }
 
-  /// Links the shader program and looks up its uniforms.
-  void build_program() {
+  /// Links the program of every variant and looks up its uniforms.
+  void build_programs() {
+    for (int variant = 0; variant < static_cast<int>(programs.size()); ++variant) {
+      programs[variant] = build_program(fragment_shader(variant / 2 == 1, variant % 2 == 1));
+    }
+    check_gl("building the shader programs");
+  }
+
+  /// Links one program from the vertex stage and `fragment_source`.
+  static Program build_program(const std::string& fragment_source) {
     const GLuint vs = compile_shader(GL_VERTEX_SHADER, kVertexShader);
     GLuint fs = 0;
     try {
-      fs = compile_shader(GL_FRAGMENT_SHADER, kFragmentShader);
+      fs = compile_shader(GL_FRAGMENT_SHADER, fragment_source.c_str());
     } catch (...) {
       glDeleteShader(vs);
       throw;
     }
-    program = glCreateProgram();
-    glAttachShader(program, vs);
-    glAttachShader(program, fs);
-    glLinkProgram(program);
+    Program program;
+    program.id = glCreateProgram();
+    glAttachShader(program.id, vs);
+    glAttachShader(program.id, fs);
+    glLinkProgram(program.id);
     glDeleteShader(vs);
     glDeleteShader(fs);
     GLint ok = GL_FALSE;
-    glGetProgramiv(program, GL_LINK_STATUS, &ok);
+    glGetProgramiv(program.id, GL_LINK_STATUS, &ok);
     if (ok != GL_TRUE) {
       char log[2048] = {};
-      glGetProgramInfoLog(program, sizeof log, nullptr, log);
+      glGetProgramInfoLog(program.id, sizeof log, nullptr, log);
+      glDeleteProgram(program.id);
       throw std::runtime_error(std::string("shader link failed: ") + log);
     }
-    const auto at = [&](const char* name) { return glGetUniformLocation(program, name); };
-    uniforms = {.cam_from_item = at("u_cam_from_item"),
-                .normal_cam_from_item = at("u_normal_cam_from_item"),
-                .clip_from_cam = at("u_clip_from_cam"),
-                .color = at("u_color"),
-                .reflective = at("u_reflective"),
-                .textured = at("u_textured"),
-                .texture = at("u_texture"),
-                .to_light_cam = at("u_to_light_cam"),
-                .up_cam = at("u_up_cam"),
-                .ambient = at("u_ambient"),
-                .diffuse = at("u_diffuse"),
-                .specular = at("u_specular"),
-                .shininess = at("u_shininess"),
-                .environment = at("u_environment"),
-                .min_range = at("u_min_range"),
-                .max_range = at("u_max_range"),
-                .segment_id = at("u_segment_id")};
-    glUseProgram(program);
-    glUniform1i(uniforms.texture, 0);
-    check_gl("building the shader program");
+    const auto at = [&](const char* name) { return glGetUniformLocation(program.id, name); };
+    program.uniforms = {.cam_from_item = at("u_cam_from_item"),
+                        .normal_cam_from_item = at("u_normal_cam_from_item"),
+                        .clip_from_cam = at("u_clip_from_cam"),
+                        .color = at("u_color"),
+                        .texture = at("u_texture"),
+                        .to_light_cam = at("u_to_light_cam"),
+                        .up_cam = at("u_up_cam"),
+                        .ambient = at("u_ambient"),
+                        .diffuse = at("u_diffuse"),
+                        .specular = at("u_specular"),
+                        .shininess = at("u_shininess"),
+                        .environment = at("u_environment"),
+                        .min_range = at("u_min_range"),
+                        .max_range = at("u_max_range"),
+                        .segment_id = at("u_segment_id")};
+    glUseProgram(program.id);
+    glUniform1i(program.uniforms.texture, 0);
+    return program;
   }
 
   /// Makes this renderer's context current on the calling thread (several may share a thread).
@@ -390,33 +422,37 @@ struct Renderer::Impl {
     const auto found = framebuffers.find({width, height});
     if (found != framebuffers.end()) return found->second;
 
-    // Renderbuffers: RGBA8 colour, RG32F (linear depth, id), 32F depth for the depth test
+    // Renderbuffers: RGBA8 colour, R32F linear depth, R32I segment id, 32F depth for the depth test
     Framebuffer fb;
-    GLuint rbs[3];
-    glGenRenderbuffers(3, rbs);
+    GLuint rbs[4];
+    glGenRenderbuffers(4, rbs);
     fb.color_rb = rbs[0];
-    fb.depth_id_rb = rbs[1];
-    fb.depth_test_rb = rbs[2];
+    fb.depth_rb = rbs[1];
+    fb.segment_rb = rbs[2];
+    fb.depth_test_rb = rbs[3];
     glBindRenderbuffer(GL_RENDERBUFFER, fb.color_rb);
     glRenderbufferStorage(GL_RENDERBUFFER, GL_RGBA8, width, height);
-    glBindRenderbuffer(GL_RENDERBUFFER, fb.depth_id_rb);
-    glRenderbufferStorage(GL_RENDERBUFFER, GL_RG32F, width, height);
+    glBindRenderbuffer(GL_RENDERBUFFER, fb.depth_rb);
+    glRenderbufferStorage(GL_RENDERBUFFER, GL_R32F, width, height);
+    glBindRenderbuffer(GL_RENDERBUFFER, fb.segment_rb);
+    glRenderbufferStorage(GL_RENDERBUFFER, GL_R32I, width, height);
     glBindRenderbuffer(GL_RENDERBUFFER, fb.depth_test_rb);
     glRenderbufferStorage(GL_RENDERBUFFER, GL_DEPTH_COMPONENT32F, width, height);
 
-    // Attach them and route fragment outputs 0 and 1
+    // Attach them and route fragment outputs 0, 1 and 2
     glGenFramebuffers(1, &fb.fbo);
     glBindFramebuffer(GL_FRAMEBUFFER, fb.fbo);
     glFramebufferRenderbuffer(GL_FRAMEBUFFER, GL_COLOR_ATTACHMENT0, GL_RENDERBUFFER, fb.color_rb);
-    glFramebufferRenderbuffer(GL_FRAMEBUFFER, GL_COLOR_ATTACHMENT1, GL_RENDERBUFFER, fb.depth_id_rb);
+    glFramebufferRenderbuffer(GL_FRAMEBUFFER, GL_COLOR_ATTACHMENT1, GL_RENDERBUFFER, fb.depth_rb);
+    glFramebufferRenderbuffer(GL_FRAMEBUFFER, GL_COLOR_ATTACHMENT2, GL_RENDERBUFFER, fb.segment_rb);
     glFramebufferRenderbuffer(GL_FRAMEBUFFER, GL_DEPTH_ATTACHMENT, GL_RENDERBUFFER, fb.depth_test_rb);
-    const GLenum draw_buffers[] = {GL_COLOR_ATTACHMENT0, GL_COLOR_ATTACHMENT1};
-    glDrawBuffers(2, draw_buffers);
+    const GLenum draw_buffers[] = {GL_COLOR_ATTACHMENT0, GL_COLOR_ATTACHMENT1, GL_COLOR_ATTACHMENT2};
+    glDrawBuffers(3, draw_buffers);
     const GLenum status = glCheckFramebufferStatus(GL_FRAMEBUFFER);
     if (status != GL_FRAMEBUFFER_COMPLETE) {
       glBindFramebuffer(GL_FRAMEBUFFER, 0);
       glDeleteFramebuffers(1, &fb.fbo);
-      glDeleteRenderbuffers(3, rbs);
+      glDeleteRenderbuffers(4, rbs);
       throw std::runtime_error("OpenGL framebuffer " + std::to_string(width) + "x" + std::to_string(height) +
                                " incomplete: status " + hex_code(status));
     }
@@ -429,7 +465,7 @@ struct Renderer::Impl {
 // Set up after Impl exists, so that its destructor releases whatever a failing step left behind
 Renderer::Renderer() : impl_(std::make_unique<Impl>()) {
   impl_->open_context();
-  impl_->build_program();
+  impl_->build_programs();
 }
 
 Renderer::~Renderer() = default;
@@ -505,7 +541,7 @@ int Renderer::add_texture(const cv::Mat& bgr) {
 }
 
 RenderOutput Renderer::render(const perception::CameraModel& camera, std::span<const DrawItem> items,
-                              const Light& light, double stamp_s) {
+                              const Light& light, double stamp_s, RenderImages images) {
   // Check the inputs before touching GL state
   const perception::CameraIntrinsics& K = camera.K;
   if (const std::string problem = perception::intrinsics_problem(K); !problem.empty()) {
@@ -526,7 +562,6 @@ RenderOutput Renderer::render(const perception::CameraModel& camera, std::span<c
     }
   }
   impl_->make_current();
-  const Uniforms& u = impl_->uniforms;
 
   // Target, fixed state and clears: colour black, linear depth 0 (no return), id 0, z-buffer far
   const Framebuffer& fb = impl_->framebuffer(K.width, K.height);
@@ -539,33 +574,45 @@ RenderOutput Renderer::render(const perception::CameraModel& camera, std::span<c
   glDisable(GL_BLEND);
   const GLfloat black[] = {0.0f, 0.0f, 0.0f, 1.0f};
   const GLfloat no_return[] = {0.0f, 0.0f, 0.0f, 0.0f};
+  const GLint background[] = {0, 0, 0, 0};
   const GLfloat far_depth = 1.0f;
   glClearBufferfv(GL_COLOR, 0, black);
   glClearBufferfv(GL_COLOR, 1, no_return);
+  glClearBufferiv(GL_COLOR, 2, background);
   glClearBufferfv(GL_DEPTH, 0, &far_depth);
 
-  // Per-frame uniforms: projection, light and range in the camera frame
+  // Per-frame uniforms of every variant: projection, light and range in the camera frame
   const double near_m = std::min(kNearPlaneMax_m, 0.5 * camera.min_range_m);
   const double far_m = std::max(kFarPlaneMin_m, 2.0 * camera.max_range_m);
   const Eigen::Isometry3d T_cam_world = camera.T_world_cam.inverse();
   const Eigen::Matrix4f P = clip_from_cam(K, near_m, far_m).cast<float>();
   const Eigen::Vector3f to_light_cam = (-(T_cam_world.linear() * light.direction_world)).normalized().cast<float>();
   const Eigen::Vector3f up_cam = (T_cam_world.linear() * Eigen::Vector3d::UnitZ()).cast<float>();
-  glUseProgram(impl_->program);
-  glUniformMatrix4fv(u.clip_from_cam, 1, GL_FALSE, P.data());
-  glUniform3fv(u.to_light_cam, 1, to_light_cam.data());
-  glUniform3fv(u.up_cam, 1, up_cam.data());
-  glUniform1f(u.ambient, light.ambient);
-  glUniform1f(u.diffuse, light.diffuse);
-  glUniform1f(u.specular, light.specular);
-  glUniform1f(u.shininess, light.shininess);
-  glUniform1f(u.environment, kEnvironmentStrength);
-  glUniform1f(u.min_range, static_cast<float>(camera.min_range_m));
-  glUniform1f(u.max_range, static_cast<float>(camera.max_range_m));
+  for (const Program& program : impl_->programs) {
+    const Uniforms& u = program.uniforms;
+    glUseProgram(program.id);
+    glUniformMatrix4fv(u.clip_from_cam, 1, GL_FALSE, P.data());
+    glUniform3fv(u.to_light_cam, 1, to_light_cam.data());
+    glUniform3fv(u.up_cam, 1, up_cam.data());
+    glUniform1f(u.ambient, light.ambient);
+    glUniform1f(u.diffuse, light.diffuse);
+    glUniform1f(u.specular, light.specular);
+    glUniform1f(u.shininess, light.shininess);
+    glUniform1f(u.environment, kEnvironmentStrength);
+    glUniform1f(u.min_range, static_cast<float>(camera.min_range_m));
+    glUniform1f(u.max_range, static_cast<float>(camera.max_range_m));
+  }
   glActiveTexture(GL_TEXTURE0);
 
-  // One draw call per item; the normal matrix is the inverse transpose of rotation * scale
+  // One draw call per item, in the caller's order, with its material's variant; the normal matrix
+  // is the inverse transpose of rotation * scale
+  int current_variant = -1;
   for (const DrawItem& item : items) {
+    const bool textured = item.material.texture >= 0;
+    const int variant = 2 * (item.material.surface == Surface::Reflective ? 1 : 0) + (textured ? 1 : 0);
+    if (variant != current_variant) glUseProgram(impl_->programs[variant].id);
+    current_variant = variant;
+    const Uniforms& u = impl_->programs[variant].uniforms;
     const Eigen::Isometry3d T_cam_item = T_cam_world * item.T_world_item;
     Eigen::Matrix4d cam_from_item = T_cam_item.matrix();
     cam_from_item.topLeftCorner<3, 3>() = T_cam_item.linear() * item.scale.asDiagonal();
@@ -575,33 +622,33 @@ RenderOutput Renderer::render(const perception::CameraModel& camera, std::span<c
     glUniformMatrix4fv(u.cam_from_item, 1, GL_FALSE, M.data());
     glUniformMatrix3fv(u.normal_cam_from_item, 1, GL_FALSE, normal_matrix.data());
     glUniform3fv(u.color, 1, item.material.color_rgb.data());
-    glUniform1i(u.reflective, item.material.surface == Surface::Reflective ? 1 : 0);
-    const bool textured = item.material.texture >= 0;
-    glUniform1i(u.textured, textured ? 1 : 0);
     if (textured) glBindTexture(GL_TEXTURE_2D, impl_->textures[item.material.texture]);
-    glUniform1f(u.segment_id, static_cast<float>(item.segment_id));
+    glUniform1i(u.segment_id, item.segment_id);
     const GpuMesh& mesh = impl_->meshes[item.mesh];
     glBindVertexArray(mesh.vao);
     glDrawElements(GL_TRIANGLES, mesh.index_count, GL_UNSIGNED_INT, nullptr);
   }
   glBindVertexArray(0);
 
-  // Read back: colour straight in BGR order, then (depth, id) pairs
+  // Read back what was asked for, straight into the images: colour in BGR order, metric depth, ids
   RenderOutput out;
-  out.frame.rgb.create(K.height, K.width, CV_8UC3);
-  cv::Mat depth_id(K.height, K.width, CV_32FC2);
   glPixelStorei(GL_PACK_ALIGNMENT, 1);
-  glReadBuffer(GL_COLOR_ATTACHMENT0);
-  glReadPixels(0, 0, K.width, K.height, GL_BGR, GL_UNSIGNED_BYTE, out.frame.rgb.data);
-  glReadBuffer(GL_COLOR_ATTACHMENT1);
-  glReadPixels(0, 0, K.width, K.height, GL_RG, GL_FLOAT, depth_id.data);
+  if (has(images, RenderImages::Colour)) {
+    out.frame.rgb.create(K.height, K.width, CV_8UC3);
+    glReadBuffer(GL_COLOR_ATTACHMENT0);
+    glReadPixels(0, 0, K.width, K.height, GL_BGR, GL_UNSIGNED_BYTE, out.frame.rgb.data);
+  }
+  if (has(images, RenderImages::Depth)) {
+    out.frame.depth_m.create(K.height, K.width, CV_32FC1);
+    glReadBuffer(GL_COLOR_ATTACHMENT1);
+    glReadPixels(0, 0, K.width, K.height, GL_RED, GL_FLOAT, out.frame.depth_m.data);
+  }
+  if (has(images, RenderImages::Segmentation)) {
+    out.segmentation.create(K.height, K.width, CV_32SC1);
+    glReadBuffer(GL_COLOR_ATTACHMENT2);
+    glReadPixels(0, 0, K.width, K.height, GL_RED_INTEGER, GL_INT, out.segmentation.data);
+  }
   check_gl("render");
-
-  // Split the pair image into metric depth and integer ids
-  cv::extractChannel(depth_id, out.frame.depth_m, 0);
-  cv::Mat id_float;
-  cv::extractChannel(depth_id, id_float, 1);
-  id_float.convertTo(out.segmentation, CV_32S);
   out.frame.stamp_s = stamp_s;
   out.frame.camera = camera;
   return out;

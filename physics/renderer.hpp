@@ -44,10 +44,19 @@ struct Light {
   float shininess = 60.0f;                           ///< Phong exponent on reflective surfaces
 };
 
+/// Which images a render reads back (a GPU-to-host copy each; the overview needs colour only).
+enum class RenderImages : unsigned { Colour = 1, Depth = 2, Segmentation = 4, All = 7 };
+constexpr RenderImages operator|(RenderImages a, RenderImages b) {
+  return static_cast<RenderImages>(static_cast<unsigned>(a) | static_cast<unsigned>(b));
+}
+constexpr bool has(RenderImages set, RenderImages image) {
+  return (static_cast<unsigned>(set) & static_cast<unsigned>(image)) != 0;
+}
+
 /// What one render returns.
 struct RenderOutput {
-  perception::RgbdFrame frame;  ///< rgb (BGR, CV_8UC3) and depth_m (CV_32FC1)
-  cv::Mat segmentation;         ///< CV_32SC1 segment id per pixel, 0 where nothing was hit
+  perception::RgbdFrame frame;  ///< rgb (BGR, CV_8UC3) and depth_m (CV_32FC1); empty when not asked for
+  cv::Mat segmentation;         ///< CV_32SC1 segment id per pixel, 0 where nothing was hit; empty when not asked for
 };
 
 /// An EGL context with GPU-resident meshes and textures. Non-copyable; one per thread.
@@ -66,9 +75,11 @@ class Renderer {
   /// bottom-left corner and (1, 1) its top-right (the OBJ convention).
   int add_texture(const cv::Mat& bgr);
 
-  /// Renders the items as seen by `camera`. The frame's camera and stamp are filled in.
+  /// Renders the items as seen by `camera`, in their order (front to back is fastest: the depth test
+  /// then rejects hidden pixels before they are shaded; the images do not depend on the order).
+  /// The frame's camera and stamp are filled in; `images` says which images are read back.
   RenderOutput render(const perception::CameraModel& camera, std::span<const DrawItem> items,
-                      const Light& light, double stamp_s = 0.0);
+                      const Light& light, double stamp_s = 0.0, RenderImages images = RenderImages::All);
 
   /// Which EGL platform and GL renderer are in use, e.g. "EGL device / llvmpipe (LLVM 15.0.6, 256 bits)".
   std::string description() const;

@@ -25,6 +25,8 @@ WorldView::WorldView(Renderer& renderer, const World& world) : renderer_(rendere
                                         scene.table.top_z_m - 0.5 * scene.table.size_m.z()) *
                    Eigen::Isometry3d::Identity();
   floor_mesh_ = renderer_.add_mesh(make_box(Eigen::Vector3d(20.0, 20.0, 0.01)));
+  table_color_ = scene.table.color_rgb;
+  floor_z_m_ = scene.table.floor_z_m;
 
   // Objects: the full mesh for rendering (collision uses its convex hull).
   for (const ObjectSpec& object : scene.objects) {
@@ -61,56 +63,68 @@ int WorldView::mesh_for(const ShapeSpec& shape) {
   return id;
 }
 
-std::vector<DrawItem> WorldView::draw_items(const World& world) {
-  const WorldSpec& scene = world.scene();
-  std::vector<DrawItem> items;
-  DrawItem floor;
-  floor.mesh = floor_mesh_;
-  floor.T_world_item = Eigen::Translation3d(0, 0, scene.table.floor_z_m - 0.005) * Eigen::Isometry3d::Identity();
-  floor.material.color_rgb = {0.45f, 0.47f, 0.5f};
-  floor.segment_id = segment::kFloor;
-  items.push_back(floor);
-  DrawItem table;
-  table.mesh = table_mesh_;
-  table.T_world_item = T_world_table_;
-  table.material.color_rgb = scene.table.color_rgb;
-  table.segment_id = segment::kTable;
-  items.push_back(table);
-
-  for (std::size_t o = 0; o < object_meshes_.size(); ++o) {
-    DrawItem item;
-    item.mesh = object_meshes_[o];
-    item.T_world_item = world.object_pose(o);
-    item.material = object_materials_[o];
-    item.segment_id = segment::object(o);
-    items.push_back(item);
-  }
-
-  std::vector<std::vector<Eigen::Isometry3d>> links(world.robot_count());
-  for (std::size_t r = 0; r < world.robot_count(); ++r) links[r] = world.link_poses(r);
-  for (const LinkVisual& v : link_visuals_) {
-    DrawItem item;
-    item.mesh = v.mesh;
-    item.T_world_item = links[v.robot][v.link] * v.T_link_visual;
-    item.scale = v.scale;
-    item.material.color_rgb = v.color;
-    item.segment_id = segment::kRobotBase + 100 * static_cast<std::int32_t>(v.robot) + v.link;
-    items.push_back(item);
-  }
-
+WorldSnapshot snapshot(const World& world) {
+  WorldSnapshot snap;
+  snap.t_s = world.time_s();
+  for (std::size_t o = 0; o < world.scene().objects.size(); ++o) snap.object_poses.push_back(world.object_pose(o));
+  for (std::size_t r = 0; r < world.robot_count(); ++r) snap.link_poses.push_back(world.link_poses(r));
   const auto& events = world.events();
   for (const ProxyVisual& proxy : world.proxies()) {
     std::int32_t event_index = 0;
     for (std::size_t e = 0; e < events.size(); ++e) {
       if (events[e].name == proxy.event) event_index = static_cast<std::int32_t>(e);
     }
+    snap.proxies.push_back(proxy);
+    snap.proxy_events.push_back(event_index);
+  }
+  return snap;
+}
+
+std::vector<DrawItem> WorldView::draw_items(const World& world) { return draw_items(snapshot(world)); }
+
+// Front to back as far as the scene's layout tells: robots, hands and objects first, then the
+// table, the floor last, so that the depth test rejects the pixels they cover before shading them
+// (the image is the same in any order: every surface's depth is its own)
+std::vector<DrawItem> WorldView::draw_items(const WorldSnapshot& world) {
+  std::vector<DrawItem> items;
+  for (const LinkVisual& v : link_visuals_) {
+    DrawItem item;
+    item.mesh = v.mesh;
+    item.T_world_item = world.link_poses[v.robot][v.link] * v.T_link_visual;
+    item.scale = v.scale;
+    item.material.color_rgb = v.color;
+    item.segment_id = segment::kRobotBase + 100 * static_cast<std::int32_t>(v.robot) + v.link;
+    items.push_back(item);
+  }
+  for (std::size_t p = 0; p < world.proxies.size(); ++p) {
+    const ProxyVisual& proxy = world.proxies[p];
     DrawItem item;
     item.mesh = mesh_for(proxy.shape);
     item.T_world_item = proxy.T_world_body;
     item.material.color_rgb = proxy.color_rgb;
-    item.segment_id = (proxy.occluder ? segment::kOccluder : segment::kHand) + event_index;
+    item.segment_id = (proxy.occluder ? segment::kOccluder : segment::kHand) + world.proxy_events[p];
     items.push_back(item);
   }
+  for (std::size_t o = 0; o < object_meshes_.size(); ++o) {
+    DrawItem item;
+    item.mesh = object_meshes_[o];
+    item.T_world_item = world.object_poses[o];
+    item.material = object_materials_[o];
+    item.segment_id = segment::object(o);
+    items.push_back(item);
+  }
+  DrawItem table;
+  table.mesh = table_mesh_;
+  table.T_world_item = T_world_table_;
+  table.material.color_rgb = table_color_;
+  table.segment_id = segment::kTable;
+  items.push_back(table);
+  DrawItem floor;
+  floor.mesh = floor_mesh_;
+  floor.T_world_item = Eigen::Translation3d(0, 0, floor_z_m_ - 0.005) * Eigen::Isometry3d::Identity();
+  floor.material.color_rgb = {0.45f, 0.47f, 0.5f};
+  floor.segment_id = segment::kFloor;
+  items.push_back(floor);
   return items;
 }
 
@@ -121,8 +135,13 @@ RenderOutput WorldView::render(const CameraSpec& camera, const World& world, std
 }
 
 RenderOutput WorldView::render_clean(const perception::CameraModel& camera, const World& world) {
+  return render_clean(camera, snapshot(world));
+}
+
+RenderOutput WorldView::render_clean(const perception::CameraModel& camera, const WorldSnapshot& world,
+                                     RenderImages images) {
   const std::vector<DrawItem> items = draw_items(world);
-  return renderer_.render(camera, items, light_, world.time_s());
+  return renderer_.render(camera, items, light_, world.t_s, images);
 }
 
 }  // namespace thorgrasp::physics

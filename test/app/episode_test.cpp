@@ -8,6 +8,7 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
+#include <opencv2/videoio.hpp>
 #include <string>
 #include <vector>
 
@@ -25,7 +26,7 @@ const fs::path kScenes = fs::path(THORGRASP_SOURCE_DIR) / "scenes";
 // The summary without what depends on the machine (wall times, per-stage milliseconds).
 json without_timings(json summary) {
   for (const char* key : {"wall_time_s", "real_time_factor", "render_ms_per_frame_median", "physics_us_per_step_median",
-                          "control_ms_per_tick", "carry_plan_ms", "video"}) {
+                          "control_ms_per_tick", "carry_plan_ms", "video", "stages_ms"}) {
     summary.erase(key);
   }
   if (summary.contains("tracking")) summary["tracking"].erase("ms_per_frame");
@@ -186,6 +187,32 @@ TEST(Episode, APhaseTriggerStartsItsPerturbationWhenTheControllerEntersThePhase)
   }
   ASSERT_TRUE(closed_s.has_value()) << "the controller never closed in 8 s";
   EXPECT_NEAR(episode.world().events()[nudge].start_s, *closed_s, 1e-9);
+}
+
+TEST(Episode, TheVideoChangesNothingAndHasEveryFrame) {
+  // The video renders and encodes on its own thread from snapshots: the episode with it is the
+  // episode without it, and the file holds one panel per tracking-camera frame.
+  const fs::path dir = fs::temp_directory_path() / "thorgrasp_episode_video_test";
+  fs::create_directories(dir);
+  const app::Scene scene = app::load_scene(kScenes / "pringles_push.json");
+  RunOptions options;
+  options.duration_s = 2.5;  // through the push, which starts at 2 s
+  options.progress = false;
+  const json without_video = run_episode(scene, options);
+  options.video = dir / "episode.mp4";
+  const json with_video = run_episode(scene, options);
+  EXPECT_EQ(without_timings(with_video), without_timings(without_video));
+  EXPECT_EQ(with_video["video"]["frames"], with_video["camera_frames"]);
+  for (const char* stage : {"overview_render", "video_encode"}) {
+    EXPECT_EQ(with_video["stages_ms"][stage]["count"], with_video["camera_frames"]) << stage;
+  }
+  cv::VideoCapture written((dir / "episode.mp4").string());
+  ASSERT_TRUE(written.isOpened());
+  EXPECT_EQ(static_cast<int>(written.get(cv::CAP_PROP_FRAME_COUNT)), with_video["camera_frames"].get<int>());
+  cv::Mat panel;
+  ASSERT_TRUE(written.read(panel));
+  EXPECT_EQ(panel.cols, 1280);
+  EXPECT_EQ(panel.rows, 480);
 }
 
 }  // namespace
