@@ -5,6 +5,7 @@ find_package(benchmark REQUIRED)
 add_library(thorgrasp_app
   bench.cpp
   bench_grasp.cpp
+  bench_json.cpp
   bench_registration.cpp
   bench_siamese.cpp
   episode.cpp

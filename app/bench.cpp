@@ -6,6 +6,7 @@
 
 #include "physics/camera_noise.hpp"
 #include "physics/renderer.hpp"
+#include "app/episode.hpp"
 #include "app/scene.hpp"
 #include "physics/world.hpp"
 #include "physics/world_view.hpp"
@@ -54,18 +55,20 @@ int run_bench(const std::filesystem::path& scene_file, const std::vector<std::st
     }
   })->Unit(benchmark::kMillisecond)->UseRealTime();
 
-  // The episode loop without outputs: one simulated second (physics + tracking camera).
+  // One simulated second of the episode as `run` steps it (camera, tracker, observer, controller,
+  // physics; no video, log or metrics), started again when the scene's duration is over.
   benchmark::RegisterBenchmark("episode/one_sim_second", [&](benchmark::State& state) {
-    physics::World world(scene);
-    physics::Renderer renderer;
-    physics::WorldView view(renderer, world);
-    std::mt19937_64 rng(1);
-    const int steps = static_cast<int>(std::lround(1.0 / world.dt_s()));
-    const int steps_per_frame = std::max(1, static_cast<int>(std::lround(1.0 / (tracking->rate_hz * world.dt_s()))));
+    const EpisodeModel model = make_episode_model(scene, {});
+    Episode episode(model);
+    const int ticks = static_cast<int>(std::lround(1.0 / model.control_dt_s));
     for (auto _ : state) {
-      for (int s = 0; s < steps; ++s) {
-        if (s % steps_per_frame == 0) benchmark::DoNotOptimize(view.render(*tracking, world, rng));
-        world.step();
+      for (int t = 0; t < ticks; ++t) {
+        if (episode.done()) {
+          state.PauseTiming();
+          episode.reset();
+          state.ResumeTiming();
+        }
+        episode.step();
       }
     }
     // Simulated seconds per wall-clock second.

@@ -2,6 +2,8 @@
 // `thorgrasp bench`: throughput of each stage, measured with Google Benchmark.
 
 #include <filesystem>
+#include <optional>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
@@ -16,6 +18,17 @@ void register_siamese_benchmarks();
 
 /// Registers the grasp benchmarks (observer tick, whole control tick) for the scene's first robot.
 void register_grasp_benchmarks(const Scene& scene);
+
+/// Both G-ICP backends on the same box view pair as the registration benchmarks, `repetitions`
+/// times each: median ms, the pose error each reaches, the speed ratio (bench --json's `registration`).
+nlohmann::json registration_comparison(int repetitions);
+
+/// `bench --json`: the demo scene as a user runs it (real-time factors of `run` with and without
+/// video, on one core, two at once; per-stage medians; a stress campaign's episodes per minute),
+/// registration and tracking against the PCL baselines; written to `out_file` and printed.
+/// `duration_s` shortens every episode (default: the scene's length).
+int run_bench_json(const std::filesystem::path& scene_file, const std::filesystem::path& out_file, int repetitions,
+                   std::optional<double> duration_s);
 
 /// Runs the benchmarks on a scene; `benchmark_args` are Google Benchmark flags (--benchmark_*).
 int run_bench(const std::filesystem::path& scene_file, const std::vector<std::string>& benchmark_args);

@@ -4,10 +4,13 @@
 #include <benchmark/benchmark.h>
 
 #include <Eigen/Geometry>
+#include <chrono>
 #include <cmath>
 #include <numbers>
 #include <random>
 
+#include "app/bench.hpp"
+#include "app/metrics.hpp"
 #include "perception/point_cloud.hpp"
 #include "perception/registration.hpp"
 
@@ -92,6 +95,31 @@ void bench_backend(benchmark::State& state, std::unique_ptr<perception::Registra
 }
 
 }  // namespace
+
+nlohmann::json registration_comparison(int repetitions) {
+  const BoxPair pair = box_pair();
+  nlohmann::json out;
+  const auto measure = [&](const char* name, std::unique_ptr<perception::Registration> registration) {
+    registration->set_template(pair.template_object);
+    std::vector<double> ms;
+    perception::RegistrationResult result;
+    for (int r = 0; r < repetitions; ++r) {
+      const auto start = std::chrono::steady_clock::now();
+      result = registration->align(pair.observed_world, pair.guess);
+      ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count());
+    }
+    out[name] = {{"ms_median", percentile(ms, 0.5)},
+                 {"iterations", result.iterations},
+                 {"error_mm", 1e3 * (result.T_world_template.translation() - pair.T_world_true.translation()).norm()},
+                 {"error_deg", perception::rotation_angle_rad(result.T_world_template.linear(), pair.T_world_true.linear()) / kDeg}};
+  };
+  measure("fast_gicp", perception::make_fast_gicp());
+  measure("pcl_gicp", perception::make_pcl_gicp());
+  out["points"] = pair.observed_world.size();
+  out["template_points"] = pair.template_object.size();
+  out["speedup"] = out["pcl_gicp"]["ms_median"].get<double>() / out["fast_gicp"]["ms_median"].get<double>();
+  return out;
+}
 
 void register_registration_benchmarks() {
   // The two G-ICP backends on the same ~1.2k-point box view pair (5 deg + 1 cm off)

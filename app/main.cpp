@@ -3,6 +3,9 @@
 #include <CLI/CLI.hpp>
 
 #include <cstdio>
+#include <cstdlib>
+#include <optional>
+#include <string>
 #include <iostream>
 #include <limits>
 
@@ -20,6 +23,12 @@ int main(int argc, char** argv) {
   using namespace thorgrasp;
   CLI::App cli{"thorgrasp: a testbed for reactive grasping of unknown objects under human perturbations"};
   cli.require_subcommand(1);
+  cli.fallthrough();  // --egl-device may follow the subcommand
+  std::optional<int> egl_device;
+  cli.add_option("--egl-device", egl_device,
+                 "render on this EGL device (index; default: the first hardware device, else llvmpipe); "
+                 "sets THORGRASP_EGL_DEVICE, which stress passes on to its episodes")
+      ->check(CLI::Range(0, 255));
 
   // thorgrasp run SCENE [--video] [--log] [--summary] [--seed] [--randomize] [--duration] [--quiet]
   std::string scene_file;
@@ -90,7 +99,18 @@ int main(int argc, char** argv) {
   std::string bench_scene = std::string(THORGRASP_SOURCE_DIR) + "/scenes/pringles_push.json";
   CLI::App* bench = cli.add_subcommand("bench", "throughput of each stage (Google Benchmark)");
   bench->add_option("--scene", bench_scene, "scene to measure on");
+  std::string bench_json;
+  int bench_repetitions = 1;
+  bench->add_option("--json", bench_json,
+                    "instead of the Google Benchmark stages: the scene as a user runs it, side by side "
+                    "with the PCL baselines, written to this JSON file (docs/performance.md)");
+  bench->add_option("--repetitions", bench_repetitions, "with --json: runs of each measurement (medians over them)")
+      ->check(CLI::PositiveNumber);
+  std::optional<double> bench_duration;
+  bench->add_option("--duration", bench_duration, "with --json: episode length in seconds (default: the scene's)")
+      ->check(CLI::PositiveNumber);
   bench->allow_extras();
+  bench->fallthrough(false);  // unknown flags are Google Benchmark's (--egl-device goes before `bench`)
 
   try {
     cli.parse(argc, argv);
@@ -98,6 +118,8 @@ int main(int argc, char** argv) {
     const int code = cli.exit(e);
     return code == 0 ? 0 : kExitBadInput;
   }
+
+  if (egl_device) setenv("THORGRASP_EGL_DEVICE", std::to_string(*egl_device).c_str(), 1);  // before any thread starts
 
   try {
     if (*run) {
@@ -143,6 +165,7 @@ int main(int argc, char** argv) {
       std::cout << result.dump(2) << std::endl;
       return 0;
     }
+    if (*bench && !bench_json.empty()) return app::run_bench_json(bench_scene, bench_json, bench_repetitions, bench_duration);
     if (*bench) return app::run_bench(bench_scene, bench->remaining());
   } catch (const app::SceneError& e) {
     std::fprintf(stderr, "thorgrasp: %s\n", e.what());

@@ -14,7 +14,9 @@
 #include <array>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
+#include <optional>
 #include <map>
 #include <opencv2/core.hpp>
 #include <stdexcept>
@@ -66,6 +68,18 @@ std::string egl_error_text(EGLint code) {
     if (value == code) return std::string(name) + " (" + hex_code(static_cast<unsigned>(code)) + ")";
   }
   return "EGL error " + hex_code(static_cast<unsigned>(code));
+}
+
+/// The EGL device the user asked for: THORGRASP_EGL_DEVICE (set by --egl-device), else none.
+std::optional<int> requested_egl_device() {
+  const char* value = std::getenv("THORGRASP_EGL_DEVICE");
+  if (value == nullptr || *value == '\0') return std::nullopt;
+  char* end = nullptr;
+  const long device = std::strtol(value, &end, 10);
+  if (*end != '\0' || device < 0 || device > 255) {
+    throw std::invalid_argument(std::string("THORGRASP_EGL_DEVICE must be a device index (0, 1, ...), got '") + value + "'");
+  }
+  return static_cast<int>(device);
 }
 
 /// Throws with the pending GL error, if any, naming the step that caused it.
@@ -246,7 +260,7 @@ struct Program {
 struct Renderer::Impl {
   EGLDisplay display = EGL_NO_DISPLAY;
   EGLContext context = EGL_NO_CONTEXT;
-  std::string platform;  ///< "EGL device" or "EGL surfaceless"
+  std::string platform;  ///< "EGL device N (hardware|software)" or "EGL surfaceless"
   std::string gl_renderer;
   std::array<Program, 4> programs;  ///< by variant: 2 * reflective + textured
   std::vector<GpuMesh> meshes;
@@ -287,20 +301,46 @@ struct Renderer::Impl {
     }
     std::string failures;
 
-    // Device platform: every enumerated device in turn
+    // Device platform: hardware devices first, then software ones (llvmpipe), each in turn; or
+    // only the device the user named
     auto query_devices = reinterpret_cast<PFNEGLQUERYDEVICESEXTPROC>(eglGetProcAddress("eglQueryDevicesEXT"));
+    auto query_device_string =
+        reinterpret_cast<PFNEGLQUERYDEVICESTRINGEXTPROC>(eglGetProcAddress("eglQueryDeviceStringEXT"));
+    const std::optional<int> chosen = requested_egl_device();
     if (query_devices != nullptr && has_extension(client_extensions, "EGL_EXT_platform_device")) {
       constexpr EGLint kMaxDevices = 16;
       EGLDeviceEXT devices[kMaxDevices];
       EGLint count = 0;
       if (query_devices(kMaxDevices, devices, &count) == EGL_TRUE) {
-        for (EGLint i = 0; i < count; ++i) {
-          const EGLDisplay candidate = get_platform_display(EGL_PLATFORM_DEVICE_EXT, devices[i], nullptr);
-          if (try_display(candidate, "EGL device", failures)) return;
+        const auto software = [&](EGLint i) {
+          const char* extensions = query_device_string != nullptr ? query_device_string(devices[i], EGL_EXTENSIONS) : nullptr;
+          return has_extension(extensions, "EGL_MESA_device_software");
+        };
+        if (chosen && *chosen >= count) {
+          std::string listed;
+          for (EGLint i = 0; i < count; ++i) listed += " " + std::to_string(i) + (software(i) ? " (software)" : " (hardware)");
+          throw std::invalid_argument("EGL device " + std::to_string(*chosen) + " requested (--egl-device / THORGRASP_EGL_DEVICE), but there are " +
+                                      std::to_string(count) + ":" + (listed.empty() ? " none" : listed));
         }
+        std::vector<EGLint> order;
+        for (EGLint i = 0; i < count; ++i) {
+          if (!software(i)) order.push_back(i);
+        }
+        for (EGLint i = 0; i < count; ++i) {
+          if (software(i)) order.push_back(i);
+        }
+        if (chosen) order = {*chosen};
+        for (const EGLint i : order) {
+          const EGLDisplay candidate = get_platform_display(EGL_PLATFORM_DEVICE_EXT, devices[i], nullptr);
+          const std::string name = "EGL device " + std::to_string(i) + (software(i) ? " (software)" : " (hardware)");
+          if (try_display(candidate, name.c_str(), failures)) return;
+        }
+        if (chosen) throw std::runtime_error("EGL: the requested device does not work:" + failures);
       } else {
         failures += " eglQueryDevicesEXT: " + egl_error_text(eglGetError()) + ";";
       }
+    } else if (chosen) {
+      throw std::runtime_error("EGL: an EGL device was requested, but this EGL has no device platform (EGL_EXT_platform_device)");
     }
 
     // Mesa's surfaceless platform

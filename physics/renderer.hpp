@@ -62,8 +62,10 @@ struct RenderOutput {
 /// An EGL context with GPU-resident meshes and textures. Non-copyable; one per thread.
 class Renderer {
  public:
-  /// Creates the EGL context: device platform first, then Mesa's surfaceless platform.
-  /// Throws std::runtime_error with the EGL error when neither works.
+  /// Creates the EGL context on the device platform, hardware devices before software ones
+  /// (llvmpipe), then on Mesa's surfaceless platform. THORGRASP_EGL_DEVICE=N (what --egl-device N
+  /// sets) uses device N only. Throws std::invalid_argument for a device index that does not exist
+  /// (listing those that do) and std::runtime_error with the EGL error when nothing works.
   Renderer();
   ~Renderer();
   Renderer(const Renderer&) = delete;
@@ -81,7 +83,8 @@ class Renderer {
   RenderOutput render(const perception::CameraModel& camera, std::span<const DrawItem> items,
                       const Light& light, double stamp_s = 0.0, RenderImages images = RenderImages::All);
 
-  /// Which EGL platform and GL renderer are in use, e.g. "EGL device / llvmpipe (LLVM 15.0.6, 256 bits)".
+  /// Which EGL platform and GL renderer are in use, e.g.
+  /// "EGL device 0 (software) / llvmpipe (LLVM 15.0.6, 256 bits)".
   std::string description() const;
 
  private:

@@ -38,4 +38,5 @@ thorgrasp_add_test(target_mask_test perception/target_mask_test.cpp thorgrasp_pe
 thorgrasp_add_test(detection_test perception/detection_test.cpp thorgrasp_physics thorgrasp_perception opencv_imgproc)
 thorgrasp_add_test(particle_tracker_test perception/particle_tracker_test.cpp thorgrasp_physics thorgrasp_perception)
 thorgrasp_add_test(thor_gicp_tracker_test perception/thor_gicp_tracker_test.cpp thorgrasp_app thorgrasp_physics thorgrasp_perception)
+thorgrasp_add_test(bench_json_test app/bench_json_test.cpp nlohmann_json::nlohmann_json)
 thorgrasp_add_test(track_eval_test app/track_eval_test.cpp nlohmann_json::nlohmann_json opencv_imgcodecs opencv_core)

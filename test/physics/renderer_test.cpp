@@ -2,6 +2,9 @@
 
 #include <gtest/gtest.h>
 
+#include <cstdlib>
+#include <stdexcept>
+
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
@@ -427,6 +430,32 @@ TEST_F(RendererTest, ErrorsAndDescription) {
   const std::string description = renderer_.description();
   EXPECT_EQ(description.rfind("EGL ", 0), 0u) << description;
   EXPECT_GT(description.size(), std::string("EGL device / ").size()) << description;
+}
+
+// A device is named in the summary with its kind; a named device that does not exist is refused
+// with the list of those that do, and a malformed index with what was given
+TEST(RendererDevice, TheChosenDeviceIsUsedAndAMissingOneIsRefused) {
+  const std::string description = Renderer().description();
+  const bool on_device = description.rfind("EGL device ", 0) == 0;
+  if (on_device) {
+    EXPECT_TRUE(description.find("(hardware)") != std::string::npos || description.find("(software)") != std::string::npos)
+        << description;
+    setenv("THORGRASP_EGL_DEVICE", "0", 1);
+    EXPECT_EQ(Renderer().description().rfind("EGL device 0 (", 0), 0u);
+  }
+  setenv("THORGRASP_EGL_DEVICE", "99", 1);
+  try {
+    Renderer missing;
+    ADD_FAILURE() << "device 99 was accepted: " << missing.description();
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("EGL device 99"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("0 ("), std::string::npos) << "lists the devices there are: " << e.what();
+  } catch (const std::runtime_error& e) {
+    EXPECT_FALSE(on_device) << "a machine with EGL devices refuses with the list: " << e.what();
+  }
+  setenv("THORGRASP_EGL_DEVICE", "first", 1);
+  EXPECT_THROW(Renderer(), std::invalid_argument);
+  unsetenv("THORGRASP_EGL_DEVICE");
 }
 
 }  // namespace
