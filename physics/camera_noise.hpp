@@ -18,10 +18,7 @@ struct NoiseModel {
   double rgb_sigma = 2.0;             ///< Gaussian colour noise sigma (8-bit intensity units)
 };
 
-/// Adds the noise in place; deterministic for a given rng state, of which it takes one 64-bit draw.
-/// Each pixel's samples come from a counter-based generator keyed by that draw and the pixel index;
-/// Gaussian samples are drawn by inverting the normal CDF over 2^16 equal-probability bins (tails
-/// beyond 4.17 sigma are cut, which loses 1e-4 of the variance).
+/// Adds the noise in place; deterministic for a given rng state.
 void apply_noise(const NoiseModel& noise, perception::RgbdFrame& frame, std::mt19937_64& rng);
 
 }  // namespace thorgrasp::physics

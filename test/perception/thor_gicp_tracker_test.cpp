@@ -159,9 +159,9 @@ TEST(ThorGicpTracker, ReacquiresAnObjectThatWasPutDownElsewhereOnItsSide) {
     }
     return first_good > 0 && first_good <= 8;
   };
-  // Measured: about half of the noise seeds re-acquire and hold (seeds 1-8: 4 runs, 3 with the
-  // camera noise generator before the counter-based one); in the others the fit slides along the
-  // lying box's long axis after re-acquiring. One seed alone would pass or fail by luck.
+  // Measured: about half of the noise seeds re-acquire and hold (seeds 1-8: 3 runs; 4 with a
+  // counter-based noise generator that was tried); in the others the fit slides along the lying
+  // box's long axis after re-acquiring. One seed alone would pass or fail by luck.
   int held = 0;
   for (std::uint64_t seed = 1; seed <= 8; ++seed) held += reacquires_and_holds(seed) ? 1 : 0;
   EXPECT_GE(held, 3) << held << " of 8 noise seeds re-acquired within 8 frames and held to frame 20";
