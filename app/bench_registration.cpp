@@ -106,7 +106,7 @@ nlohmann::json registration_comparison(int repetitions) {
     for (int r = 0; r < repetitions; ++r) {
       const auto start = std::chrono::steady_clock::now();
       result = registration->align(pair.observed_world, pair.guess);
-      ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count());
+      ms.push_back(ms_since(start));
     }
     out[name] = {{"ms_median", percentile(ms, 0.5)},
                  {"iterations", result.iterations},

@@ -28,15 +28,6 @@ json optional_json(const std::optional<double>& value) { return value ? json(*va
 
 }  // namespace
 
-json StageTimes::to_json() const {
-  json out = json::object();
-  for (const auto& [stage, samples] : samples_) {
-    const Stats s = stats(samples);
-    out[stage] = {{"median", s.median}, {"p95", s.p95}, {"max", s.max}, {"count", samples.size()}};
-  }
-  return out;
-}
-
 double TargetVisibility::fraction(const CameraFrame& frame) {
   const double visible_px = cv::countNonZero(frame.render.segmentation == physics::segment::object(target_));
   if (frame.index == 0) reference_px_ = std::max(1.0, visible_px);

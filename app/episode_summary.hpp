@@ -3,12 +3,11 @@
 // (timings, tracking errors against ground truth, where the grasp closed) and, at the end, judges
 // the grasp from ground truth. The only place where ground truth meets the controllers' results.
 
-#include <map>
 #include <nlohmann/json.hpp>
-#include <string>
 #include <vector>
 
 #include "app/episode.hpp"
+#include "app/metrics.hpp"
 
 namespace thorgrasp::app {
 
@@ -22,18 +21,6 @@ class TargetVisibility {
  private:
   std::size_t target_;
   double reference_px_ = 1.0;
-};
-
-/// Wall time of each stage, one sample per run of it (ms), for the summary's `stages_ms`
-/// (docs/performance.md names each stage).
-class StageTimes {
- public:
-  void add(const std::string& stage, double ms) { samples_[stage].push_back(ms); }
-  /// {stage: {"median", "p95", "max", "count"}}.
-  nlohmann::json to_json() const;
-
- private:
-  std::map<std::string, std::vector<double>> samples_;
 };
 
 class EpisodeMetrics : public EpisodeSubscriber {

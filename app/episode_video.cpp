@@ -1,16 +1,14 @@
 #include "app/episode_video.hpp"
+#include "app/metrics.hpp"
 
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 
-#include "app/metrics.hpp"
-
 namespace thorgrasp::app {
 
 namespace {
 using Clock = std::chrono::steady_clock;
-double ms_since(Clock::time_point t) { return std::chrono::duration<double, std::milli>(Clock::now() - t).count(); }
 
 // The video panel: the tracking view beside the overview scaled to the same height (even sizes for H.264).
 cv::Size panel_size(const perception::CameraIntrinsics& tracking, const perception::CameraIntrinsics& overview) {
@@ -105,14 +103,16 @@ void EpisodeVideo::on_frame(const Episode& episode, const SensedFrame& frame) {
   }
 
   // Hand over; wait while the worker is kQueueCapacity frames behind.
+  bool failed = false;
   {
     std::unique_lock lock(mutex_);
     changed_.wait(lock, [&] { return queue_.size() < kQueueCapacity || error_ || closing_; });
-    if (!error_ && !closing_) queue_.push_back(std::move(job));
+    failed = error_ != nullptr;
+    if (!failed && !closing_) queue_.push_back(std::move(job));
   }
   changed_.notify_all();
-  handover_ms_.push_back(ms_since(start));
-  if (error_) finish();  // rethrows the worker's error
+  handover_times_.add("video_handover", ms_since(start));
+  if (failed) finish();  // rethrows the worker's error
 }
 
 void EpisodeVideo::finish() {
@@ -176,7 +176,7 @@ void EpisodeVideo::work(const physics::World& world) {
 void EpisodeVideo::draw(physics::WorldView& view, Job& job) {
   const auto start = Clock::now();
   cv::Mat overview_view = view.render_clean(overview_camera_, job.world, physics::RenderImages::Colour).frame.rgb;
-  overview_ms_.push_back(ms_since(start));
+  worker_times_.add("overview_render", ms_since(start));
 
   const auto drawing = Clock::now();
   for (const Job::Candidates& c : job.candidates) {
@@ -185,7 +185,7 @@ void EpisodeVideo::draw(physics::WorldView& view, Job& job) {
   }
   if (job.track) draw_tracking(job.tracking_view, job.track->result, tracking_camera_, job.track->T_world_estimate, job.track->T_world_true, 0.06);
   writer_.write(compose_panel(job.tracking_view, overview_view, job.hud, writer_.size()));
-  encode_ms_.push_back(ms_since(drawing));
+  worker_times_.add("video_encode", ms_since(drawing));
 }
 
 nlohmann::json EpisodeVideo::summary() const {
@@ -193,14 +193,8 @@ nlohmann::json EpisodeVideo::summary() const {
 }
 
 nlohmann::json EpisodeVideo::stage_times() const {
-  nlohmann::json out;
-  const auto add = [&](const char* name, const std::vector<double>& samples) {
-    const Stats s = stats(samples);
-    out[name] = {{"median", s.median}, {"p95", s.p95}, {"max", s.max}, {"count", samples.size()}};
-  };
-  add("overview_render", overview_ms_);
-  add("video_encode", encode_ms_);
-  add("video_handover", handover_ms_);
+  nlohmann::json out = worker_times_.to_json();
+  out.update(handover_times_.to_json());
   return out;
 }
 

@@ -19,6 +19,7 @@
 #include <vector>
 
 #include "app/episode.hpp"
+#include "app/metrics.hpp"
 #include "app/video.hpp"
 
 namespace thorgrasp::app {
@@ -78,7 +79,8 @@ class EpisodeVideo : public EpisodeSubscriber {
   std::deque<Job> queue_;
   bool ready_ = false, closing_ = false, finished_ = false;
   std::exception_ptr error_;
-  std::vector<double> overview_ms_, encode_ms_, handover_ms_;
+  StageTimes worker_times_;    ///< written by the worker only
+  StageTimes handover_times_;  ///< written by the episode's thread only
 };
 
 }  // namespace thorgrasp::app

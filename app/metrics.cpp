@@ -48,4 +48,17 @@ Stats stats(std::vector<double> values) {
 
 nlohmann::json to_json(const Stats& s) { return {{"median", s.median}, {"p95", s.p95}, {"max", s.max}}; }
 
+double ms_since(std::chrono::steady_clock::time_point start) {
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+}
+
+nlohmann::json StageTimes::to_json() const {
+  nlohmann::json out = nlohmann::json::object();
+  for (const auto& [stage, samples] : samples_) {
+    out[stage] = app::to_json(stats(samples));
+    out[stage]["count"] = samples.size();
+  }
+  return out;
+}
+
 }  // namespace thorgrasp::app

@@ -2,7 +2,10 @@
 // Pose errors against ground truth (app/ only: the trackers never see ground truth).
 
 #include <Eigen/Geometry>
+#include <chrono>
+#include <map>
 #include <nlohmann/json.hpp>
+#include <string>
 #include <vector>
 
 #include "physics/world_spec.hpp"
@@ -34,5 +37,21 @@ struct Stats {
 Stats stats(std::vector<double> values);
 /// {"median": .., "p95": .., "max": ..}
 nlohmann::json to_json(const Stats& s);
+
+/// Milliseconds of wall time since `start`: every stage timing of app/ (perception's trackers time
+/// themselves).
+double ms_since(std::chrono::steady_clock::time_point start);
+
+/// Wall time of each stage, one sample per run of it (ms), for the summary's `stages_ms`
+/// (docs/performance.md names each stage).
+class StageTimes {
+ public:
+  void add(const std::string& stage, double ms) { samples_[stage].push_back(ms); }
+  /// {stage: {"median", "p95", "max", "count"}}.
+  nlohmann::json to_json() const;
+
+ private:
+  std::map<std::string, std::vector<double>> samples_;
+};
 
 }  // namespace thorgrasp::app

@@ -43,9 +43,12 @@ Scene read_scene(const Node& root, const std::filesystem::path& file) {
 
   // Robots: any number, unique names.
   UniqueNames robot_names;
+  std::vector<std::vector<std::string>> robot_links;
   if (const auto robots = root.find("robots")) {
     for (const Node& entry : robots->elements()) {
-      scene.robots.push_back(read_robot(entry));
+      RobotEntry robot = read_robot(entry);
+      scene.robots.push_back(std::move(robot.spec));
+      robot_links.push_back(std::move(robot.link_names));
       scene.tasks.push_back({read_script(entry, scene.robots.back()), std::nullopt});
       robot_names.add(scene.robots.back().name, entry.at("name"));
       // The grasp task names an object of the scene; a robot is scripted or grasps, not both.
@@ -120,7 +123,7 @@ Scene read_scene(const Node& root, const std::filesystem::path& file) {
   // Perturbations: unique names (given or default), references resolved against the scene.
   if (const auto perturbations = root.find("perturbations")) {
     Timeline timeline{.scene = scene, .object_names = object_names.names(), .robot_names = robot_names.names(),
-                      .after_pointers = {}, .phase_triggers = {}};
+                      .robot_links = robot_links, .after_pointers = {}, .phase_triggers = {}};
     UniqueNames names;
     const std::vector<Node> entries = perturbations->elements();
     for (std::size_t i = 0; i < entries.size(); ++i) {

@@ -36,7 +36,12 @@ void read_physics(const Node& node, PhysicsSpec& physics);
 void read_table(const Node& node, TableSpec& table);
 void read_light(const Node& node, Light& light);
 /// A robot's physical description; its "script" and "grasp" keys are read by read_script and the loader.
-RobotSpec read_robot(const Node& node);
+/// A robot entry and the link names of its URDF (read once here, for the perturbations that name a link).
+struct RobotEntry {
+  RobotSpec spec;
+  std::vector<std::string> link_names;
+};
+RobotEntry read_robot(const Node& node);
 /// The robot's scripted keyframes (empty without a "script" key).
 std::vector<JointKeyframe> read_script(const Node& node, const RobotSpec& robot);
 CameraSpec read_camera(const Node& node);
@@ -47,6 +52,7 @@ struct Timeline {
   const Scene& scene;
   std::vector<std::string> object_names;
   std::vector<std::string> robot_names;
+  std::vector<std::vector<std::string>> robot_links;  ///< per robot, in scene order: its URDF's link names
   std::vector<std::pair<std::size_t, std::string>> after_pointers;  ///< perturbation index, pointer of "after"
   std::vector<PhaseTrigger> phase_triggers;
 };

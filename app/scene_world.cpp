@@ -178,7 +178,7 @@ void expect_joint_count(const Node& node, std::size_t count, std::size_t dof) {
   }
 }
 
-RobotSpec read_robot(const Node& node) {
+RobotEntry read_robot(const Node& node) {
   node.expect_keys({"name", "urdf", "base", "q_home_rad", "gripper_width_m", "motor_max_torque_nm", "grip_force_n",
                     "script", "grasp"});
   RobotSpec robot;
@@ -188,8 +188,11 @@ RobotSpec read_robot(const Node& node) {
 
   // The URDF as the simulator will read it: it must load, and it says how many arm joints there are.
   std::size_t urdf_dof = 0;
+  std::vector<std::string> link_names;
   try {
-    urdf_dof = static_cast<std::size_t>(read_robot_description(robot.urdf_file).dof());
+    const RobotDescription description = read_robot_description(robot.urdf_file);
+    urdf_dof = static_cast<std::size_t>(description.dof());
+    for (const RobotLink& l : description.links) link_names.push_back(l.name);
   } catch (const std::runtime_error& e) {
     node.at("urdf").fail(std::string("expected a usable robot description: ") + e.what());
   }
@@ -209,7 +212,7 @@ RobotSpec read_robot(const Node& node) {
     expect_joint_count(*torques, robot.motor_max_torque_nm.size(), dof);
   }
   node.read("grip_force_n", robot.grip_force_n, Range::positive());
-  return robot;
+  return {std::move(robot), std::move(link_names)};
 }
 
 std::vector<JointKeyframe> read_script(const Node& node, const RobotSpec& robot) {
@@ -381,10 +384,9 @@ DisplaceArm read_displace(const Node& node, const Timeline& timeline) {
   // The link must exist in that robot's URDF.
   const Node link = node.at("link");
   displace.link = link.name();
-  const RobotSpec& robot = timeline.scene.robots[*timeline.scene.find_robot(displace.robot)];
-  // (read_robot has already loaded this URDF: it reads again here)
-  std::vector<std::string> links;
-  for (const RobotLink& l : read_robot_description(robot.urdf_file).links) links.push_back(l.name);
+  const std::size_t index = *timeline.scene.find_robot(displace.robot);
+  const RobotSpec& robot = timeline.scene.robots[index];
+  const std::vector<std::string>& links = timeline.robot_links[index];
   if (std::find(links.begin(), links.end(), displace.link) == links.end()) {
     link.fail("expected a link of robot " + quote_json(robot.name) + " (one of " + join_quoted(links) + "), got " +
               quote_json(displace.link));

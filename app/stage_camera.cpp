@@ -1,6 +1,7 @@
 // The camera stage: the tracking camera's RGB-D frame at its rate.
 #include <chrono>
 
+#include "app/metrics.hpp"
 #include "app/stages.hpp"
 #include "physics/camera_noise.hpp"
 
@@ -13,7 +14,6 @@ bool camera_due(const EpisodeModel& model, double t_s, std::uint64_t next_frame)
 CameraFrame render_camera(const EpisodeModel& model, const physics::World& world, physics::WorldView& view,
                           std::mt19937_64& rng, std::uint64_t index) {
   using Clock = std::chrono::steady_clock;
-  const auto ms_since = [](Clock::time_point t) { return std::chrono::duration<double, std::milli>(Clock::now() - t).count(); };
   const physics::CameraSpec& camera = model.tracking();
   CameraFrame frame;
   frame.index = index;

@@ -1,6 +1,7 @@
 // The control stage: backstepping towards the best candidate and the grasp phases of each controlled robot.
 #include <chrono>
 
+#include "app/metrics.hpp"
 #include "app/stages.hpp"
 
 namespace thorgrasp::app {
@@ -11,7 +12,7 @@ const grasp::GraspOutput& control(ControlledRobotState& robot, const grasp::Gras
   // A candidate whose way collides is given up: the observer starts it anew where the arm is.
   if (robot.last.given_up) robot.observer.reseed(robot.last.given_up->candidate, robot.last.given_up->q);
   robot.message = robot.controller.message();
-  robot.control_ms += std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+  robot.control_ms += ms_since(start);
   return robot.last;
 }
 

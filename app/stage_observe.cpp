@@ -1,6 +1,7 @@
 // The observe stage: the grasp configuration observer of each controlled robot, beside its controller.
 #include <chrono>
 
+#include "app/metrics.hpp"
 #include "app/stages.hpp"
 
 namespace thorgrasp::app {
@@ -62,7 +63,7 @@ void observe(ControlledRobotState& robot, const grasp::GraspInput& input, double
   if (const std::optional<grasp::TrackedCuboid> wanted = robot.controller.sense(input, dt_s)) {
     robot.observer.update(input.q, *wanted, input.environment);
   }
-  robot.observe_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+  robot.observe_ms = ms_since(start);
   robot.control_ms = robot.observe_ms;
 }
 

@@ -1,6 +1,7 @@
 // The track stage: THOR + G-ICP (or the baseline) follows the target into each camera frame.
 #include <chrono>
 
+#include "app/metrics.hpp"
 #include "app/stages.hpp"
 #include "perception/particle_tracker.hpp"
 #include "perception/thor_gicp_tracker.hpp"
@@ -31,7 +32,7 @@ TrackOutput track(TrackerState& state, const CameraFrame& frame, const std::opti
     const auto start = std::chrono::steady_clock::now();
     out.guess = guess;
     out.result = state.tracker->track(frame.render.frame, guess);
-    out.ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+    out.ms = ms_since(start);
   }
   // What the controllers see: the tracked cuboid with the detected size, nothing while lost.
   if (!out.result.lost) out.cuboid = grasp::TrackedCuboid{out.result.T_world_object, state.detection->object.size_m};
