@@ -26,7 +26,7 @@ void Episode::reset(std::uint64_t seed) {
   // uploaded once, for the first world.
   world_ = std::make_unique<physics::World>(m.scene);
   if (!view_) view_ = std::make_unique<physics::WorldView>(*renderer_, *world_);
-  camera_rng_.seed(seed * 0x9E3779B97F4A7C15ull + 17);
+  camera_noise_.reset(seed * 0x9E3779B97F4A7C15ull + 17);
 
   // Each controlled robot: candidates seeded at home, the controller at rest; every robot's
   // collision model and kinematics for keeping the others away.
@@ -72,7 +72,7 @@ void Episode::sense(TickOutput& tick) {
   // The camera stage, then the track stage: while a robot holds the target, the kinematic map
   // T_world_tcp(q_t) * T_tcp_object is the tracker's initial guess.
   SensedFrame frame;
-  frame.camera = render_camera(*model_, *world_, *view_, camera_rng_, frame_);
+  frame.camera = render_camera(*model_, *world_, *view_, camera_noise_, frame_);
   std::optional<perception::Pose> guess;
   for (std::size_t i = 0; i < robots_.size(); ++i) {
     if (!guess) guess = robots_[i].controller.kinematic_map(world_->robot_state(model_->controlled[i].robot).q_rad);

@@ -104,7 +104,7 @@ class Episode {
   std::string renderer_description_;
   std::unique_ptr<physics::World> world_;
   std::unique_ptr<physics::WorldView> view_;
-  std::mt19937_64 camera_rng_;
+  CameraNoise camera_noise_;
   TrackerState tracker_;
   std::optional<grasp::TrackedCuboid> tracked_;
   RobotsInView robots_in_view_;

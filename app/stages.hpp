@@ -13,6 +13,7 @@
 // app/episode.cpp calls them in this order and publishes what each produced to the subscribers.
 
 #include <cstdint>
+#include <future>
 #include <memory>
 #include <optional>
 #include <random>
@@ -23,6 +24,7 @@
 #include "grasp/grasp_controller.hpp"
 #include "grasp/observer.hpp"
 #include "perception/tracker.hpp"
+#include "physics/camera_noise.hpp"
 #include "physics/renderer.hpp"
 #include "physics/world.hpp"
 #include "physics/world_view.hpp"
@@ -42,9 +44,28 @@ struct CameraFrame {
 
 /// Whether the tracking camera takes its next frame at time t_s.
 bool camera_due(const EpisodeModel& model, double t_s, std::uint64_t next_frame);
-/// Renders the tracking camera with its noise model (rng: the camera's own stream).
+/// The tracking camera's noise stream: its rng and the Gaussian fields of the next frame. The
+/// fields depend on the stream alone, not on the images, so they are drawn on another thread while
+/// the rest of the tick runs; the frames are those of drawing them in place (physics::apply_noise).
+class CameraNoise {
+ public:
+  CameraNoise() = default;
+  CameraNoise(const CameraNoise&) = delete;
+  CameraNoise& operator=(const CameraNoise&) = delete;
+  ~CameraNoise() { reset(0); }
+  /// The stream from `seed`; fields drawn ahead are dropped.
+  void reset(std::uint64_t seed);
+  /// Adds the noise to a frame of the tracking camera and starts drawing the next frame's fields.
+  void apply(const physics::CameraSpec& camera, perception::RgbdFrame& frame);
+
+ private:
+  std::mt19937_64 rng_;
+  std::future<physics::NoiseFields> next_;  ///< the next frame's fields, when drawn ahead
+};
+
+/// Renders the tracking camera with its noise model.
 CameraFrame render_camera(const EpisodeModel& model, const physics::World& world, physics::WorldView& view,
-                          std::mt19937_64& rng, std::uint64_t index);
+                          CameraNoise& noise, std::uint64_t index);
 
 // ---- track ----
 

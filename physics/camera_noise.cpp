@@ -50,27 +50,49 @@ cv::Mat edge_mask(const cv::Mat& depth_m, double threshold_m) {
 
 }  // namespace
 
+NoiseFields draw_noise_fields(const NoiseModel& noise, std::uint64_t seed, cv::Size depth_size, cv::Size rgb_size,
+                              int rgb_channels) {
+  check_model(noise);
+  NoiseFields fields{depth_size, rgb_size, rgb_channels, {}, {}};
+  // Depth first, then colour, from one generator: the order is part of the result
+  cv::RNG gaussian(seed);
+  if (!depth_size.empty() && noise.depth_sigma_k_per_m > 0.0) {
+    fields.depth_unit_normal.create(depth_size, CV_32FC1);
+    gaussian.fill(fields.depth_unit_normal, cv::RNG::NORMAL, 0.0, 1.0);
+  }
+  if (!rgb_size.empty() && noise.rgb_sigma > 0.0) {
+    fields.rgb_noise.create(rgb_size, CV_MAKETYPE(CV_32F, rgb_channels));
+    gaussian.fill(fields.rgb_noise, cv::RNG::NORMAL, 0.0, noise.rgb_sigma);
+  }
+  return fields;
+}
+
 void apply_noise(const NoiseModel& noise, perception::RgbdFrame& frame, std::mt19937_64& rng) {
   if (!noise.enabled) return;
   check_model(noise);
+  const std::uint64_t seed = rng();
+  apply_noise(noise, frame, draw_noise_fields(noise, seed, frame.depth_m.size(), frame.rgb.size(), frame.rgb.channels()), rng);
+}
 
-  // Gaussian images come from OpenCV's ziggurat generator (fast for whole images), seeded from `rng`
-  // so that the result stays a function of the caller's rng state
-  cv::RNG gaussian(rng());
+void apply_noise(const NoiseModel& noise, perception::RgbdFrame& frame, const NoiseFields& fields, std::mt19937_64& rng) {
+  if (!noise.enabled) return;
+  check_model(noise);
+  if (fields.depth_size != frame.depth_m.size() || fields.rgb_size != frame.rgb.size() ||
+      (!frame.rgb.empty() && fields.rgb_channels != frame.rgb.channels())) {
+    throw std::invalid_argument("apply_noise: the noise fields were drawn for images of another shape");
+  }
 
   // Depth: edge pixels (found on the clean image) drop out, the others get sigma = k z^2
   if (!frame.depth_m.empty()) {
     if (frame.depth_m.type() != CV_32FC1) throw std::invalid_argument("apply_noise: depth must be CV_32FC1");
     const cv::Mat edges = edge_mask(frame.depth_m, noise.edge_threshold_m);
-    const bool add_noise = noise.depth_sigma_k_per_m > 0.0;
-    cv::Mat unit_normal(frame.depth_m.size(), CV_32FC1, cv::Scalar(0.0f));
-    if (add_noise) gaussian.fill(unit_normal, cv::RNG::NORMAL, 0.0, 1.0);
+    const bool add_noise = !fields.depth_unit_normal.empty();
     std::bernoulli_distribution drop(noise.edge_dropout_prob);
     const auto k_per_m = static_cast<float>(noise.depth_sigma_k_per_m);
     for (int v = 0; v < frame.depth_m.rows; ++v) {
       auto* row = frame.depth_m.ptr<float>(v);
       const auto* edge_row = edges.ptr<std::uint8_t>(v);
-      const auto* normal_row = unit_normal.ptr<float>(v);
+      const auto* normal_row = add_noise ? fields.depth_unit_normal.ptr<float>(v) : nullptr;
       for (int u = 0; u < frame.depth_m.cols; ++u) {
         const float z_m = row[u];
         if (!valid_depth(z_m)) continue;
@@ -85,11 +107,9 @@ void apply_noise(const NoiseModel& noise, perception::RgbdFrame& frame, std::mt1
   }
 
   // Colour: independent Gaussian noise per channel, rounded and saturated to 0..255
-  if (!frame.rgb.empty() && noise.rgb_sigma > 0.0) {
+  if (!fields.rgb_noise.empty()) {
     if (frame.rgb.depth() != CV_8U) throw std::invalid_argument("apply_noise: colour must be 8-bit");
-    cv::Mat intensity_noise(frame.rgb.size(), CV_MAKETYPE(CV_32F, frame.rgb.channels()));
-    gaussian.fill(intensity_noise, cv::RNG::NORMAL, 0.0, noise.rgb_sigma);
-    cv::add(frame.rgb, intensity_noise, frame.rgb, cv::noArray(), frame.rgb.type());
+    cv::add(frame.rgb, fields.rgb_noise, frame.rgb, cv::noArray(), frame.rgb.type());
   }
 }
 

@@ -18,7 +18,25 @@ struct NoiseModel {
   double rgb_sigma = 2.0;             ///< Gaussian colour noise sigma (8-bit intensity units)
 };
 
-/// Adds the noise in place; deterministic for a given rng state.
+/// The Gaussian images of one frame's noise. They depend on a seed and on the images' shapes alone,
+/// not on what the images show, so they can be drawn ahead of the frame, on another thread.
+struct NoiseFields {
+  cv::Size depth_size, rgb_size;  ///< the shapes they were drawn for (empty: that image is absent)
+  int rgb_channels = 0;
+  cv::Mat depth_unit_normal;      ///< CV_32FC1 N(0, 1); empty without depth noise
+  cv::Mat rgb_noise;              ///< CV_32FC(rgb_channels) N(0, rgb_sigma); empty without colour noise
+};
+
+/// Draws the fields for images of these shapes from `seed` (OpenCV's ziggurat generator).
+NoiseFields draw_noise_fields(const NoiseModel& noise, std::uint64_t seed, cv::Size depth_size, cv::Size rgb_size,
+                              int rgb_channels);
+
+/// Adds the noise in place with fields drawn for this frame's shapes (std::invalid_argument when
+/// they were drawn for others); the depth-edge dropout draws from `rng`.
+void apply_noise(const NoiseModel& noise, perception::RgbdFrame& frame, const NoiseFields& fields, std::mt19937_64& rng);
+
+/// Adds the noise in place; deterministic for a given rng state: the fields are drawn from seed
+/// rng(), then the dropout draws from rng.
 void apply_noise(const NoiseModel& noise, perception::RgbdFrame& frame, std::mt19937_64& rng);
 
 }  // namespace thorgrasp::physics

@@ -14,6 +14,8 @@
 
 #include "app/episode_summary.hpp"
 #include "app/run.hpp"
+#include "physics/world_view.hpp"
+#include "physics/camera_noise.hpp"
 
 namespace thorgrasp::app {
 namespace {
@@ -213,6 +215,38 @@ TEST(Episode, TheVideoChangesNothingAndHasEveryFrame) {
   ASSERT_TRUE(written.read(panel));
   EXPECT_EQ(panel.cols, 1280);
   EXPECT_EQ(panel.rows, 480);
+}
+
+TEST(CameraNoise, DrawnAheadItIsTheNoiseDrawnInPlace) {
+  // The camera stage draws the next frame's Gaussian fields on another thread; frame after frame
+  // the result is, bit for bit, physics::apply_noise with the same stream.
+  const app::Scene scene = app::load_scene(kScenes / "pringles_push.json");
+  const physics::CameraSpec& camera = *scene.camera_with_role(physics::CameraSpec::Role::Tracking);
+  ASSERT_TRUE(camera.noise.enabled);
+  physics::World world(scene);
+  physics::Renderer renderer;
+  physics::WorldView view(renderer, world);
+  const perception::RgbdFrame clean = view.render_clean(camera.model, world).frame;
+  const auto copy = [](const perception::RgbdFrame& f) {
+    perception::RgbdFrame c = f;
+    c.rgb = f.rgb.clone();
+    c.depth_m = f.depth_m.clone();
+    return c;
+  };
+  CameraNoise ahead;
+  ahead.reset(7);
+  std::mt19937_64 in_place(7);
+  cv::Mat previous_rgb;
+  for (int frame = 0; frame < 4; ++frame) {
+    perception::RgbdFrame a = copy(clean), b = copy(clean);
+    ahead.apply(camera, a);
+    physics::apply_noise(camera.noise, b, in_place);
+    EXPECT_EQ(cv::norm(a.rgb, b.rgb, cv::NORM_INF), 0.0) << "frame " << frame;
+    EXPECT_EQ(cv::countNonZero(a.depth_m != b.depth_m), 0) << "frame " << frame;
+    EXPECT_GT(cv::norm(a.rgb, clean.rgb, cv::NORM_L1), 0.0) << "the noise is there";
+    if (!previous_rgb.empty()) EXPECT_GT(cv::norm(a.rgb, previous_rgb, cv::NORM_L1), 0.0) << "and new every frame";
+    previous_rgb = a.rgb;
+  }
 }
 
 }  // namespace
