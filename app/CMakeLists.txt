@@ -1,4 +1,5 @@
 find_package(benchmark REQUIRED)
+find_package(glfw3 3.3 REQUIRED)
 
 # The steppable episode, its stages and subscribers (log, video, summary), the commands and the
 # benchmarks; main.cpp alone includes CLI11.
@@ -31,12 +32,14 @@ add_library(thorgrasp_app
   target_detection.cpp
   track_eval.cpp
   video.cpp
+  view.cpp
+  view_session.cpp
 )
 target_include_directories(thorgrasp_app PUBLIC "${PROJECT_SOURCE_DIR}")
 target_link_libraries(thorgrasp_app
   PUBLIC thorgrasp_physics thorgrasp_perception thorgrasp_grasp nlohmann_json::nlohmann_json
          opencv_core opencv_videoio opencv_imgproc opencv_imgcodecs
-  PRIVATE benchmark::benchmark thorgrasp_warnings)
+  PRIVATE benchmark::benchmark glfw OpenGL::OpenGL thorgrasp_warnings)
 
 add_executable(thorgrasp main.cpp)
 target_compile_definitions(thorgrasp PRIVATE THORGRASP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

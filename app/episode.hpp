@@ -79,6 +79,18 @@ class Episode {
   /// episode as it is now (on_reset), so that its records start here.
   void subscribe(EpisodeSubscriber& subscriber);
 
+  // ---- the human in the loop (thorgrasp view): perturbations added while the episode runs ----
+  /// Appends a perturbation to the world's timeline (physics::World::add_perturbation): the world's
+  /// scene().perturbations then hold what a scene file needs to replay it. A reset returns to the
+  /// scene's own timeline. Throws std::invalid_argument for a name in use or a body the world lacks.
+  std::size_t add_perturbation(physics::PerturbationSpec perturbation) {
+    return world_->add_perturbation(std::move(perturbation));
+  }
+  /// Changes an added perturbation (a drag's targets, an occluder's hold): World::update_perturbation.
+  void update_perturbation(std::size_t event, physics::PerturbationSpec perturbation) {
+    world_->update_perturbation(event, std::move(perturbation));
+  }
+
   // ---- read access to the state and to what each stage produced ----
   const EpisodeModel& model() const { return *model_; }
   const physics::World& world() const { return *world_; }

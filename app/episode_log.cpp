@@ -6,9 +6,13 @@ namespace thorgrasp::app {
 
 using nlohmann::json;
 
-EpisodeLog::EpisodeLog(const std::filesystem::path& file) : out_(open_output(file, "log")) {}
+EpisodeLog::EpisodeLog(const std::filesystem::path& file) : file_(file), out_(open_output(file, "log")) {}
 
-void EpisodeLog::on_reset(const Episode& episode) { visibility_ = TargetVisibility(episode.model().target); }
+void EpisodeLog::on_reset(const Episode& episode) {
+  visibility_ = TargetVisibility(episode.model().target);
+  if (written_) out_ = open_output(file_, "log");
+  written_ = false;
+}
 
 void EpisodeLog::on_frame(const Episode& episode, const SensedFrame& frame) {
   const EpisodeModel& m = episode.model();
@@ -62,7 +66,17 @@ void EpisodeLog::on_frame(const Episode& episode, const SensedFrame& frame) {
                        {"score_2d", tracked.score_2d},
                        {"rmse_m", tracked.fitness_rmse_m}};
   }
+  // What the person (or the script) does with a force: the spring of a drag, displace_arm, move_object.
+  for (std::size_t i = 0; i < world.events().size(); ++i) {
+    const physics::EventState& event = world.events()[i];
+    if (event.status != physics::EventState::Status::Active || event.force_n.isZero()) continue;
+    line["forces"].push_back({{"event", event.name},
+                              {"type", event.type},
+                              {"body", world.scene().perturbations[i].body()},
+                              {"force_n", vec_json(event.force_n)}});
+  }
   out_ << line.dump() << '\n';
+  written_ = true;
 }
 
 }  // namespace thorgrasp::app

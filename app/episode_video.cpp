@@ -16,8 +16,8 @@ cv::Size panel_size(const perception::CameraIntrinsics& tracking, const percepti
   return {tracking.width + overview_width, tracking.height};
 }
 
-// The same camera with its image scaled to `size` (pixel centres map onto pixel centres), so that
-// the overview is rendered at the size the panel shows it instead of being resized.
+}  // namespace
+
 perception::CameraModel scaled_to(perception::CameraModel camera, cv::Size size) {
   perception::CameraIntrinsics& K = camera.K;
   const double sx = static_cast<double>(size.width) / K.width;
@@ -30,7 +30,6 @@ perception::CameraModel scaled_to(perception::CameraModel camera, cv::Size size)
   K.height = size.height;
   return camera;
 }
-}  // namespace
 
 EpisodeVideo::EpisodeVideo(const std::filesystem::path& file, const EpisodeModel& model)
     : file_(file),
@@ -59,27 +58,24 @@ void EpisodeVideo::on_reset(const Episode& episode) {
   }
 }
 
-void EpisodeVideo::on_frame(const Episode& episode, const SensedFrame& frame) {
-  const auto start = Clock::now();
+FrameOverlay gather_overlay(const Episode& episode, const SensedFrame& frame) {
   const EpisodeModel& m = episode.model();
   const physics::World& world = episode.world();
-  Job job;
-  job.world = physics::snapshot(world);
-  job.tracking_view = frame.camera.render.frame.rgb.clone();
+  FrameOverlay overlay;
 
   // The HUD: time, active perturbations, each controller's phase, the tracker.
   const std::vector<std::string> active = world.active_events();
-  job.hud.time_s = frame.camera.t_s;
-  job.hud.lines.push_back(active.empty() ? "no perturbation" : "perturbation: " + active.front());
-  for (std::size_t i = 1; i < active.size(); ++i) job.hud.lines.push_back("              " + active[i]);
-  if (m.controlled.empty()) job.hud.lines.push_back("controller: scripted joint targets");
+  overlay.hud.time_s = frame.camera.t_s;
+  overlay.hud.lines.push_back(active.empty() ? "no perturbation" : "perturbation: " + active.front());
+  for (std::size_t i = 1; i < active.size(); ++i) overlay.hud.lines.push_back("              " + active[i]);
+  if (m.controlled.empty()) overlay.hud.lines.push_back("controller: scripted joint targets");
 
   // The grasp candidates while approaching (the followed one highlighted).
   for (std::size_t i = 0; i < episode.robots().size(); ++i) {
     const ControlledRobotState& c = episode.robots()[i];
     const bool approaching = c.last.phase == grasp::GraspPhase::Approach || c.last.phase == grasp::GraspPhase::PreGrasp;
     if (approaching) {
-      Job::Candidates& shown = job.candidates.emplace_back();
+      FrameOverlay::Candidates& shown = overlay.candidates.emplace_back();
       for (const grasp::GraspCandidate& candidate : c.observer.candidates()) shown.markers.push_back({candidate.T_world_tcp, candidate.usable()});
       shown.chosen = c.controller.chosen().value_or(-1);
     }
@@ -87,20 +83,36 @@ void EpisodeVideo::on_frame(const Episode& episode, const SensedFrame& frame) {
     std::snprintf(text, sizeof text, "%s: %s%s  retries %d  backsteps %d", m.scene.robots[m.controlled[i].robot].name.c_str(),
                   grasp::phase_name(c.last.phase), c.last.backstep ? (" BACKSTEP: " + c.last.blocking).c_str() : "",
                   c.controller.retries(), c.controller.backsteps());
-    job.hud.lines.push_back(text);
+    overlay.hud.lines.push_back(text);
   }
 
   // The tracker's box, mask and estimated axes over the true ones.
   if (frame.track) {
     const perception::TrackResult& tracked = frame.track->result;
-    job.track = Job::Track{tracked, tracked.T_world_object * episode.tracker().detection->T_detected_true,
-                           world.object_pose(m.target)};
-    job.track->result.mask = tracked.mask.clone();
+    overlay.track = FrameOverlay::Track{tracked, tracked.T_world_object * episode.tracker().detection->T_detected_true,
+                                        world.object_pose(m.target)};
+    overlay.track->result.mask = tracked.mask.clone();
     char text[128];
     std::snprintf(text, sizeof text, "%s: %s  score %.2f  rmse %.1f mm", episode.tracker().tracker->name().c_str(),
                   tracked.lost ? "LOST" : "tracking", tracked.score_2d, 1e3 * tracked.fitness_rmse_m);
-    job.hud.lines.push_back(text);
+    overlay.hud.lines.push_back(text);
   }
+  return overlay;
+}
+
+void draw_overlay(cv::Mat& bgr, const perception::CameraModel& camera, const FrameOverlay& overlay, bool tracking_camera) {
+  for (const FrameOverlay::Candidates& c : overlay.candidates) draw_candidates(bgr, camera, c.markers, c.chosen, 0.04);
+  if (tracking_camera && overlay.track) {
+    draw_tracking(bgr, overlay.track->result, camera, overlay.track->T_world_estimate, overlay.track->T_world_true, 0.06);
+  }
+}
+
+void EpisodeVideo::on_frame(const Episode& episode, const SensedFrame& frame) {
+  const auto start = Clock::now();
+  Job job;
+  job.world = physics::snapshot(episode.world());
+  job.tracking_view = frame.camera.render.frame.rgb.clone();
+  job.overlay = gather_overlay(episode, frame);
 
   // Hand over; wait while the worker is kQueueCapacity frames behind.
   bool failed = false;
@@ -179,12 +191,9 @@ void EpisodeVideo::draw(physics::WorldView& view, Job& job) {
   worker_times_.add("overview_render", ms_since(start));
 
   const auto drawing = Clock::now();
-  for (const Job::Candidates& c : job.candidates) {
-    draw_candidates(job.tracking_view, tracking_camera_, c.markers, c.chosen, 0.04);
-    draw_candidates(overview_view, overview_camera_, c.markers, c.chosen, 0.04);
-  }
-  if (job.track) draw_tracking(job.tracking_view, job.track->result, tracking_camera_, job.track->T_world_estimate, job.track->T_world_true, 0.06);
-  writer_.write(compose_panel(job.tracking_view, overview_view, job.hud, writer_.size()));
+  draw_overlay(job.tracking_view, tracking_camera_, job.overlay, true);
+  draw_overlay(overview_view, overview_camera_, job.overlay, false);
+  writer_.write(compose_panel(job.tracking_view, overview_view, job.overlay.hud, writer_.size()));
   worker_times_.add("video_encode", ms_since(drawing));
 }
 

@@ -24,6 +24,32 @@
 
 namespace thorgrasp::app {
 
+/// What a frame's overlays show, gathered on the episode's thread from the episode as it is at the
+/// frame (the video and the viewer draw it): the HUD's lines, the grasp candidates of the robots
+/// approaching, the tracker's box, mask and estimated and true poses.
+struct FrameOverlay {
+  Hud hud;
+  struct Candidates {
+    std::vector<CandidateMarker> markers;
+    int chosen = -1;
+  };
+  std::vector<Candidates> candidates;  ///< of the robots approaching a grasp
+  struct Track {
+    perception::TrackResult result;  ///< with its own copy of the mask
+    Eigen::Isometry3d T_world_estimate, T_world_true;
+  };
+  std::optional<Track> track;
+};
+FrameOverlay gather_overlay(const Episode& episode, const SensedFrame& frame);
+
+/// Draws the overlay's candidates and track into a camera's image (the tracker's box and mask only
+/// when the camera is the tracking camera).
+void draw_overlay(cv::Mat& bgr, const perception::CameraModel& camera, const FrameOverlay& overlay, bool tracking_camera);
+
+/// The same camera with its image scaled to `size` (pixel centres map onto pixel centres), so that
+/// a view is rendered at the size it is shown at instead of being resized.
+perception::CameraModel scaled_to(perception::CameraModel camera, cv::Size size);
+
 class EpisodeVideo : public EpisodeSubscriber {
  public:
   /// Opens the MP4 for the model's tracking camera rate and panel size. Throws std::runtime_error
@@ -53,17 +79,7 @@ class EpisodeVideo : public EpisodeSubscriber {
   struct Job {
     physics::WorldSnapshot world;
     cv::Mat tracking_view;  ///< the tracking camera's image (a copy)
-    Hud hud;
-    struct Candidates {
-      std::vector<CandidateMarker> markers;
-      int chosen = -1;
-    };
-    std::vector<Candidates> candidates;  ///< of the robots approaching a grasp
-    struct Track {
-      perception::TrackResult result;
-      Eigen::Isometry3d T_world_estimate, T_world_true;
-    };
-    std::optional<Track> track;
+    FrameOverlay overlay;
   };
 
   void work(const physics::World& world);  // the worker thread's body

@@ -13,6 +13,7 @@
 #include "app/run.hpp"
 #include "app/stress.hpp"
 #include "app/track_eval.hpp"
+#include "app/view.hpp"
 #include "app/scene.hpp"
 
 namespace {
@@ -95,6 +96,31 @@ int main(int argc, char** argv) {
       ->check(CLI::NonNegativeNumber);
   stress->add_flag("--quiet,-q", stress_quiet, "no progress on stderr");
 
+  // thorgrasp view SCENE [--seed] [--randomize] [--paused] [--speed] [--record] [--log] [--status] [--save-dir] [--headless-steps]
+  std::string view_scene, view_tracker = "thor-gicp", view_log, view_record, view_status;
+  app::ViewOptions view_options;
+  CLI::App* view = cli.add_subcommand("view", "the interactive testbed: a window where you play the human (docs/viewer.md)");
+  view->add_option("scene", view_scene, "scene JSON file")->required();
+  view->add_option("--seed", view_options.seed, "random seed (overrides the scene's)");
+  view->add_flag("--randomize", view_options.randomize, "sample the scene's random ranges with the seed");
+  view->add_flag("--paused", view_options.paused, "start paused (space resumes)");
+  view->add_option("--speed", view_options.speed, "simulated seconds per wall second (0: as fast as it goes)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  view->add_option("--tracker", view_tracker, "tracker of the target: thor-gicp, thor-gicp-pcl, particle or none")
+      ->capture_default_str();
+  view->add_option("--log", view_log, "write one JSON line per camera frame, as run --log (of the current episode)");
+  view->add_option("--record", view_record, "record the window to this MP4 from the start (V toggles recording)");
+  view->add_option("--status", view_status, "rewrite this JSON twice a second: time, real-time factor, input latency, objects' pixels");
+  view->add_option("--save-dir", view_options.save_dir, "folder for screenshots, saved scenes and recordings")->capture_default_str();
+  view->add_option("--headless-steps", view_options.headless_steps,
+                   "no window: step this many control ticks as fast as possible (the episode `run` steps)")
+      ->check(CLI::PositiveNumber);
+  view->add_option("--size", [&](const CLI::results_t& r) {
+        return std::sscanf(r[0].c_str(), "%dx%d", &view_options.width, &view_options.height) == 2 &&
+               view_options.width >= 640 && view_options.height >= 480;
+      }, "window size WxH (at least 640x480)")->default_str("1280x720");
+
   // thorgrasp bench [--scene SCENE] [--benchmark_* flags]
   std::string bench_scene = std::string(THORGRASP_SOURCE_DIR) + "/scenes/pringles_push.json";
   CLI::App* bench = cli.add_subcommand("bench", "throughput of each stage (Google Benchmark)");
@@ -164,6 +190,13 @@ int main(int argc, char** argv) {
       result.erase("per_episode");  // the per-episode rows are in the files
       std::cout << result.dump(2) << std::endl;
       return 0;
+    }
+    if (*view) {
+      if (!view_log.empty()) view_options.log = view_log;
+      if (!view_record.empty()) view_options.record = view_record;
+      if (!view_status.empty()) view_options.status = view_status;
+      view_options.tracker = app::parse_tracker(view_tracker);
+      return app::run_view(view_scene, view_options);
     }
     if (*bench && !bench_json.empty()) return app::run_bench_json(bench_scene, bench_json, bench_repetitions, bench_duration);
     if (*bench) return app::run_bench(bench_scene, bench->remaining());

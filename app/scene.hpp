@@ -95,6 +95,11 @@ struct Scene : physics::WorldSpec {
   SuccessSpec success;
 };
 
+/// The scene format's rotations ({"rpy_deg": [roll, pitch, yaw]}): R = Rz(yaw) Ry(pitch) Rx(roll).
+Eigen::Matrix3d rotation_from_rpy_deg(const Eigen::Vector3d& rpy_deg);
+/// The angles of a rotation in that convention (pitch in [-90, 90] deg).
+Eigen::Vector3d rpy_deg_from_rotation(const Eigen::Matrix3d& R);
+
 /// Whether the scene's `random` ranges are sampled (stress tests) or the nominal values used.
 enum class Randomize { No, Yes };
 

@@ -1,5 +1,7 @@
 // The world keys of a scene: physics, table, light, objects, robots, cameras, perturbations
 // (docs/scene-format.md), read into physics::WorldSpec.
+#include <algorithm>
+#include <cmath>
 #include <map>
 #include <numbers>
 #include <set>
@@ -25,15 +27,6 @@ std::vector<std::string_view> phase_names() {
 }  // namespace
 
 // ---- Geometry ----
-
-/// R = Rz(yaw) Ry(pitch) Rx(roll), angles in degrees.
-Eigen::Matrix3d rotation_from_rpy_deg(const Eigen::Vector3d& rpy_deg) {
-  const Eigen::Vector3d rpy_rad = rpy_deg * std::numbers::pi / 180.0;
-  return (Eigen::AngleAxisd(rpy_rad.z(), Eigen::Vector3d::UnitZ()) *
-          Eigen::AngleAxisd(rpy_rad.y(), Eigen::Vector3d::UnitY()) *
-          Eigen::AngleAxisd(rpy_rad.x(), Eigen::Vector3d::UnitX()))
-      .toRotationMatrix();
-}
 
 /// {"position": [x, y, z], "rpy_deg": [r, p, y]}.
 Eigen::Isometry3d read_pose(const Node& node) {
@@ -377,20 +370,23 @@ MoveObject read_move(const Node& node, const Timeline& timeline) {
   return move;
 }
 
+/// The link `node` names must be a link of that robot's URDF.
+std::string read_link(const Node& node, const std::string& robot_name, const Timeline& timeline) {
+  const std::string link = node.name();
+  const std::size_t index = *timeline.scene.find_robot(robot_name);
+  const std::vector<std::string>& links = timeline.robot_links[index];
+  if (std::find(links.begin(), links.end(), link) == links.end()) {
+    node.fail("expected a link of robot " + quote_json(robot_name) + " (one of " + join_quoted(links) + "), got " +
+              quote_json(link));
+  }
+  return link;
+}
+
 DisplaceArm read_displace(const Node& node, const Timeline& timeline) {
   DisplaceArm displace;
   displace.robot = reference(node.at("robot"), timeline.robot_names, "a robot");
 
-  // The link must exist in that robot's URDF.
-  const Node link = node.at("link");
-  displace.link = link.name();
-  const std::size_t index = *timeline.scene.find_robot(displace.robot);
-  const RobotSpec& robot = timeline.scene.robots[index];
-  const std::vector<std::string>& links = timeline.robot_links[index];
-  if (std::find(links.begin(), links.end(), displace.link) == links.end()) {
-    link.fail("expected a link of robot " + quote_json(robot.name) + " (one of " + join_quoted(links) + "), got " +
-              quote_json(displace.link));
-  }
+  displace.link = read_link(node.at("link"), displace.robot, timeline);
 
   node.read("offset_m", displace.offset_m);
   node.read("displacement_m", displace.displacement_m);
@@ -418,6 +414,41 @@ Occluder read_occluder(const Node& node) {
   return occluder;
 }
 
+DragBody read_drag(const Node& node, const Timeline& timeline) {
+  // Either an object, or a robot and one of its links; the spring's defaults depend on which.
+  DragBody drag;
+  if (node.exactly_one_of({"object", "robot"}) == "object") {
+    drag.object = reference(node.at("object"), timeline.object_names, "an object");
+  } else {
+    drag = DragBody::for_link();
+    drag.robot = reference(node.at("robot"), timeline.robot_names, "a robot");
+    drag.link = read_link(node.at("link"), drag.robot, timeline);
+  }
+  if (!drag.object.empty() && node.find("link")) node.at("link").fail("expected no link when dragging an object");
+  node.read("grab_m", drag.grab_m);
+
+  // The target's path: {t_s, position_m} entries from t = 0, in time order.
+  const Node path = node.at("path");
+  for (const Node& entry : path.elements()) {
+    entry.expect_keys({"t_s", "position_m"});
+    DragBody::Target target;
+    target.t_s = entry.at("t_s").number(Range::non_negative());
+    target.position_m = entry.at("position_m").vector<3>();
+    if (!drag.path.empty() && target.t_s < drag.path.back().t_s) {
+      entry.at("t_s").fail("expected a time at or after the previous entry's (" + format_number(drag.path.back().t_s) +
+                           "), got " + format_number(target.t_s));
+    }
+    drag.path.push_back(target);
+  }
+  if (drag.path.empty()) path.fail("expected at least one target, got none");
+  node.read("duration_s", drag.duration_s, Range::positive());
+  node.read("stiffness_n_per_m", drag.stiffness_n_per_m, Range::positive());
+  node.read("damping_n_s_per_m", drag.damping_n_s_per_m, Range::non_negative());
+  node.read("max_force_n", drag.max_force_n, Range::positive());
+  drag.hand = read_hand(node);
+  return drag;
+}
+
 PerturbationSpec read_perturbation(const Node& node, std::size_t index, Timeline& timeline) {
   // The type decides which keys are allowed besides the common ones.
   node.expect_object();
@@ -429,7 +460,10 @@ PerturbationSpec read_perturbation(const Node& node, std::size_t index, Timeline
       {"displace_arm",
        {"robot", "link", "offset_m", "displacement_m", "move_s", "hold_s", "stiffness_n_per_m", "damping_n_s_per_m",
         "max_force_n", "hand"}},
-      {"occluder", {"shape", "color_rgb", "waypoints_m", "segment_s", "hold_s", "collides"}}};
+      {"occluder", {"shape", "color_rgb", "waypoints_m", "segment_s", "hold_s", "collides"}},
+      {"drag",
+       {"object", "robot", "link", "grab_m", "path", "duration_s", "stiffness_n_per_m", "damping_n_s_per_m",
+        "max_force_n", "hand"}}};
   const auto& own = specific.at(type);
   keys.insert(keys.end(), own.begin(), own.end());
   node.expect_keys(keys);
@@ -445,6 +479,8 @@ PerturbationSpec read_perturbation(const Node& node, std::size_t index, Timeline
     perturbation.action = read_move(node, timeline);
   } else if (type == "displace_arm") {
     perturbation.action = read_displace(node, timeline);
+  } else if (type == "drag") {
+    perturbation.action = read_drag(node, timeline);
   } else {
     perturbation.action = read_occluder(node);
   }
@@ -486,3 +522,28 @@ void resolve_after(const Context& context, const std::vector<PerturbationSpec>& 
 }
 
 }  // namespace thorgrasp::app::scene_io
+
+namespace thorgrasp::app {
+
+Eigen::Matrix3d rotation_from_rpy_deg(const Eigen::Vector3d& rpy_deg) {
+  const Eigen::Vector3d rpy_rad = rpy_deg * std::numbers::pi / 180.0;
+  return (Eigen::AngleAxisd(rpy_rad.z(), Eigen::Vector3d::UnitZ()) *
+          Eigen::AngleAxisd(rpy_rad.y(), Eigen::Vector3d::UnitY()) *
+          Eigen::AngleAxisd(rpy_rad.x(), Eigen::Vector3d::UnitX()))
+      .toRotationMatrix();
+}
+
+Eigen::Vector3d rpy_deg_from_rotation(const Eigen::Matrix3d& R) {
+  // R = Rz(y) Ry(p) Rx(r): pitch from R(2, 0), then roll and yaw (roll = 0 at the poles).
+  const double pitch = std::asin(std::clamp(-R(2, 0), -1.0, 1.0));
+  double roll = 0.0, yaw = 0.0;
+  if (std::abs(R(2, 0)) < 1.0 - 1e-12) {
+    roll = std::atan2(R(2, 1), R(2, 2));
+    yaw = std::atan2(R(1, 0), R(0, 0));
+  } else {
+    yaw = std::atan2(-R(0, 1), R(1, 1));
+  }
+  return Eigen::Vector3d(roll, pitch, yaw) * 180.0 / std::numbers::pi;
+}
+
+}  // namespace thorgrasp::app

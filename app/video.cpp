@@ -27,15 +27,13 @@ void VideoWriter::write(const cv::Mat& bgr) {
   ++frames_;
 }
 
-namespace {
-void label(cv::Mat& image, const std::string& text, cv::Point origin, double scale = 0.5) {
+void draw_label(cv::Mat& image, const std::string& text, cv::Point origin, double scale) {
   int baseline = 0;
   const cv::Size size = cv::getTextSize(text, cv::FONT_HERSHEY_SIMPLEX, scale, 1, &baseline);
   cv::rectangle(image, origin + cv::Point(-3, baseline + 3), origin + cv::Point(size.width + 3, -size.height - 3),
                 cv::Scalar(0, 0, 0), cv::FILLED);
   cv::putText(image, text, origin, cv::FONT_HERSHEY_SIMPLEX, scale, cv::Scalar(255, 255, 255), 1, cv::LINE_AA);
 }
-}  // namespace
 
 cv::Mat compose_panel(const cv::Mat& tracking_bgr, const cv::Mat& overview_bgr, const Hud& hud, cv::Size size) {
   cv::Mat overview = overview_bgr;
@@ -43,14 +41,14 @@ cv::Mat compose_panel(const cv::Mat& tracking_bgr, const cv::Mat& overview_bgr, 
   if (overview.size() != overview_size) cv::resize(overview_bgr, overview, overview_size, 0, 0, cv::INTER_AREA);
   cv::Mat panel;
   cv::hconcat(tracking_bgr, overview, panel);
-  label(panel, "tracking camera", cv::Point(8, panel.rows - 10));
-  label(panel, "overview", cv::Point(tracking_bgr.cols + 8, panel.rows - 10));
+  draw_label(panel, "tracking camera", cv::Point(8, panel.rows - 10));
+  draw_label(panel, "overview", cv::Point(tracking_bgr.cols + 8, panel.rows - 10));
   char time_text[64];
   std::snprintf(time_text, sizeof time_text, "t = %6.3f s", hud.time_s);
-  label(panel, time_text, cv::Point(8, 22), 0.6);
+  draw_label(panel, time_text, cv::Point(8, 22), 0.6);
   int y = 46;
   for (const std::string& line : hud.lines) {
-    label(panel, line, cv::Point(8, y));
+    draw_label(panel, line, cv::Point(8, y));
     y += 22;
   }
   return panel;

@@ -37,6 +37,9 @@ struct Hud {
   std::vector<std::string> lines;
 };
 
+/// White text on a black box, its baseline at `origin`.
+void draw_label(cv::Mat& image, const std::string& text, cv::Point origin, double scale = 0.5);
+
 /// Tracking view (left) and overview (right, scaled to fill `size`), each labelled, with the HUD on top.
 cv::Mat compose_panel(const cv::Mat& tracking_bgr, const cv::Mat& overview_bgr, const Hud& hud, cv::Size size);
 

@@ -54,6 +54,23 @@ double support_distance(const btRigidBody& body, const Eigen::Vector3d& directio
   return to_eigen(convex->localGetSupportingVertex(d_local)).dot(to_eigen(d_local));
 }
 
+// A person's pull: a spring-damper on the offset to the target, bounded like a human's strength.
+Eigen::Vector3d spring_force(const Eigen::Vector3d& offset, const Eigen::Vector3d& velocity, double stiffness,
+                             double damping, double max_force) {
+  Eigen::Vector3d force = stiffness * offset - damping * velocity;
+  if (force.norm() > max_force) force *= max_force / force.norm();
+  return force;
+}
+
+// A world force at a world point of a robot link: the force at the link's COM and its moment.
+void push_link(World::Impl& w, std::size_t robot, int link, const Eigen::Vector3d& point, const Eigen::Vector3d& force) {
+  SimRobot& r = w.robots[robot];
+  const Eigen::Vector3d com = w.link_poses(robot)[link] * r.description.links[static_cast<std::size_t>(link)].com_m;
+  const int bullet_link = SimRobot::bullet_link(link);
+  r.body->addLinkForce(bullet_link, to_bt(force));
+  r.body->addLinkTorque(bullet_link, to_bt(Eigen::Vector3d((point - com).cross(force))));
+}
+
 // ---- push_object: approach, push through, pause, retract along the same line ----
 class PushActor final : public Actor {
  public:
@@ -157,10 +174,12 @@ class MoveActor final : public Actor {
     body.applyCentralForce(to_bt(force));
     body.applyTorque(to_bt(torque));
     body.activate(true);
+    force_ = force;
     return true;
   }
 
   void end(World::Impl&) override {}
+  Eigen::Vector3d force() const override { return force_; }
 
   std::optional<ProxyVisual> visual(const World::Impl& w) const override {
     // The hand sits on top of the object.
@@ -175,6 +194,7 @@ class MoveActor final : public Actor {
   std::string name_;
   std::size_t object_ = 0;
   Eigen::Isometry3d start_, goal_, target_;
+  Eigen::Vector3d force_ = Eigen::Vector3d::Zero();
 };
 
 // ---- displace_arm: a bounded-force spring pulls a grab point on a link along a min-jerk path ----
@@ -192,7 +212,6 @@ class DisplaceActor final : public Actor {
 
   bool update(World::Impl& w, double t) override {
     if (t > spec_.move_s + spec_.hold_s) return false;
-    SimRobot& robot = w.robots[robot_];
     const double dt = w.scene.physics.dt_s;
     target_ = grab_start_ + min_jerk(t / spec_.move_s) * spec_.displacement_m;
 
@@ -200,16 +219,13 @@ class DisplaceActor final : public Actor {
     const Eigen::Vector3d p = grab_point(w);
     const Eigen::Vector3d v = (p - previous_) / dt;
     previous_ = p;
-    Eigen::Vector3d force = spec_.stiffness_n_per_m * (target_ - p) - spec_.damping_n_s_per_m * v;
-    if (force.norm() > spec_.max_force_n) force *= spec_.max_force_n / force.norm();
-    const Eigen::Vector3d com = w.link_poses(robot_)[link_] * robot.description.links[static_cast<std::size_t>(link_)].com_m;
-    const int bullet_link = SimRobot::bullet_link(link_);
-    robot.body->addLinkForce(bullet_link, to_bt(force));
-    robot.body->addLinkTorque(bullet_link, to_bt(Eigen::Vector3d((p - com).cross(force))));
+    force_ = spring_force(target_ - p, v, spec_.stiffness_n_per_m, spec_.damping_n_s_per_m, spec_.max_force_n);
+    push_link(w, robot_, link_, p, force_);
     return true;
   }
 
   void end(World::Impl&) override {}
+  Eigen::Vector3d force() const override { return force_; }
 
   std::optional<ProxyVisual> visual(const World::Impl& w) const override {
     return ProxyVisual{name_, spec_.hand.shape, at(grab_point(w)), spec_.hand.color_rgb, false};
@@ -223,55 +239,121 @@ class DisplaceActor final : public Actor {
   std::size_t robot_ = 0;
   int link_ = 0;
   Eigen::Vector3d grab_start_, previous_, target_;
+  Eigen::Vector3d force_ = Eigen::Vector3d::Zero();
+};
+
+// ---- drag: a bounded-force spring pulls a grab point on an object or a link towards a moving target ----
+class DragActor final : public Actor {
+ public:
+  DragActor(std::string name, std::size_t event) : name_(std::move(name)), event_(event) {}
+
+  void begin(World::Impl& w) override {
+    const DragBody& drag = spec(w);
+    if (drag.object.empty()) {
+      robot_ = *w.scene.find_robot(drag.robot);
+      link_ = w.robots[robot_].description.link_index(drag.link);
+    } else {
+      object_ = *w.scene.find_object(drag.object);
+    }
+    previous_ = grab_point(w);
+  }
+
+  bool update(World::Impl& w, double t) override {
+    const DragBody& drag = spec(w);
+    if (t > drag.duration_s + 1e-9) return false;
+    const double dt = w.scene.physics.dt_s;
+    const Eigen::Vector3d p = grab_point(w);
+    const Eigen::Vector3d v = (p - previous_) / dt;
+    previous_ = p;
+    // The target as it stands at the start of the step (a point added at time T acts from the step at T on).
+    force_ = spring_force(drag.target_at(t - dt) - p, v, drag.stiffness_n_per_m, drag.damping_n_s_per_m, drag.max_force_n);
+    if (object_) {
+      btRigidBody& body = *w.objects[*object_].body;
+      body.applyForce(to_bt(force_), to_bt(Eigen::Vector3d(p - to_eigen(body.getWorldTransform().getOrigin()))));
+      body.activate(true);
+    } else {
+      push_link(w, robot_, link_, p, force_);
+    }
+    return true;
+  }
+
+  void end(World::Impl&) override {}
+  Eigen::Vector3d force() const override { return force_; }
+
+  std::optional<ProxyVisual> visual(const World::Impl& w) const override {
+    const DragBody& drag = spec(w);
+    return ProxyVisual{name_, drag.hand.shape, at(grab_point(w)), drag.hand.color_rgb, false};
+  }
+
+ private:
+  const DragBody& spec(const World::Impl& w) const { return std::get<DragBody>(w.scene.perturbations[event_].action); }
+  Eigen::Vector3d grab_point(const World::Impl& w) const {
+    const Eigen::Vector3d& grab = spec(w).grab_m;
+    return object_ ? Eigen::Vector3d(w.object_pose(*object_) * grab) : Eigen::Vector3d(w.link_poses(robot_)[link_] * grab);
+  }
+
+  std::string name_;
+  std::size_t event_;
+  std::optional<std::size_t> object_;
+  std::size_t robot_ = 0;
+  int link_ = 0;
+  Eigen::Vector3d previous_ = Eigen::Vector3d::Zero();
+  Eigen::Vector3d force_ = Eigen::Vector3d::Zero();
 };
 
 // ---- occluder: min-jerk between consecutive waypoints, pausing at interior ones ----
 class OccluderActor final : public Actor {
  public:
-  OccluderActor(Occluder spec, std::string name) : spec_(std::move(spec)), name_(std::move(name)) {}
+  OccluderActor(std::string name, std::size_t event) : name_(std::move(name)), event_(event) {}
 
   void begin(World::Impl& w) override {
-    position_ = spec_.waypoints_m.front();
-    if (spec_.collides) body_.create(w, spec_.shape, at(position_), "occluder:" + name_);
+    const Occluder& occluder = spec(w);
+    position_ = occluder.waypoints_m.front();
+    if (occluder.collides) body_.create(w, occluder.shape, at(position_), "occluder:" + name_);
   }
 
-  bool update(World::Impl&, double t) override {
-    const std::size_t segments = spec_.waypoints_m.size() - 1;
-    const double period = spec_.segment_s + spec_.hold_s;
-    const double total = static_cast<double>(segments) * spec_.segment_s + static_cast<double>(segments - 1) * spec_.hold_s;
+  bool update(World::Impl& w, double t) override {
+    const Occluder& occluder = spec(w);
+    const std::size_t segments = occluder.waypoints_m.size() - 1;
+    const double period = occluder.segment_s + occluder.hold_s;
+    const double total = static_cast<double>(segments) * occluder.segment_s + static_cast<double>(segments - 1) * occluder.hold_s;
     if (t > total) return false;
     const std::size_t k = std::min(segments - 1, static_cast<std::size_t>(t / period));
     const double local = t - static_cast<double>(k) * period;
-    const Eigen::Vector3d& a = spec_.waypoints_m[k];
-    const Eigen::Vector3d& b = spec_.waypoints_m[k + 1];
-    position_ = a + min_jerk(local / spec_.segment_s) * (b - a);
+    const Eigen::Vector3d& a = occluder.waypoints_m[k];
+    const Eigen::Vector3d& b = occluder.waypoints_m[k + 1];
+    position_ = a + min_jerk(local / occluder.segment_s) * (b - a);
     body_.move_to(at(position_));
     return true;
   }
 
   void end(World::Impl& w) override { body_.destroy(w); }
 
-  std::optional<ProxyVisual> visual(const World::Impl&) const override {
-    return ProxyVisual{name_, spec_.shape, at(position_), spec_.color_rgb, true};
+  std::optional<ProxyVisual> visual(const World::Impl& w) const override {
+    const Occluder& occluder = spec(w);
+    return ProxyVisual{name_, occluder.shape, at(position_), occluder.color_rgb, true};
   }
 
  private:
-  Occluder spec_;
+  const Occluder& spec(const World::Impl& w) const { return std::get<Occluder>(w.scene.perturbations[event_].action); }
+
   std::string name_;
+  std::size_t event_;
   KinematicBody body_;
   Eigen::Vector3d position_ = Eigen::Vector3d::Zero();
 };
 
 }  // namespace
 
-std::unique_ptr<Actor> make_actor(const PerturbationSpec& spec, std::size_t) {
+std::unique_ptr<Actor> make_actor(const PerturbationSpec& spec, std::size_t event_index) {
   return std::visit(
       [&](const auto& action) -> std::unique_ptr<Actor> {
         using T = std::decay_t<decltype(action)>;
         if constexpr (std::is_same_v<T, PushObject>) return std::make_unique<PushActor>(action, spec.name);
         if constexpr (std::is_same_v<T, MoveObject>) return std::make_unique<MoveActor>(action, spec.name);
         if constexpr (std::is_same_v<T, DisplaceArm>) return std::make_unique<DisplaceActor>(action, spec.name);
-        if constexpr (std::is_same_v<T, Occluder>) return std::make_unique<OccluderActor>(action, spec.name);
+        if constexpr (std::is_same_v<T, Occluder>) return std::make_unique<OccluderActor>(spec.name, event_index);
+        if constexpr (std::is_same_v<T, DragBody>) return std::make_unique<DragActor>(spec.name, event_index);
       },
       spec.action);
 }

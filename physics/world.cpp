@@ -376,7 +376,7 @@ World::Impl::Impl(const WorldSpec& scene_in) : scene(scene_in) {
 
   // Timeline: every perturbation waits for its trigger.
   for (const PerturbationSpec& p : scene.perturbations) {
-    events.push_back(EventState{p.name, p.type_name(), EventState::Status::Waiting, -1.0, -1.0});
+    events.push_back(EventState{p.name, p.type_name(), EventState::Status::Waiting, -1.0, -1.0, Eigen::Vector3d::Zero()});
   }
   actors.resize(scene.perturbations.size());
   trigger_time_s.assign(scene.perturbations.size(), -1.0);
@@ -452,7 +452,9 @@ void World::step() {
   w.update_timeline();
   for (std::size_t i = 0; i < w.events.size(); ++i) {
     if (w.events[i].status != EventState::Status::Active) continue;
-    if (!w.actors[i]->update(w, w.time_s - w.events[i].start_s + dt)) {
+    const bool running = w.actors[i]->update(w, w.time_s - w.events[i].start_s + dt);
+    w.events[i].force_n = running ? w.actors[i]->force() : Eigen::Vector3d::Zero();
+    if (!running) {
       w.actors[i]->end(w);
       w.actors[i].reset();
       w.events[i].status = EventState::Status::Done;
@@ -586,6 +588,67 @@ std::vector<std::string> World::active_events() const {
     if (e.status == EventState::Status::Active) out.push_back(e.name);
   }
   return out;
+}
+
+namespace {
+// What a perturbation acts on must exist in the world (the scene loader checks the same for files).
+void check_bodies(const World::Impl& w, const PerturbationSpec& p) {
+  const auto object = [&](const std::string& name) {
+    if (!w.scene.find_object(name)) throw std::invalid_argument(p.name + ": no object named \"" + name + "\"");
+  };
+  std::visit(
+      [&](const auto& action) {
+        using T = std::decay_t<decltype(action)>;
+        if constexpr (std::is_same_v<T, PushObject> || std::is_same_v<T, MoveObject>) object(action.object);
+        if constexpr (std::is_same_v<T, DisplaceArm>) {
+          const auto robot = w.scene.find_robot(action.robot);
+          if (!robot || w.robots[*robot].description.link_index(action.link) < 0) {
+            throw std::invalid_argument(p.name + ": no link \"" + action.link + "\" of a robot \"" + action.robot + "\"");
+          }
+        }
+        if constexpr (std::is_same_v<T, Occluder>) {
+          if (action.waypoints_m.size() < 2) throw std::invalid_argument(p.name + ": an occluder needs 2 waypoints");
+        }
+        if constexpr (std::is_same_v<T, DragBody>) {
+          if (action.path.empty()) throw std::invalid_argument(p.name + ": a drag needs a target");
+          if (!action.object.empty()) {
+            object(action.object);
+          } else {
+            const auto robot = w.scene.find_robot(action.robot);
+            if (!robot || w.robots[*robot].description.link_index(action.link) < 0) {
+              throw std::invalid_argument(p.name + ": no link \"" + action.link + "\" of a robot \"" + action.robot + "\"");
+            }
+          }
+        }
+      },
+      p.action);
+}
+}  // namespace
+
+std::size_t World::add_perturbation(PerturbationSpec perturbation) {
+  Impl& w = *impl_;
+  for (const EventState& e : w.events) {
+    if (e.name == perturbation.name) throw std::invalid_argument("a perturbation named \"" + e.name + "\" exists already");
+  }
+  check_bodies(w, perturbation);
+  w.events.push_back(EventState{perturbation.name, perturbation.type_name(), EventState::Status::Waiting, -1.0, -1.0,
+                                Eigen::Vector3d::Zero()});
+  w.scene.perturbations.push_back(std::move(perturbation));
+  w.actors.emplace_back();
+  w.trigger_time_s.push_back(-1.0);
+  w.raised.push_back(false);
+  return w.events.size() - 1;
+}
+
+void World::update_perturbation(std::size_t event, PerturbationSpec perturbation) {
+  Impl& w = *impl_;
+  PerturbationSpec& current = w.scene.perturbations.at(event);
+  if (perturbation.action.index() != current.action.index()) {
+    throw std::invalid_argument(current.name + ": expected a " + current.type_name() + ", got a " + perturbation.type_name());
+  }
+  check_bodies(w, perturbation);
+  perturbation.name = current.name;
+  current = std::move(perturbation);
 }
 
 std::vector<ProxyVisual> World::proxies() const {

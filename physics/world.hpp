@@ -38,10 +38,13 @@ struct Contact {
 struct EventState {
   enum class Status { Waiting, Active, Done };
   std::string name;
-  std::string type;  ///< push_object, move_object, displace_arm, occluder
+  std::string type;  ///< push_object, move_object, displace_arm, occluder, drag
   Status status = Status::Waiting;
   double start_s = -1.0;  ///< when it started, -1 before
   double end_s = -1.0;    ///< when it ended, -1 before
+  /// The human's force on the last step (N, world): the spring of a drag, displace_arm or
+  /// move_object; zero for the kinematic hands (their push is a contact) and occluders.
+  Eigen::Vector3d force_n = Eigen::Vector3d::Zero();
 };
 
 /// A body to draw that is not an object or a robot link: the human's hand, an occluder.
@@ -97,6 +100,17 @@ class World {
   std::vector<std::string> active_events() const;
   /// The human's hands and the occluders as they are now.
   std::vector<ProxyVisual> proxies() const;
+
+  // ---- the human in the loop (thorgrasp view): the timeline grows and changes while it runs ----
+  /// Appends a perturbation to the timeline; it starts when its trigger holds (an `at_s` of now:
+  /// on the next step). The world's scene().perturbations then holds it, so that a scene written
+  /// from them replays the episode. Throws std::invalid_argument for a name already used or a body
+  /// (object, robot, link) the world does not have.
+  std::size_t add_perturbation(PerturbationSpec perturbation);
+  /// Replaces the action of a perturbation with one of the same type. A drag's targets and
+  /// duration and an occluder's waypoints and times apply from the next step, also while it runs;
+  /// other types read theirs when they start. Throws std::invalid_argument for another type.
+  void update_perturbation(std::size_t event, PerturbationSpec perturbation);
 
   struct Impl;
 

@@ -176,17 +176,49 @@ struct Occluder {
   bool collides = false;                     ///< whether it pushes things it touches
 };
 
+/// The hand grabs a body (an object, or a robot link) at a point and pulls it towards a target
+/// that moves as a person's hand does: a bounded-force spring-damper between the grab point and
+/// the target. `thorgrasp view` records a mouse drag as one; a scene can script one.
+struct DragBody {
+  struct Target {
+    double t_s = 0.0;  ///< since the drag started
+    Eigen::Vector3d position_m = Eigen::Vector3d::Zero();  ///< world position the grab point is pulled to
+  };
+  std::string object;                                  ///< the dragged object, or empty for a robot link
+  std::string robot, link;                             ///< the dragged robot link (when `object` is empty)
+  Eigen::Vector3d grab_m = Eigen::Vector3d::Zero();    ///< grab point in the object's (link's) frame
+  std::vector<Target> path;  ///< non-empty, t_s non-decreasing from 0: the target jumps to each position at its time and holds it
+  double duration_s = 1.0;   ///< lets go this long after the start
+  double stiffness_n_per_m = 1000.0;  ///< objects; a robot link's default is displace_arm's 5000
+  double damping_n_s_per_m = 30.0;    ///< objects; a robot link's default is 80
+  double max_force_n = 40.0;          ///< a one-handed pull; a robot link's default is 150
+  HandSpec hand;
+
+  /// Spring settings for a robot link (those of displace_arm).
+  static DragBody for_link() {
+    DragBody drag;
+    drag.stiffness_n_per_m = 5000.0;
+    drag.damping_n_s_per_m = 80.0;
+    drag.max_force_n = 150.0;
+    return drag;
+  }
+  /// The target at `t_s` since the start (the last one at or before it).
+  const Eigen::Vector3d& target_at(double t_s) const;
+};
+
 /// One entry of the perturbation timeline.
 struct PerturbationSpec {
   std::string name;  ///< unique; defaults to "<type><index>"
   Trigger trigger;
-  std::variant<PushObject, MoveObject, DisplaceArm, Occluder> action;
+  std::variant<PushObject, MoveObject, DisplaceArm, Occluder, DragBody> action;
   std::string type_name() const;
+  /// What it acts on: an object's name, "<robot>/<link>", or "" (an occluder).
+  std::string body() const;
 };
 
 /// Perturbation type names (the JSON's "type"), in the order of PerturbationSpec::action's alternatives.
-inline constexpr std::array<std::string_view, 4> kPerturbationTypes = {"push_object", "move_object", "displace_arm",
-                                                                       "occluder"};
+inline constexpr std::array<std::string_view, 5> kPerturbationTypes = {"push_object", "move_object", "displace_arm",
+                                                                       "occluder", "drag"};
 static_assert(kPerturbationTypes.size() == std::variant_size_v<decltype(PerturbationSpec::action)>);
 
 /// Bullet settings (see docs/design.md for why these defaults).

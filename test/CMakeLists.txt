@@ -25,6 +25,8 @@ thorgrasp_add_test(robot_description_test physics/robot_description_test.cpp tho
 thorgrasp_add_test(run_test app/run_test.cpp nlohmann_json::nlohmann_json opencv_videoio opencv_core)
 thorgrasp_add_test(stress_test app/stress_test.cpp thorgrasp_app)
 thorgrasp_add_test(episode_test app/episode_test.cpp thorgrasp_app opencv_videoio opencv_core)
+thorgrasp_add_test(view_session_test app/view_session_test.cpp thorgrasp_app)
+thorgrasp_add_test(view_window_test app/view_window_test.cpp nlohmann_json::nlohmann_json Eigen3::Eigen opencv_imgcodecs opencv_core)
 thorgrasp_add_test(camera_model_test perception/camera_model_test.cpp thorgrasp_perception)
 thorgrasp_add_test(mesh_test physics/mesh_test.cpp thorgrasp_physics)
 thorgrasp_add_test(renderer_test physics/renderer_test.cpp thorgrasp_physics opencv_imgproc)

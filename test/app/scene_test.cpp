@@ -222,7 +222,22 @@ std::vector<BadScene> bad_scenes() {
        "expected exactly one of \"pose\", \"look_at\", got \"pose\", \"look_at\""},
       {"UnknownPerturbationType", R"([{"op": "replace", "path": "/perturbations/0/type", "value": "shove"}])",
        "/perturbations/0/type",
-       "expected one of \"push_object\", \"move_object\", \"displace_arm\", \"occluder\", got \"shove\""},
+       "expected one of \"push_object\", \"move_object\", \"displace_arm\", \"occluder\", \"drag\", got \"shove\""},
+      {"DragOfAnObjectAndARobot",
+       R"([{"op": "replace", "path": "/perturbations/0", "value": {"type": "drag", "at_s": 1, "object": "can", "robot": "panda", "link": "panda_link4", "path": [{"t_s": 0, "position_m": [0, 0, 0]}]}}])",
+       "/perturbations/0", "expected exactly one of \"object\", \"robot\", got \"object\", \"robot\""},
+      {"DragPathBackInTime",
+       R"([{"op": "replace", "path": "/perturbations/0", "value": {"type": "drag", "at_s": 1, "object": "can", "path": [{"t_s": 0.5, "position_m": [0, 0, 0]}, {"t_s": 0.2, "position_m": [0, 0, 0]}]}}])",
+       "/perturbations/0/path/1/t_s", "expected a time at or after the previous entry's (0.5), got 0.2"},
+      {"DragWithoutTargets",
+       R"([{"op": "replace", "path": "/perturbations/0", "value": {"type": "drag", "at_s": 1, "object": "can", "path": []}}])",
+       "/perturbations/0/path", "expected at least one target, got none"},
+      {"DragOfAnUnknownLink",
+       R"([{"op": "replace", "path": "/perturbations/0", "value": {"type": "drag", "at_s": 1, "robot": "panda", "link": "hand", "path": [{"t_s": 0, "position_m": [0, 0, 0]}]}}])",
+       "/perturbations/0/link",
+       "expected a link of robot \"panda\" (one of \"panda_link0\", \"panda_link1\", \"panda_link2\", "
+       "\"panda_link3\", \"panda_link4\", \"panda_link5\", \"panda_link6\", \"panda_link7\", \"panda_link8\", "
+       "\"panda_hand\", \"panda_hand_tcp\"), got \"hand\""},
 
       // Files: relative paths resolve against the scene's folder.
       {"MissingMeshFile", R"([{"op": "replace", "path": "/objects/1/shape/mesh/file", "value": "meshes/missing.obj"}])",
@@ -886,10 +901,28 @@ TEST_F(SceneFiles, EveryPerturbationTypeAndTrigger) {
     {"type": "move_object", "when": {"tcp_within_m": 0.15, "robot": "panda", "object": "box"}, "object": "box",
      "goal": {"position": [0.3, -0.2, 0.05], "rpy_deg": [0, 0, 90]}, "duration_s": 1.5},
     {"type": "displace_arm", "when": {"phase": "lift", "robot": "panda"}, "robot": "panda", "link": "panda_hand_tcp",
-     "displacement_m": [0, -0.1, 0.05], "hold_s": 0}
+     "displacement_m": [0, -0.1, 0.05], "hold_s": 0},
+    {"type": "drag", "at_s": 2.0, "object": "can", "grab_m": [0, 0, 0.1],
+     "path": [{"t_s": 0, "position_m": [0.5, 0, 0.2]}, {"t_s": 0.5, "position_m": [0.6, 0, 0.2]}], "duration_s": 1.5},
+    {"type": "drag", "at_s": 2.0, "robot": "panda", "link": "panda_link4",
+     "path": [{"t_s": 0, "position_m": [0.3, 0, 0.5]}], "max_force_n": 90}
   ])");
   const Scene scene = parse(document);
-  ASSERT_EQ(scene.perturbations.size(), 3u);
+  ASSERT_EQ(scene.perturbations.size(), 5u);
+
+  // Drags: of an object with the object defaults, of a link with displace_arm's.
+  const auto& drag = std::get<DragBody>(scene.perturbations[3].action);
+  EXPECT_EQ(scene.perturbations[3].body(), "can");
+  ASSERT_EQ(drag.path.size(), 2u);
+  EXPECT_TRUE(drag.target_at(0.49).isApprox(Eigen::Vector3d(0.5, 0, 0.2)));
+  EXPECT_TRUE(drag.target_at(0.5).isApprox(Eigen::Vector3d(0.6, 0, 0.2)));
+  EXPECT_DOUBLE_EQ(drag.duration_s, 1.5);
+  EXPECT_DOUBLE_EQ(drag.stiffness_n_per_m, 1000.0);
+  EXPECT_DOUBLE_EQ(drag.max_force_n, 40.0);
+  const auto& link_drag = std::get<DragBody>(scene.perturbations[4].action);
+  EXPECT_EQ(scene.perturbations[4].body(), "panda/panda_link4");
+  EXPECT_DOUBLE_EQ(link_drag.stiffness_n_per_m, 5000.0);
+  EXPECT_DOUBLE_EQ(link_drag.max_force_n, 90.0);
 
   // Push: default name, direction normalized, delay, custom hand.
   const PerturbationSpec& push = scene.perturbations[0];

@@ -185,6 +185,122 @@ TEST(World, MoveObjectCarriesTheObjectToTheGoalPose) {
   EXPECT_LT(perception::rotation_angle_rad(T.linear(), move.T_world_goal.linear()), 3.0 * M_PI / 180.0);
 }
 
+// A box lying on the table, dragged by its top centre.
+WorldSpec scene_with_box() {
+  WorldSpec scene = scene_with_panda();
+  ObjectSpec box;
+  box.name = "box";
+  box.shape = ShapeSpec::box({0.06, 0.06, 0.06});
+  box.mass_kg = 0.2;
+  box.T_world_object = Eigen::Translation3d(0.5, 0.2, 0.03) * Eigen::Isometry3d::Identity();
+  scene.objects.push_back(box);
+  return scene;
+}
+
+DragBody drag_of_box(const std::vector<DragBody::Target>& path, double duration_s) {
+  DragBody drag;
+  drag.object = "box";
+  drag.grab_m = {0.0, 0.0, 0.03};  // the top face's centre
+  drag.path = path;
+  drag.duration_s = duration_s;
+  return drag;
+}
+
+TEST(Drag, PullsTheGrabPointToTheTargetWithABoundedForceAndLetsGo) {
+  // The target jumps 0.2 m along x, on the table: the spring (40 N at most) pulls the box there
+  // against friction; the force never exceeds the bound; after duration_s the drag ends.
+  WorldSpec scene = scene_with_box();
+  const Eigen::Vector3d top(0.5, 0.2, 0.06), target(0.7, 0.2, 0.06);
+  scene.perturbations.push_back(PerturbationSpec{"drag", Trigger::at_time(0.1), drag_of_box({{0.0, top}, {0.2, target}}, 2.0)});
+  World world(scene);
+  double max_force = 0.0;
+  for (int i = 0; i < 240 * 2; ++i) {
+    world.step();
+    max_force = std::max(max_force, world.events()[0].force_n.norm());
+  }
+  ASSERT_EQ(world.events()[0].status, EventState::Status::Active);
+  const Eigen::Vector3d grab = world.object_pose(0) * Eigen::Vector3d(0.0, 0.0, 0.03);
+  EXPECT_LT((grab - target).norm(), 0.01);  // friction and weight against 1000 N/m: a few mm
+  EXPECT_LE(max_force, 40.0 + 1e-9);
+  EXPECT_GT(max_force, 39.0);  // the 0.2 m jump saturates it
+  run_for(world, 0.2);
+  EXPECT_EQ(world.events()[0].status, EventState::Status::Done);
+  EXPECT_TRUE(world.events()[0].force_n.isZero());
+}
+
+TEST(Drag, OneAddedAndExtendedWhileTheWorldRunsIsTheScriptedOne) {
+  // What the viewer does, tick by tick: add the drag now, append each new target at the time it
+  // comes, set its duration at the release. The world that had the same drag scripted from the
+  // start is bit-identical.
+  const Eigen::Vector3d top(0.5, 0.2, 0.06);
+  const std::vector<DragBody::Target> path = {{0.0, top}, {0.1, top + Eigen::Vector3d(0.05, 0, 0)},
+                                              {0.25, top + Eigen::Vector3d(0.1, 0.05, 0.02)}, {0.4, top + Eigen::Vector3d(0.12, 0.1, 0.0)}};
+  const double start_s = 100.0 / 240.0, duration_s = 150.0 / 240.0;
+
+  WorldSpec scripted_scene = scene_with_box();
+  scripted_scene.perturbations.push_back(PerturbationSpec{"drag", Trigger::at_time(start_s), drag_of_box(path, duration_s)});
+  World scripted(scripted_scene);
+
+  World live(scene_with_box());
+  std::optional<std::size_t> event;
+  std::size_t next = 1;
+  for (int i = 0; i < 240 * 2; ++i) {
+    const double t = live.time_s();
+    if (!event && t + 1e-9 >= start_s) {
+      event = live.add_perturbation(PerturbationSpec{"drag", Trigger::at_time(t), drag_of_box({path[0]}, 10.0)});
+    }
+    if (event) {
+      PerturbationSpec p = live.scene().perturbations[*event];
+      DragBody& drag = std::get<DragBody>(p.action);
+      if (next < path.size() && t - start_s + 1e-9 >= path[next].t_s) drag.path.push_back({t - start_s, path[next++].position_m});
+      if (t - start_s + 1e-9 >= duration_s) drag.duration_s = duration_s;
+      live.update_perturbation(*event, p);
+    }
+    live.step();
+    scripted.step();
+  }
+  EXPECT_EQ(live.events().back().status, EventState::Status::Done);
+  EXPECT_GT((scripted.object_pose(0).translation() - Eigen::Vector3d(0.5, 0.2, 0.03)).norm(), 0.08);  // it was dragged
+  EXPECT_TRUE(live.object_pose(0).isApprox(scripted.object_pose(0), 0.0)) << "live\n"
+      << live.object_pose(0).matrix() << "\nscripted\n" << scripted.object_pose(0).matrix();
+}
+
+TEST(Drag, PullsARobotLinkAsDisplaceArmDoes) {
+  WorldSpec scene = scene_with_panda();
+  DragBody drag = DragBody::for_link();
+  drag.robot = "panda";
+  drag.link = "panda_link4";
+  World probe(scene);
+  const int link4 = probe.robot_description(0).link_index("panda_link4");
+  const Eigen::Vector3d p0 = probe.link_poses(0)[link4].translation();
+  drag.path = {{0.0, p0}, {0.3, p0 + Eigen::Vector3d(0.0, 0.15, 0.0)}};
+  drag.duration_s = 2.0;
+  scene.perturbations.push_back(PerturbationSpec{"drag", Trigger::at_time(0.1), drag});
+  World world(scene);
+  run_for(world, 2.0);
+  const Eigen::Vector3d moved = world.link_poses(0)[link4].translation() - p0;
+  EXPECT_NEAR(moved.y(), 0.15, 0.04);  // the arm yields against its motors, a few cm behind the hand
+  EXPECT_LT(std::abs(moved.x()) + std::abs(moved.z()), 0.05);
+}
+
+TEST(World, PerturbationsAddedWhileRunningAreChecked) {
+  World world(scene_with_box());
+  EXPECT_THROW(world.add_perturbation(PerturbationSpec{"d", Trigger::at_time(0.0), DragBody()}), std::invalid_argument);  // no target
+  DragBody drag = drag_of_box({{0.0, Eigen::Vector3d::Zero()}}, 1.0);
+  drag.object = "nothing";
+  EXPECT_THROW(world.add_perturbation(PerturbationSpec{"d", Trigger::at_time(0.0), drag}), std::invalid_argument);
+  drag = DragBody::for_link();
+  drag.robot = "panda";
+  drag.link = "panda_link42";
+  drag.path = {{0.0, Eigen::Vector3d::Zero()}};
+  EXPECT_THROW(world.add_perturbation(PerturbationSpec{"d", Trigger::at_time(0.0), drag}), std::invalid_argument);
+  const std::size_t added = world.add_perturbation(PerturbationSpec{"d", Trigger::at_time(0.0), drag_of_box({{0.0, Eigen::Vector3d::Zero()}}, 1.0)});
+  EXPECT_EQ(added, 0u);
+  EXPECT_THROW(world.add_perturbation(PerturbationSpec{"d", Trigger::at_time(0.0), drag_of_box({{0.0, Eigen::Vector3d::Zero()}}, 1.0)}),
+               std::invalid_argument);  // the name is taken
+  EXPECT_THROW(world.update_perturbation(added, PerturbationSpec{"d", Trigger::at_time(0.0), Occluder()}), std::invalid_argument);
+}
+
 TEST(World, TcpWithinTriggerFiresWhenTheGripperComesClose) {
   WorldSpec scene = scene_with_panda();
   World probe(scene);

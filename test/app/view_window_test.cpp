@@ -1,0 +1,225 @@
+// `thorgrasp view` as a person uses it: on a virtual X display (Xvfb), the mouse drags the can
+// (xdotool sends the X events), P takes a screenshot, K saves the session, Esc quits. Needs the
+// Debian packages xvfb and xdotool (setup.sh installs them).
+#include <gtest/gtest.h>
+
+#include <fcntl.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <Eigen/Core>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <optional>
+#include <string>
+#include <thread>
+#include <vector>
+
+extern char** environ;
+
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+bool on_path(const std::string& program) {
+  return std::system(("command -v " + program + " > /dev/null 2>&1").c_str()) == 0;
+}
+
+// A child process, killed when it goes out of scope.
+class Child {
+ public:
+  Child(const std::vector<std::string>& args, const fs::path& out, const fs::path& err) {
+    posix_spawn_file_actions_t actions;
+    posix_spawn_file_actions_init(&actions);
+    posix_spawn_file_actions_addopen(&actions, 1, out.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    posix_spawn_file_actions_addopen(&actions, 2, err.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    std::vector<char*> argv;
+    for (const std::string& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+    argv.push_back(nullptr);
+    if (posix_spawnp(&pid_, argv[0], &actions, nullptr, argv.data(), environ) != 0) pid_ = -1;
+    posix_spawn_file_actions_destroy(&actions);
+  }
+  ~Child() {
+    if (pid_ > 0 && !exited_) {
+      kill(pid_, SIGKILL);
+      waitpid(pid_, nullptr, 0);
+    }
+  }
+  bool started() const { return pid_ > 0; }
+  /// The exit code, waiting at most `timeout_s`; nullopt when it is still running.
+  std::optional<int> wait(double timeout_s) {
+    const auto until = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
+    while (std::chrono::steady_clock::now() < until) {
+      int status = 0;
+      if (waitpid(pid_, &status, WNOHANG) == pid_) {
+        exited_ = true;
+        return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    return std::nullopt;
+  }
+  void terminate() {
+    if (pid_ > 0 && !exited_) kill(pid_, SIGTERM);
+  }
+
+ private:
+  pid_t pid_ = -1;
+  bool exited_ = false;
+};
+
+std::optional<json> read_json(const fs::path& file) {
+  std::ifstream in(file);
+  if (!in) return std::nullopt;
+  try {
+    return json::parse(in);
+  } catch (const json::exception&) {
+    return std::nullopt;
+  }
+}
+
+std::vector<json> read_lines(const fs::path& file) {
+  std::ifstream in(file);
+  std::vector<json> lines;
+  for (std::string line; std::getline(in, line);) lines.push_back(json::parse(line));
+  return lines;
+}
+
+Eigen::Vector3d position(const json& pose) {
+  return {pose["position"][0].get<double>(), pose["position"][1].get<double>(), pose["position"][2].get<double>()};
+}
+
+int xdotool(const std::string& display, const std::string& args) {
+  return std::system(("DISPLAY=" + display + " xdotool " + args + " > /dev/null 2>&1").c_str());
+}
+
+std::string xdotool_output(const std::string& display, const std::string& args) {
+  FILE* pipe = popen(("DISPLAY=" + display + " xdotool " + args + " 2> /dev/null").c_str(), "r");
+  if (!pipe) return {};
+  std::string out;
+  char buffer[256];
+  while (std::fgets(buffer, sizeof buffer, pipe)) out += buffer;
+  pclose(pipe);
+  return out.substr(0, out.find('\n'));
+}
+
+void sleep_s(double s) { std::this_thread::sleep_for(std::chrono::duration<double>(s)); }
+
+TEST(ViewWindow, DraggingTheCanWithTheMouseMovesItAndTheRobotFollows) {
+  ASSERT_TRUE(on_path("Xvfb") && on_path("xdotool")) << "this test needs Xvfb and xdotool (Debian: xvfb, xdotool; setup.sh installs them)";
+  const fs::path dir = fs::temp_directory_path() / "thorgrasp_view_window_test";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+
+  // A display number nobody uses.
+  int number = 90;
+  while (fs::exists("/tmp/.X" + std::to_string(number) + "-lock") && number < 199) ++number;
+  const std::string display = ":" + std::to_string(number);
+  Child xvfb({"Xvfb", display, "-screen", "0", "1280x800x24", "-nolisten", "tcp"}, dir / "xvfb.out", dir / "xvfb.err");
+  ASSERT_TRUE(xvfb.started());
+  for (int i = 0; i < 100 && !fs::exists("/tmp/.X11-unix/X" + std::to_string(number)); ++i) sleep_s(0.1);
+  ASSERT_TRUE(fs::exists("/tmp/.X11-unix/X" + std::to_string(number))) << "Xvfb did not start";
+
+  // The viewer on the demo scene.
+  setenv("DISPLAY", display.c_str(), 1);
+  const std::string scene = std::string(THORGRASP_SOURCE_DIR) + "/scenes/pringles_push.json";
+  Child viewer({THORGRASP_BINARY, "view", scene, "--status", (dir / "status.json").string(), "--log",
+                (dir / "log.jsonl").string(), "--save-dir", (dir / "saved").string()},
+               dir / "stdout.txt", dir / "stderr.txt");
+  ASSERT_TRUE(viewer.started());
+  std::optional<json> status;
+  for (int i = 0; i < 600; ++i) {  // up to a minute for the window and the first second of simulation
+    status = read_json(dir / "status.json");
+    if (status && (*status)["t_s"].get<double>() > 0.5) break;
+    sleep_s(0.1);
+  }
+  ASSERT_TRUE(status && (*status)["t_s"].get<double>() > 0.5) << "the viewer did not start simulating";
+  const std::string window = xdotool_output(display, "search --sync --name \"thorgrasp view\"");
+  ASSERT_FALSE(window.empty()) << "no window named \"thorgrasp view\"";
+
+  // Press on the can, drag it 150 px to the right over a second, hold, let go.
+  const json& can = (*status)["objects"][0];
+  ASSERT_EQ(can["name"], "pringles_can");
+  ASSERT_TRUE(can.contains("pixel")) << "the can is not in the view";
+  const int x = static_cast<int>(can["pixel"][0].get<double>()), y = static_cast<int>(can["pixel"][1].get<double>());
+  ASSERT_EQ(xdotool(display, "mousemove --window " + window + " " + std::to_string(x) + " " + std::to_string(y)), 0);
+  sleep_s(0.2);
+  ASSERT_EQ(xdotool(display, "mousedown 1"), 0);
+  for (int k = 1; k <= 30; ++k) {
+    xdotool(display, "mousemove --window " + window + " " + std::to_string(x + 5 * k) + " " + std::to_string(y));
+    sleep_s(0.033);
+  }
+  sleep_s(0.8);
+  ASSERT_EQ(xdotool(display, "mouseup 1"), 0);
+  sleep_s(1.5);  // the robot re-plans on the moved can
+  ASSERT_EQ(xdotool(display, "key --window " + window + " p"), 0);
+  sleep_s(0.5);
+  ASSERT_EQ(xdotool(display, "key --window " + window + " k"), 0);
+  sleep_s(0.5);
+  ASSERT_EQ(xdotool(display, "key --window " + window + " Escape"), 0);
+  const std::optional<int> code = viewer.wait(30.0);
+  ASSERT_TRUE(code.has_value()) << "the viewer did not quit on Esc";
+  EXPECT_EQ(*code, 0);
+  xvfb.terminate();
+
+  // The screenshot (read back from the window) shows the scene: not blank, the table's brown present.
+  const cv::Mat shot = cv::imread((dir / "saved/screenshot_1.png").string());
+  ASSERT_FALSE(shot.empty()) << "no screenshot";
+  EXPECT_EQ(shot.cols, 1280);
+  EXPECT_EQ(shot.rows, 720);
+  int brown = 0;
+  for (int r = 0; r < shot.rows; ++r) {
+    for (int c = 0; c < shot.cols - 320; ++c) {
+      const cv::Vec3b p = shot.at<cv::Vec3b>(r, c);  // BGR
+      if (p[2] > 100 && p[2] > p[1] + 15 && p[1] > p[0] + 15) ++brown;
+    }
+  }
+  EXPECT_GT(brown, shot.rows * (shot.cols - 320) / 10) << "the table is not in the 3-D view";
+
+  // The saved scene has the drag; the log shows the can following it and the robot re-aiming.
+  fs::path saved;
+  for (const auto& entry : fs::directory_iterator(dir / "saved")) {
+    if (entry.path().extension() == ".json") saved = entry.path();
+  }
+  ASSERT_FALSE(saved.empty()) << "no saved scene";
+  const json document = *read_json(saved);
+  const json& drag = document["perturbations"].back();
+  ASSERT_EQ(drag["type"], "drag");
+  const Eigen::Vector3d first(drag["path"].front()["position_m"][0].get<double>(), drag["path"].front()["position_m"][1].get<double>(),
+                              drag["path"].front()["position_m"][2].get<double>());
+  const Eigen::Vector3d last(drag["path"].back()["position_m"][0].get<double>(), drag["path"].back()["position_m"][1].get<double>(),
+                             drag["path"].back()["position_m"][2].get<double>());
+  const double drag_m = (last - first).norm();
+  EXPECT_GT(drag_m, 0.15);
+  const double start_s = drag["at_s"].get<double>(), end_s = start_s + drag["duration_s"].get<double>();
+
+  const std::vector<json> log = read_lines(dir / "log.jsonl");
+  std::optional<Eigen::Vector3d> can_before, can_after, followed_before, followed_after;
+  for (const json& line : log) {
+    const double t = line["t"].get<double>();
+    const json& robot = line["robots"][0];
+    if (t <= start_s) {
+      can_before = position(line["objects"][0]);
+      if (robot.contains("followed")) followed_before = position(robot["followed"]["tcp"]);
+    }
+    if (t <= end_s + 0.2) can_after = position(line["objects"][0]);
+    if (t > end_s + 0.5 && robot.contains("followed")) followed_after = position(robot["followed"]["tcp"]);
+  }
+  ASSERT_TRUE(can_before && can_after);
+  EXPECT_GT((*can_after - *can_before).head<2>().norm(), drag_m - 0.02) << "the can did not follow the mouse";
+  ASSERT_TRUE(followed_before && followed_after) << "no followed grasp candidate before and after the drag";
+  EXPECT_GT((*followed_after - *followed_before).norm(), 0.05) << "the followed candidate did not move with the can";
+
+  // The input latency was measured (it is reported, not asserted: a timed figure).
+  const json final_status = *read_json(dir / "status.json");
+  EXPECT_GT(final_status["input_latency_ms"]["count"].get<int>(), 10);
+}
+
+}  // namespace
