@@ -33,6 +33,7 @@ add_library(thorgrasp_app
   track_eval.cpp
   video.cpp
   view.cpp
+  view_replay.cpp
   view_session.cpp
 )
 target_include_directories(thorgrasp_app PUBLIC "${PROJECT_SOURCE_DIR}")

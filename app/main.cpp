@@ -113,6 +113,8 @@ int main(int argc, char** argv) {
   view->add_option("--record", view_record, "record the window to this MP4 from the start (V toggles recording)");
   view->add_option("--status", view_status, "rewrite this JSON twice a second: time, real-time factor, input latency, objects' pixels");
   view->add_option("--save-dir", view_options.save_dir, "folder for screenshots, saved scenes and recordings")->capture_default_str();
+  std::string view_replay;
+  view->add_option("--replay", view_replay, "show this log of the scene (run --log, view --log) frame by frame instead of simulating");
   view->add_option("--headless-steps", view_options.headless_steps,
                    "no window: step this many control ticks as fast as possible (the episode `run` steps)")
       ->check(CLI::PositiveNumber);
@@ -195,6 +197,7 @@ int main(int argc, char** argv) {
       if (!view_log.empty()) view_options.log = view_log;
       if (!view_record.empty()) view_options.record = view_record;
       if (!view_status.empty()) view_options.status = view_status;
+      if (!view_replay.empty()) view_options.replay = view_replay;
       view_options.tracker = app::parse_tracker(view_tracker);
       return app::run_view(view_scene, view_options);
     }

@@ -23,6 +23,7 @@
 #include "app/metrics.hpp"
 #include "app/output.hpp"
 #include "app/view.hpp"
+#include "app/view_replay.hpp"
 #include "app/view_session.hpp"
 #include "app/video.hpp"
 #include "physics/world_view.hpp"
@@ -49,6 +50,16 @@ const char* const kHelp[] = {
     "T      tracker overlay   C  grasp candidates   I  inset panels",
     "K      save the session as a scene (its interactions scripted)",
     "P      screenshot (PNG)   V  start / stop recording the window (MP4)",
+    "H      this help          Esc / Q  quit",
+};
+
+const char* const kReplayHelp[] = {
+    "replay of a log: nothing is simulated",
+    "space  play / pause         [ ]  slower / faster (1/8x .. 8x)",
+    "left / right  one frame (shift: one second)   Home / End  first / last frame",
+    "drag the bar at the bottom: scrub   left-drag elsewhere: orbit",
+    "right / middle drag: pan   wheel: zoom   1-9, 0: scene cameras, orbit",
+    "T, C, I  tracker overlay, candidates, insets   P  screenshot   V  record",
     "H      this help          Esc / Q  quit",
 };
 
@@ -118,7 +129,8 @@ cv::Mat depth_panel(const cv::Mat& depth_m, cv::Size size) {
   return out;
 }
 
-cv::Mat plot_panel(const std::vector<ViewCameraFrame::Sample>& history, double duration_s, cv::Size size) {
+cv::Mat plot_panel(const std::vector<ViewCameraFrame::Sample>& history, double duration_s, cv::Size size,
+                   std::optional<double> cursor_s = std::nullopt) {
   cv::Mat plot(size, CV_8UC3, cv::Scalar(28, 28, 28));
   const int top = 26, bottom = size.height - 30, left = 34, right = size.width - 8;
   const double max_mm = 20.0;
@@ -134,12 +146,18 @@ cv::Mat plot_panel(const std::vector<ViewCameraFrame::Sample>& history, double d
     return cv::Scalar(80 + h % 150, 80 + (h / 150) % 150, 80 + (h / 22500) % 150);
   };
   std::string last_phase;
+  int last_label_end = -1000;
   for (std::size_t i = 0; i < history.size(); ++i) {
     const ViewCameraFrame::Sample& s = history[i];
     const int x0 = x_of(s.t_s), x1 = i + 1 < history.size() ? x_of(history[i + 1].t_s) : x0 + 1;
     if (!s.phase.empty()) cv::rectangle(plot, cv::Point(x0, bottom + 4), cv::Point(std::max(x1, x0 + 1), bottom + 12), phase_colour(s.phase), cv::FILLED);
     if (!s.phase.empty() && s.phase != last_phase) {
-      cv::putText(plot, s.phase, {x0, bottom + 24}, cv::FONT_HERSHEY_PLAIN, 0.8, phase_colour(s.phase));
+      // A label per phase change, where the previous one leaves room.
+      const int width = cv::getTextSize(s.phase, cv::FONT_HERSHEY_PLAIN, 0.8, 1, nullptr).width;
+      if (x0 > last_label_end + 4) {
+        cv::putText(plot, s.phase, {x0, bottom + 24}, cv::FONT_HERSHEY_PLAIN, 0.8, phase_colour(s.phase));
+        last_label_end = x0 + width;
+      }
       last_phase = s.phase;
     }
     if (i == 0 || s.error_mm < 0.0 || history[i - 1].error_mm < 0.0) continue;
@@ -147,6 +165,7 @@ cv::Mat plot_panel(const std::vector<ViewCameraFrame::Sample>& history, double d
     cv::line(plot, {x_of(history[i - 1].t_s), y_of(history[i - 1].error_mm)}, {x0, y_of(s.error_mm)},
              s.lost ? cv::Scalar(60, 60, 230) : cv::Scalar(80, 220, 120), 1, cv::LINE_AA);
   }
+  if (cursor_s) cv::line(plot, {x_of(*cursor_s), top}, {x_of(*cursor_s), bottom + 12}, cv::Scalar(255, 255, 255), 1);
   cv::putText(plot, "tracking error (mm) and phase", {left, 16}, cv::FONT_HERSHEY_SIMPLEX, 0.42, cv::Scalar(220, 220, 220), 1, cv::LINE_AA);
   return plot;
 }
@@ -154,9 +173,10 @@ cv::Mat plot_panel(const std::vector<ViewCameraFrame::Sample>& history, double d
 // ---- the viewer ----
 class Viewer {
  public:
-  Viewer(ViewSession& session, const ViewOptions& options, std::string title)
-      : session_(session), options_(options) {
-    const EpisodeModel& m = session.model();
+  /// A window on a running session, or on a replay (exactly one of the two).
+  Viewer(ViewSession* session, ViewReplay* replay, const ViewOptions& options, std::string title)
+      : session_(session), replay_(replay), options_(options) {
+    const EpisodeModel& m = model();
     table_z_ = m.scene.table.top_z_m;
     orbit_.look_from(m.overview, table_z_);
 
@@ -175,7 +195,7 @@ class Viewer {
 
     // The offscreen renderer of the 3-D view, with the world's meshes (read before the session steps).
     renderer_.emplace();
-    view_.emplace(*renderer_, session.world_at_start());
+    view_.emplace(*renderer_, session_ ? session_->world_at_start() : replay_->world());
     for (const physics::CameraSpec& c : m.scene.cameras) scene_cameras_.push_back(c.model);
     if (options.record) start_recording(*options.record);
   }
@@ -216,6 +236,78 @@ class Viewer {
  private:
   static Viewer& self(GLFWwindow* w) { return *static_cast<Viewer*>(glfwGetWindowUserPointer(w)); }
 
+  const EpisodeModel& model() const { return session_ ? session_->model() : replay_->model(); }
+
+  // What to draw now: the session's latest tick, or the replay's frame at the scrub position.
+  const ViewFrame& current() {
+    if (session_) {
+      frame_ = session_->latest();
+      return frame_;
+    }
+    if (playing_) {
+      const double t = play_from_s_ + play_speed_ * std::chrono::duration<double>(Clock::now() - play_wall_).count();
+      replay_index_ = replay_->frame_at(t);
+      if (replay_index_ + 1 >= replay_->frames()) playing_ = false;
+    }
+    if (!replay_frame_ || *replay_frame_ != replay_index_) {
+      frame_ = replay_->frame(replay_index_, *view_);
+      replay_frame_ = replay_index_;
+    }
+    frame_.paused = !playing_;
+    frame_.speed = play_speed_;
+    return frame_;
+  }
+
+  // ---- the replay's timeline: a slider along the bottom of the 3-D view ----
+  cv::Rect slider() const {
+    const cv::Size s = view_size();
+    return {12, s.height - 30, s.width - 24, 18};
+  }
+  void seek(std::size_t index) {
+    replay_index_ = std::min(index, replay_->frames() - 1);
+    if (playing_) start_playing();
+  }
+  void seek_x(double x) {
+    const cv::Rect bar = slider();
+    const double fraction = std::clamp((x - bar.x) / std::max(1, bar.width), 0.0, 1.0);
+    seek(replay_->frame_at(fraction * replay_->duration_s()));
+  }
+  void start_playing() {
+    playing_ = true;
+    play_wall_ = Clock::now();
+    play_from_s_ = replay_->time_of(replay_index_);
+  }
+  void replay_key(int key, int mods) {
+    const std::size_t step = (mods & GLFW_MOD_SHIFT) ? 30 : 1;  // shift: a second at 30 Hz
+    switch (key) {
+      case GLFW_KEY_SPACE:
+        if (playing_) {
+          playing_ = false;
+        } else {
+          if (replay_index_ + 1 >= replay_->frames()) replay_index_ = 0;
+          start_playing();
+        }
+        break;
+      case GLFW_KEY_RIGHT: seek(replay_index_ + step); break;
+      case GLFW_KEY_LEFT: seek(replay_index_ > step ? replay_index_ - step : 0); break;
+      case GLFW_KEY_HOME: seek(0); break;
+      case GLFW_KEY_END: seek(replay_->frames() - 1); break;
+      case GLFW_KEY_LEFT_BRACKET:
+      case GLFW_KEY_RIGHT_BRACKET:
+        play_speed_ = std::clamp(key == GLFW_KEY_LEFT_BRACKET ? 0.5 * play_speed_ : 2.0 * play_speed_, 0.125, 8.0);
+        if (playing_) start_playing();
+        break;
+      default: break;
+    }
+  }
+  void draw_slider(cv::Mat& image, const ViewFrame& frame) const {
+    const cv::Rect bar = slider();
+    cv::rectangle(image, bar, cv::Scalar(40, 40, 40), cv::FILLED);
+    const double fraction = replay_->duration_s() > 0.0 ? frame.t_s / replay_->duration_s() : 0.0;
+    cv::rectangle(image, cv::Rect(bar.x, bar.y, static_cast<int>(bar.width * fraction), bar.height), cv::Scalar(90, 160, 230), cv::FILLED);
+    cv::rectangle(image, bar, cv::Scalar(200, 200, 200), 1);
+  }
+
   cv::Size window_size() const {
     int w = 0, h = 0;
     glfwGetFramebufferSize(window_, &w, &h);
@@ -238,25 +330,30 @@ class Viewer {
 
   // ---- input ----
   void key(int key, int mods) {
+    if (replay_) replay_key(key, mods);
+    const bool live = session_ != nullptr;
     switch (key) {
       case GLFW_KEY_ESCAPE:
       case GLFW_KEY_Q: quit_ = true; break;
-      case GLFW_KEY_SPACE: session_.toggle_pause(); break;
-      case GLFW_KEY_S: session_.step_once(); break;
-      case GLFW_KEY_R: session_.reset(); break;
-      case GLFW_KEY_N: session_.next_seed(); break;
-      case GLFW_KEY_LEFT_BRACKET: speed_index_ = std::max(0, speed_index_ - 1); session_.set_speed(kSpeeds[speed_index_]); break;
+      case GLFW_KEY_SPACE: if (live) session_->toggle_pause(); break;
+      case GLFW_KEY_S: if (live) session_->step_once(); break;
+      case GLFW_KEY_R: if (live) session_->reset(); break;
+      case GLFW_KEY_N: if (live) session_->next_seed(); break;
+      case GLFW_KEY_LEFT_BRACKET:
+        speed_index_ = std::max(0, speed_index_ - 1);
+        if (live) session_->set_speed(kSpeeds[speed_index_]);
+        break;
       case GLFW_KEY_RIGHT_BRACKET:
         speed_index_ = std::min(static_cast<int>(std::size(kSpeeds)) - 1, speed_index_ + 1);
-        session_.set_speed(kSpeeds[speed_index_]);
+        if (live) session_->set_speed(kSpeeds[speed_index_]);
         break;
-      case GLFW_KEY_O: session_.toggle_occluder(); break;
+      case GLFW_KEY_O: if (live) session_->toggle_occluder(); break;
       case GLFW_KEY_T: show_track_ = !show_track_; break;
       case GLFW_KEY_C: show_candidates_ = !show_candidates_; break;
       case GLFW_KEY_I: insets_ = !insets_; break;
       case GLFW_KEY_H: help_ = !help_; break;
       case GLFW_KEY_P: screenshot_ = true; break;
-      case GLFW_KEY_K: save(); break;
+      case GLFW_KEY_K: if (live) save(); break;
       case GLFW_KEY_V:
         if (writer_) {
           stop_recording();
@@ -280,19 +377,28 @@ class Viewer {
     cursor_ = {x, y};
     if (action == GLFW_RELEASE) {
       if (button == GLFW_MOUSE_BUTTON_LEFT && grab_) {
-        if (grab_->carry && grab_->target) session_.move_object(grab_->segment, *grab_->target - grab_->point);
-        if (!grab_->carry) session_.release();
+        if (grab_->carry && grab_->target) session_->move_object(grab_->segment, *grab_->target - grab_->point);
+        if (!grab_->carry) session_->release();
         grab_.reset();
       }
       mode_ = Mode::None;
       return;
     }
     if (!in_view(x, y)) return;
+    if (replay_ && button == GLFW_MOUSE_BUTTON_LEFT && slider().contains(cv::Point(static_cast<int>(x), static_cast<int>(y)))) {
+      mode_ = Mode::Scrub;
+      seek_x(x);
+      return;
+    }
+    if (button == GLFW_MOUSE_BUTTON_LEFT && replay_) {
+      mode_ = Mode::Orbit;  // nothing to pull in a replay
+      return;
+    }
     if (button == GLFW_MOUSE_BUTTON_LEFT) {
       // What is under the cursor: one render with the segmentation and depth.
       const perception::CameraModel camera = view_camera();
       const physics::RenderOutput picked =
-          view_->render_clean(camera, session_.latest().world, physics::RenderImages::All);
+          view_->render_clean(camera, session_->latest().world, physics::RenderImages::All);
       const int u = std::clamp(static_cast<int>(x), 0, camera.K.width - 1);
       const int v = std::clamp(static_cast<int>(y), 0, camera.K.height - 1);
       const std::int32_t segment = picked.segmentation.at<std::int32_t>(v, u);
@@ -302,7 +408,7 @@ class Viewer {
       if (depth > 0.0f && (object || (link && !(mods & GLFW_MOD_SHIFT)))) {
         const Eigen::Vector3d point = camera.back_project_world(u, v, depth);
         grab_ = Grab{segment, point, (mods & GLFW_MOD_SHIFT) != 0, std::nullopt};
-        if (!grab_->carry) session_.grab(segment, point);
+        if (!grab_->carry) session_->grab(segment, point);
         mode_ = Mode::Grab;
         return;
       }
@@ -337,11 +443,12 @@ class Viewer {
         const Eigen::Vector3d normal = grab_->carry ? Eigen::Vector3d::UnitZ() : Eigen::Vector3d(c.T_world_cam.linear().col(2));
         if (const auto hit = hit_plane(ray, grab_->point, normal)) {
           grab_->target = *hit;
-          if (!grab_->carry) session_.drag_to(*hit);
+          if (!grab_->carry) session_->drag_to(*hit);
           pending_inputs_.push_back(Clock::now());
         }
         break;
       }
+      case Mode::Scrub: seek_x(x); break;
       case Mode::None: break;
     }
   }
@@ -359,7 +466,7 @@ class Viewer {
 
   // ---- drawing ----
   void draw() {
-    const ViewFrame frame = session_.latest();
+    const ViewFrame& frame = current();
     const cv::Size window = window_size();
     const perception::CameraModel camera = view_camera();
     cv::Mat image(window, CV_8UC3, cv::Scalar(20, 20, 20));
@@ -368,6 +475,7 @@ class Viewer {
       for (const FrameOverlay::Candidates& c : frame.camera->overlay.candidates) draw_candidates(view3d, camera, c.markers, c.chosen, 0.04);
     }
     draw_grab(view3d, camera, frame);
+    if (replay_) draw_slider(view3d, frame);
     view3d.copyTo(image(cv::Rect(0, 0, view3d.cols, view3d.rows)));
     if (insets_ && view3d.cols < window.width) draw_insets(image, cv::Rect(view3d.cols, 0, window.width - view3d.cols, window.height), frame);
     draw_hud(image, frame);
@@ -434,11 +542,11 @@ class Viewer {
     if (frame.camera) {
       cv::Mat tracking;
       cv::Mat rgb = frame.camera->rgb.clone();
-      if (show_track_) draw_overlay(rgb, session_.model().tracking().model, frame.camera->overlay, true);
+      if (show_track_) draw_overlay(rgb, model().tracking().model, frame.camera->overlay, true);
       cv::resize(rgb, tracking, panel, 0, 0, cv::INTER_AREA);
       tracking.copyTo(image(cv::Rect(column.x, 0, panel.width, panel.height)));
       depth_panel(frame.camera->depth_m, panel).copyTo(image(cv::Rect(column.x, h, panel.width, panel.height)));
-      plot_panel(frame.camera->history, frame.duration_s, panel).copyTo(image(cv::Rect(column.x, 2 * h, panel.width, panel.height)));
+      plot_panel(frame.camera->history, frame.duration_s, panel, replay_ ? std::optional(frame.t_s) : std::nullopt).copyTo(image(cv::Rect(column.x, 2 * h, panel.width, panel.height)));
     }
     draw_label(image, "tracking camera", {column.x + 6, h - 8}, 0.42);
     draw_label(image, "depth (0-2 m)", {column.x + 6, 2 * h - 8}, 0.42);
@@ -450,17 +558,22 @@ class Viewer {
     const double fps = draw_times_.size() >= 2 ? (draw_times_.size() - 1) /
                                                       std::max(1e-9, std::chrono::duration<double>(draw_times_.back() - draw_times_.front()).count())
                                                 : 0.0;
-    std::snprintf(text, sizeof text, "t = %6.2f / %.1f s   seed %llu   %s   real time x%.2f   %.0f fps", frame.t_s,
-                  frame.duration_s, static_cast<unsigned long long>(frame.seed),
-                  frame.speed > 0.0 ? ("speed x" + format_speed(frame.speed)).c_str() : "as fast as it goes",
-                  frame.real_time_factor, fps);
+    if (replay_) {
+      std::snprintf(text, sizeof text, "t = %6.2f / %.1f s   %s x%s   %.0f fps", frame.t_s, frame.duration_s,
+                    frame.paused ? "paused" : "playing", format_speed(frame.speed).c_str(), fps);
+    } else {
+      std::snprintf(text, sizeof text, "t = %6.2f / %.1f s   seed %llu   %s   real time x%.2f   %.0f fps", frame.t_s,
+                    frame.duration_s, static_cast<unsigned long long>(frame.seed),
+                    frame.speed > 0.0 ? ("speed x" + format_speed(frame.speed)).c_str() : "as fast as it goes",
+                    frame.real_time_factor, fps);
+    }
     lines.emplace_back(text);
-    if (frame.paused) lines.emplace_back("PAUSED (space: resume, S: step)");
+    if (frame.paused && !replay_) lines.emplace_back("PAUSED (space: resume, S: step)");
     if (frame.behind && !frame.paused) {
       std::snprintf(text, sizeof text, "CANNOT KEEP UP: x%.2f of the x%s asked", frame.real_time_factor, format_speed(frame.speed).c_str());
       lines.emplace_back(text);
     }
-    if (frame.done) lines.emplace_back("episode over: " + frame.outcome + "   (R: again, N: next seed)");
+    if (frame.done && !replay_) lines.emplace_back("episode over: " + frame.outcome + "   (R: again, N: next seed)");
     if (frame.camera) {
       for (const std::string& l : frame.camera->overlay.hud.lines) lines.push_back(l);
     }
@@ -477,10 +590,17 @@ class Viewer {
   }
 
   void draw_help(cv::Mat& image) const {
-    int y = image.rows / 2 - 12 * static_cast<int>(std::size(kHelp));
-    for (const char* line : kHelp) {
-      draw_label(image, line, {40, y}, 0.55);
-      y += 24;
+    const auto draw = [&](const auto& lines) {
+      int y = image.rows / 2 - 12 * static_cast<int>(std::size(lines));
+      for (const char* line : lines) {
+        draw_label(image, line, {40, y}, 0.55);
+        y += 24;
+      }
+    };
+    if (replay_) {
+      draw(kReplayHelp);
+    } else {
+      draw(kHelp);
     }
   }
 
@@ -493,8 +613,8 @@ class Viewer {
   // ---- files ----
   void save() {
     try {
-      const std::filesystem::path file = session_.save_scene(options_.save_dir);
-      std::fprintf(stderr, "[thorgrasp view] saved %s; replay: %s\n", file.string().c_str(), session_.replay_command(file).c_str());
+      const std::filesystem::path file = session_->save_scene(options_.save_dir);
+      std::fprintf(stderr, "[thorgrasp view] saved %s; replay: %s\n", file.string().c_str(), session_->replay_command(file).c_str());
     } catch (const std::exception& e) {
       message(std::string("cannot save: ") + e.what());
     }
@@ -517,8 +637,8 @@ class Viewer {
   }
 
   // For scripts and tests: where things are now, as a JSON file replaced atomically.
-  void write_status() const {
-    const ViewFrame frame = session_.latest();
+  void write_status() {
+    const ViewFrame frame = current();
     const perception::CameraModel camera = view_camera();
     json status = {{"t_s", frame.t_s}, {"tick", frame.tick}, {"seed", frame.seed}, {"paused", frame.paused},
                    {"done", frame.done}, {"real_time_factor", frame.real_time_factor}, {"behind", frame.behind},
@@ -527,7 +647,7 @@ class Viewer {
     for (std::size_t o = 0; o < frame.world.object_poses.size(); ++o) {
       const Eigen::Vector3d p = frame.world.object_poses[o].translation();
       const Eigen::Vector3d c = camera.T_world_cam.inverse() * p;
-      json object = {{"name", session_.model().scene.objects[o].name}, {"position", vec_json(p)}};
+      json object = {{"name", model().scene.objects[o].name}, {"position", vec_json(p)}};
       if (c.z() > 0.02) {
         const Eigen::Vector2d uv = camera.project(c);
         object["pixel"] = {uv.x(), uv.y()};
@@ -539,7 +659,7 @@ class Viewer {
     std::filesystem::rename(tmp, *options_.status);
   }
 
-  enum class Mode { None, Orbit, Pan, Grab };
+  enum class Mode { None, Orbit, Pan, Grab, Scrub };
   struct Grab {
     std::int32_t segment = 0;
     Eigen::Vector3d point = Eigen::Vector3d::Zero();  // where it was grabbed (world)
@@ -547,8 +667,15 @@ class Viewer {
     std::optional<Eigen::Vector3d> target;
   };
 
-  ViewSession& session_;
+  ViewSession* session_ = nullptr;
+  ViewReplay* replay_ = nullptr;
   const ViewOptions& options_;
+  ViewFrame frame_;                            // the frame being drawn
+  std::size_t replay_index_ = 0;               // the replay's frame shown
+  std::optional<std::size_t> replay_frame_;    // the frame frame_ holds
+  bool playing_ = false;
+  double play_speed_ = 1.0, play_from_s_ = 0.0;
+  Clock::time_point play_wall_;
   GLFWwindow* window_ = nullptr;
   std::optional<physics::Renderer> renderer_;
   std::optional<physics::WorldView> view_;
@@ -582,6 +709,15 @@ struct Glfw {
 
 int run_view(const std::filesystem::path& scene_file, const ViewOptions& options) {
   const Scene scene = load_scene(scene_file, options.seed, options.randomize ? Randomize::Yes : Randomize::No);
+  if (options.replay) {
+    // A recorded episode: the window on the log's frames, nothing simulated.
+    ViewReplay replay(scene, *options.replay);
+    Glfw glfw;
+    Viewer viewer(nullptr, &replay, options, "thorgrasp view: replay of " + options.replay->filename().string());
+    viewer.loop();
+    std::cout << json{{"replayed", options.replay->string()}, {"frames", replay.frames()}}.dump(2) << std::endl;
+    return 0;
+  }
   ViewSessionOptions session_options;
   session_options.paused = options.paused;
   session_options.speed = options.headless_steps ? 0.0 : options.speed;
@@ -604,7 +740,7 @@ int run_view(const std::filesystem::path& scene_file, const ViewOptions& options
   ViewSession session(scene, scene_file, session_options);
   json result;
   {
-    Viewer viewer(session, options, "thorgrasp view: " + scene_file.filename().string());
+    Viewer viewer(&session, nullptr, options, "thorgrasp view: " + scene_file.filename().string());
     session.start();
     viewer.loop();
     session.stop();

@@ -24,6 +24,7 @@ struct ViewOptions {
   std::optional<std::filesystem::path> status;   ///< a JSON file rewritten twice a second: time, real-time factor, input latency, where each object is in the window
   std::filesystem::path save_dir = "out/view";   ///< screenshots, saved scenes, recordings started with V
   std::optional<std::uint64_t> headless_steps;   ///< no window: step this many control ticks as fast as possible
+  std::optional<std::filesystem::path> replay;   ///< show this log (of `run --log`, `view --log`) of the scene instead of simulating
   int width = 1280, height = 720;                ///< the window's size
 };
 

@@ -204,4 +204,36 @@ TEST(Run, MissingSceneFileExitsWithCodeTwo) {
   EXPECT_NE(r.stderr_text.find("nothere.json"), std::string::npos) << r.stderr_text;
 }
 
+TEST(View, WithoutAWindowItWritesTheLogOfRun) {
+  // `view --headless-steps N` steps the viewer's episode without a window: the log of `run` for the
+  // same seed and length, line for line.
+  const fs::path dir = fresh_dir("view_headless");
+  const std::string scene = (kScenes / "pringles_push.json").string();
+  ASSERT_EQ(run("view " + scene + " --seed 3 --headless-steps 180 --log " + (dir / "view.jsonl").string(), dir).exit_code, 0);
+  ASSERT_EQ(run("run " + scene + " --seed 3 --duration 1.5 --quiet --log " + (dir / "run.jsonl").string(), dir).exit_code, 0);
+  std::ifstream a(dir / "view.jsonl"), b(dir / "run.jsonl");
+  std::string line_a, line_b;
+  int lines = 0;
+  while (std::getline(a, line_a)) {
+    ASSERT_TRUE(std::getline(b, line_b)) << "run's log is shorter";
+    ASSERT_EQ(line_a, line_b) << "line " << lines;
+    ++lines;
+  }
+  EXPECT_FALSE(std::getline(b, line_b)) << "run's log is longer";
+  EXPECT_EQ(lines, 45);
+}
+
+TEST(View, AReplayOfAnotherScenesLogIsRefusedNamingTheLine) {
+  const fs::path dir = fresh_dir("view_replay_mismatch");
+  const std::string pringles = (kScenes / "pringles_push.json").string();
+  ASSERT_EQ(run("run " + pringles + " --duration 0.2 --quiet --log " + (dir / "log.jsonl").string(), dir).exit_code, 0);
+  const Result r = run("view " + (kScenes / "yellow_cuboid.json").string() + " --replay " + (dir / "log.jsonl").string(), dir);
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.stderr_text.find((dir / "log.jsonl").string() + ":1: object 0 is \"pringles_can\""), std::string::npos) << r.stderr_text;
+  std::ofstream(dir / "broken.jsonl") << "{\"t\": 0.0}\n";
+  const Result broken = run("view " + pringles + " --replay " + (dir / "broken.jsonl").string(), dir);
+  EXPECT_EQ(broken.exit_code, 2);
+  EXPECT_NE(broken.stderr_text.find("broken.jsonl:1: missing key \"objects\""), std::string::npos) << broken.stderr_text;
+}
+
 }  // namespace

@@ -112,34 +112,61 @@ std::string xdotool_output(const std::string& display, const std::string& args) 
 
 void sleep_s(double s) { std::this_thread::sleep_for(std::chrono::duration<double>(s)); }
 
-TEST(ViewWindow, DraggingTheCanWithTheMouseMovesItAndTheRobotFollows) {
-  ASSERT_TRUE(on_path("Xvfb") && on_path("xdotool")) << "this test needs Xvfb and xdotool (Debian: xvfb, xdotool; setup.sh installs them)";
-  const fs::path dir = fs::temp_directory_path() / "thorgrasp_view_window_test";
-  fs::remove_all(dir);
-  fs::create_directories(dir);
+// One virtual display for the suite.
+class ViewWindow : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    if (!on_path("Xvfb") || !on_path("xdotool")) return;
+    // ctest runs each test in its own process, maybe two at once: each picks its own display.
+    int number = 100 + static_cast<int>(getpid() % 400);
+    while (fs::exists("/tmp/.X" + std::to_string(number) + "-lock") && number < 999) ++number;
+    display_ = ":" + std::to_string(number);
+    const fs::path dir = fs::temp_directory_path() / "thorgrasp_view_window_xvfb";
+    fs::create_directories(dir);
+    xvfb_ = new Child({"Xvfb", display_, "-screen", "0", "1280x800x24", "-nolisten", "tcp"}, dir / "out.txt", dir / "err.txt");
+    for (int i = 0; i < 100 && !fs::exists("/tmp/.X11-unix/X" + std::to_string(number)); ++i) sleep_s(0.1);
+    if (fs::exists("/tmp/.X11-unix/X" + std::to_string(number))) setenv("DISPLAY", display_.c_str(), 1);
+  }
+  static void TearDownTestSuite() {
+    delete xvfb_;
+    xvfb_ = nullptr;
+  }
+  void SetUp() override {
+    ASSERT_TRUE(on_path("Xvfb") && on_path("xdotool")) << "this test needs Xvfb and xdotool (Debian: xvfb, xdotool; setup.sh installs them)";
+    ASSERT_TRUE(xvfb_ && xvfb_->started() && std::getenv("DISPLAY")) << "Xvfb did not start";
+  }
+  static fs::path fresh_dir(const std::string& name) {
+    const fs::path dir = fs::temp_directory_path() / ("thorgrasp_view_window_test_" + name);
+    fs::remove_all(dir);
+    fs::create_directories(dir);
+    return dir;
+  }
+  // Waits for the viewer's status file to say that t > t_s; returns it.
+  static std::optional<json> wait_for_status(const fs::path& file, double t_s) {
+    std::optional<json> status;
+    for (int i = 0; i < 600; ++i) {  // up to a minute for the window and the first frames
+      status = read_json(file);
+      if (status && (*status)["t_s"].get<double>() > t_s) return status;
+      sleep_s(0.1);
+    }
+    return status;
+  }
 
-  // A display number nobody uses.
-  int number = 90;
-  while (fs::exists("/tmp/.X" + std::to_string(number) + "-lock") && number < 199) ++number;
-  const std::string display = ":" + std::to_string(number);
-  Child xvfb({"Xvfb", display, "-screen", "0", "1280x800x24", "-nolisten", "tcp"}, dir / "xvfb.out", dir / "xvfb.err");
-  ASSERT_TRUE(xvfb.started());
-  for (int i = 0; i < 100 && !fs::exists("/tmp/.X11-unix/X" + std::to_string(number)); ++i) sleep_s(0.1);
-  ASSERT_TRUE(fs::exists("/tmp/.X11-unix/X" + std::to_string(number))) << "Xvfb did not start";
+  static inline std::string display_;
+  static inline Child* xvfb_ = nullptr;
+};
+
+TEST_F(ViewWindow, DraggingTheCanWithTheMouseMovesItAndTheRobotFollows) {
+  const fs::path dir = fresh_dir("drag");
+  const std::string display = display_;
 
   // The viewer on the demo scene.
-  setenv("DISPLAY", display.c_str(), 1);
   const std::string scene = std::string(THORGRASP_SOURCE_DIR) + "/scenes/pringles_push.json";
   Child viewer({THORGRASP_BINARY, "view", scene, "--status", (dir / "status.json").string(), "--log",
                 (dir / "log.jsonl").string(), "--save-dir", (dir / "saved").string()},
                dir / "stdout.txt", dir / "stderr.txt");
   ASSERT_TRUE(viewer.started());
-  std::optional<json> status;
-  for (int i = 0; i < 600; ++i) {  // up to a minute for the window and the first second of simulation
-    status = read_json(dir / "status.json");
-    if (status && (*status)["t_s"].get<double>() > 0.5) break;
-    sleep_s(0.1);
-  }
+  const std::optional<json> status = wait_for_status(dir / "status.json", 0.5);
   ASSERT_TRUE(status && (*status)["t_s"].get<double>() > 0.5) << "the viewer did not start simulating";
   const std::string window = xdotool_output(display, "search --sync --name \"thorgrasp view\"");
   ASSERT_FALSE(window.empty()) << "no window named \"thorgrasp view\"";
@@ -167,7 +194,6 @@ TEST(ViewWindow, DraggingTheCanWithTheMouseMovesItAndTheRobotFollows) {
   const std::optional<int> code = viewer.wait(30.0);
   ASSERT_TRUE(code.has_value()) << "the viewer did not quit on Esc";
   EXPECT_EQ(*code, 0);
-  xvfb.terminate();
 
   // The screenshot (read back from the window) shows the scene: not blank, the table's brown present.
   const cv::Mat shot = cv::imread((dir / "saved/screenshot_1.png").string());
@@ -220,6 +246,58 @@ TEST(ViewWindow, DraggingTheCanWithTheMouseMovesItAndTheRobotFollows) {
   // The input latency was measured (it is reported, not asserted: a timed figure).
   const json final_status = *read_json(dir / "status.json");
   EXPECT_GT(final_status["input_latency_ms"]["count"].get<int>(), 10);
+}
+
+TEST_F(ViewWindow, AReplayShowsTheLoggedFramesAndScrubsWithTheKeysAndTheBar) {
+  // A 2-second log of `run`, replayed: End shows its last frame, Home its first, a click at the
+  // middle of the timeline bar the frame at the middle of the episode; nothing is simulated.
+  const fs::path dir = fresh_dir("replay");
+  const std::string scene = std::string(THORGRASP_SOURCE_DIR) + "/scenes/pringles_push.json";
+  ASSERT_EQ(std::system((std::string(THORGRASP_BINARY) + " run " + scene + " --duration 2 --quiet --log " +
+                         (dir / "run.jsonl").string() + " > /dev/null").c_str()),
+            0);
+  const std::vector<json> log = read_lines(dir / "run.jsonl");
+  ASSERT_EQ(log.size(), 60u);
+  const double last_t = log.back()["t"].get<double>();
+
+  Child viewer({THORGRASP_BINARY, "view", scene, "--replay", (dir / "run.jsonl").string(), "--status",
+                (dir / "status.json").string(), "--save-dir", (dir / "saved").string()},
+               dir / "stdout.txt", dir / "stderr.txt");
+  ASSERT_TRUE(viewer.started());
+  std::optional<json> status = wait_for_status(dir / "status.json", -1.0);
+  ASSERT_TRUE(status) << "the replay did not start";
+  EXPECT_DOUBLE_EQ((*status)["t_s"].get<double>(), 0.0);
+  const std::string window = xdotool_output(display_, "search --sync --name \"thorgrasp view\"");
+  ASSERT_FALSE(window.empty());
+
+  const auto shown_t = [&] {
+    sleep_s(1.2);  // the status is rewritten twice a second
+    return (*read_json(dir / "status.json"))["t_s"].get<double>();
+  };
+  xdotool(display_, "key --window " + window + " End");
+  EXPECT_DOUBLE_EQ(shown_t(), last_t);
+  xdotool(display_, "key --window " + window + " Home");
+  EXPECT_DOUBLE_EQ(shown_t(), 0.0);
+  xdotool(display_, "key --window " + window + " Right Right Right");
+  EXPECT_DOUBLE_EQ(shown_t(), log[3]["t"].get<double>());
+  // The bar spans the 3-D view (960 px wide, 12 px margins) 21 px above its bottom edge.
+  xdotool(display_, "mousemove --window " + window + " " + std::to_string(12 + 936 / 2) + " " + std::to_string(720 - 21));
+  xdotool(display_, "click 1");
+  EXPECT_NEAR(shown_t(), 0.5 * last_t, 0.05);
+  // The can is where the log has it at that frame: replayed, not simulated.
+  const json final_status = *read_json(dir / "status.json");
+  const double t = final_status["t_s"].get<double>();
+  bool found = false;
+  for (const json& line : log) {
+    if (line["t"].get<double>() != t) continue;
+    found = true;
+    EXPECT_EQ(final_status["objects"][0]["position"], line["objects"][0]["position"]);
+  }
+  EXPECT_TRUE(found) << "no logged frame at t = " << t;
+  xdotool(display_, "key --window " + window + " Escape");
+  const std::optional<int> code = viewer.wait(30.0);
+  ASSERT_TRUE(code.has_value());
+  EXPECT_EQ(*code, 0);
 }
 
 }  // namespace
