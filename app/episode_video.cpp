@@ -78,6 +78,19 @@ FrameOverlay gather_overlay(const Episode& episode, const SensedFrame& frame) {
       FrameOverlay::Candidates& shown = overlay.candidates.emplace_back();
       for (const grasp::GraspCandidate& candidate : c.observer.candidates()) shown.markers.push_back({candidate.T_world_tcp, candidate.usable()});
       shown.chosen = c.controller.chosen().value_or(-1);
+      // The TCP along T, each joint-space segment in 8 steps.
+      const std::vector<Eigen::VectorXd>& T = c.controller.approach_path();
+      grasp::Kinematics kin(m.robots[m.controlled[i].robot], m.scene.robots[m.controlled[i].robot].T_world_base);
+      for (std::size_t k = 0; k + 1 < T.size(); ++k) {
+        for (int j = 0; j < 8; ++j) {
+          kin.update(T[k] + (j / 8.0) * (T[k + 1] - T[k]));
+          shown.path_world.push_back(kin.tcp_pose().translation());
+        }
+      }
+      if (!T.empty()) {
+        kin.update(T.back());
+        shown.path_world.push_back(kin.tcp_pose().translation());
+      }
     }
     char text[160];
     std::snprintf(text, sizeof text, "%s: %s%s  retries %d  backsteps %d", m.scene.robots[m.controlled[i].robot].name.c_str(),
@@ -101,7 +114,10 @@ FrameOverlay gather_overlay(const Episode& episode, const SensedFrame& frame) {
 }
 
 void draw_overlay(cv::Mat& bgr, const perception::CameraModel& camera, const FrameOverlay& overlay, bool tracking_camera) {
-  for (const FrameOverlay::Candidates& c : overlay.candidates) draw_candidates(bgr, camera, c.markers, c.chosen, 0.04);
+  for (const FrameOverlay::Candidates& c : overlay.candidates) {
+    draw_path(bgr, camera, c.path_world);
+    draw_candidates(bgr, camera, c.markers, c.chosen, 0.04);
+  }
   if (tracking_camera && overlay.track) {
     draw_tracking(bgr, overlay.track->result, camera, overlay.track->T_world_estimate, overlay.track->T_world_true, 0.06);
   }

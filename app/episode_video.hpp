@@ -32,6 +32,7 @@ struct FrameOverlay {
   struct Candidates {
     std::vector<CandidateMarker> markers;
     int chosen = -1;
+    std::vector<Eigen::Vector3d> path_world;  ///< the TCP along the backstepping path T (q0 -> q*)
   };
   std::vector<Candidates> candidates;  ///< of the robots approaching a grasp
   struct Track {

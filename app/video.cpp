@@ -2,6 +2,7 @@
 
 #include <cstdio>
 #include <opencv2/imgproc.hpp>
+#include <optional>
 #include <stdexcept>
 
 namespace thorgrasp::app {
@@ -113,6 +114,22 @@ void draw_candidates(cv::Mat& bgr, const perception::CameraModel& camera, const 
       const Eigen::Vector2d uv = camera.project(p);
       cv::circle(bgr, cv::Point2d(uv.x(), uv.y()), 7, cv::Scalar(0, 220, 255), 2, cv::LINE_AA);
     }
+  }
+}
+
+void draw_path(cv::Mat& bgr, const perception::CameraModel& camera, const std::vector<Eigen::Vector3d>& points_world) {
+  const Eigen::Isometry3d T_cam_world = camera.T_world_cam.inverse();
+  std::optional<cv::Point2d> previous;
+  for (const Eigen::Vector3d& p : points_world) {
+    const Eigen::Vector3d c = T_cam_world * p;
+    if (c.z() <= 0.01) {
+      previous.reset();
+      continue;
+    }
+    const Eigen::Vector2d uv = camera.project(c);
+    const cv::Point2d point(uv.x(), uv.y());
+    if (previous) cv::line(bgr, *previous, point, cv::Scalar(230, 220, 60), 1, cv::LINE_AA);
+    previous = point;
   }
 }
 

@@ -56,5 +56,7 @@ struct CandidateMarker {
 };
 void draw_candidates(cv::Mat& bgr, const perception::CameraModel& camera, const std::vector<CandidateMarker>& candidates,
                      int chosen, double axis_m);
+/// Draws a world polyline (the TCP along the backstepping path T) as a thin cyan line.
+void draw_path(cv::Mat& bgr, const perception::CameraModel& camera, const std::vector<Eigen::Vector3d>& points_world);
 
 }  // namespace thorgrasp::app

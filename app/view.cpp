@@ -204,8 +204,14 @@ class Viewer {
     if (window_) glfwDestroyWindow(window_);
   }
 
+  /// Draws the first frame (the renderers' shaders compile on it), before the simulation starts.
+  void first_frame() {
+    glfwPollEvents();
+    draw();
+  }
+
   void loop() {
-    auto last_draw = Clock::now() - std::chrono::seconds(1);
+    auto last_draw = Clock::now();
     auto last_status = Clock::now();
     while (!glfwWindowShouldClose(window_) && !quit_) {
       // At most 30 frames a second; while the mouse pulls, up to 60, so that a move shows soon.
@@ -471,9 +477,7 @@ class Viewer {
     const perception::CameraModel camera = view_camera();
     cv::Mat image(window, CV_8UC3, cv::Scalar(20, 20, 20));
     cv::Mat view3d = view_->render_clean(camera, frame.world, physics::RenderImages::Colour).frame.rgb;
-    if (frame.camera && show_candidates_) {
-      for (const FrameOverlay::Candidates& c : frame.camera->overlay.candidates) draw_candidates(view3d, camera, c.markers, c.chosen, 0.04);
-    }
+    if (frame.camera && show_candidates_) draw_overlay(view3d, camera, frame.camera->overlay, false);
     draw_grab(view3d, camera, frame);
     if (replay_) draw_slider(view3d, frame);
     view3d.copyTo(image(cv::Rect(0, 0, view3d.cols, view3d.rows)));
@@ -741,6 +745,7 @@ int run_view(const std::filesystem::path& scene_file, const ViewOptions& options
   json result;
   {
     Viewer viewer(&session, nullptr, options, "thorgrasp view: " + scene_file.filename().string());
+    viewer.first_frame();  // the clock starts when the window shows the scene
     session.start();
     viewer.loop();
     session.stop();

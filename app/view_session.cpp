@@ -290,7 +290,7 @@ void ViewSession::simulate() {
     bool paused = options_.paused;
     double speed = options_.speed;
     int steps_asked = 0;
-    const auto wall_start = Clock::now();
+    auto wall_start = Clock::now();
     Clock::time_point anchor_wall = Clock::now();
     double anchor_sim = 0.0;
     std::deque<std::pair<Clock::time_point, double>> recent;  // (wall, sim) of the last second of running
@@ -474,6 +474,7 @@ void ViewSession::simulate() {
       std::unique_lock lock(mutex_);
       changed_.wait(lock, [&] { return started_ || stop_; });
     }
+    wall_start = Clock::now();  // the summary's wall time: from the first tick (run's also counts building the episode)
     reanchor();
 
     for (;;) {

@@ -203,6 +203,7 @@ void GraspController::approach(const GraspInput& in, const GraspObserver& observ
   const MotionStep m = wait_at_standoff
                            ? motion_.step(q_cmd_, approach_.q_pre, approach_.detour, &*in.object, in.environment, dt_s)   // T = q0 -> [detour] -> q_pre
                            : motion_.step(q_cmd_, approach_.q_star, via, &*in.object, in.environment, dt_s);
+  approach_.path = std::move(T);
   // The final approach at the pre-grasp TCP speed (within the joint limits of the step).
   q_cmd_ = final_segment && !wait_at_standoff ? tcp_speed_limited(m.q_next, config_.pregrasp_speed_mps, dt_s) : m.q_next;
   out.backstep = m.backstep;

@@ -120,6 +120,9 @@ class GraspController {
   std::optional<double> time_lifted_s() const { return time_lifted_s_; }   ///< first time the lift completed
   const std::vector<double>& carry_plan_ms() const { return carry_.plan_ms; }   ///< wall time of each carry plan
   std::optional<int> chosen() const { return approach_.chosen; }       ///< the candidate being followed
+  /// The joint-space path T (q0 -> via... -> q*) the backstepping controller followed on the last
+  /// approach or pre-grasp tick (stale in the other phases).
+  const std::vector<Eigen::VectorXd>& approach_path() const { return approach_.path; }
   const Kinematics& kinematics() const { return kin_; }
   const GraspConfig& config() const { return config_; }
   /// The kinematic map while the robot holds the object: T_world_tcp(q) * T_tcp_object (captured
@@ -199,6 +202,7 @@ class GraspController {
     double given_up_s = -1e9;              // when the last one was given up
     Eigen::VectorXd q_star, q_pre;
     std::vector<Eigen::VectorXd> via;                                     // the pre-grasp path of the target
+    std::vector<Eigen::VectorXd> path;                                    // T of the last approach tick: q0 -> via... -> q*
     Eigen::Isometry3d T_world_tcp_target = Eigen::Isometry3d::Identity();  // the grasp pose being approached
     double no_grasp_since_s = -1.0;
   } approach_;
