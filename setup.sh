@@ -8,7 +8,7 @@ packages=(
   libegl-dev libegl-mesa0 libgl1-mesa-dri libgl-dev libgles-dev
   libassimp-dev liburdfdom-dev nlohmann-json3-dev libcli11-dev
   libgtest-dev libgmock-dev libbenchmark-dev ffmpeg libglfw3-dev
-  xvfb xdotool
+  xvfb xdotool slurm-wlm munge
 )
 export DEBIAN_FRONTEND=noninteractive
 apt-get update -qq

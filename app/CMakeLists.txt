@@ -15,6 +15,7 @@ add_library(thorgrasp_app
   episode_summary.cpp
   episode_video.cpp
   metrics.cpp
+  output.cpp
   plot.cpp
   run.cpp
   scene_json.cpp

@@ -95,6 +95,17 @@ int main(int argc, char** argv) {
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
   stress->add_flag("--quiet,-q", stress_quiet, "no progress on stderr");
+  stress->add_flag("--resume", stress_options.resume,
+                   "keep the episodes --out holds of this same campaign (scene, build, settings) and run the others");
+  std::string stress_shard;
+  stress->add_option("--shard", stress_shard, "run only shard K of N (episode i belongs to shard i % N): K/N");
+
+  // thorgrasp merge DIR... --out DIR
+  std::vector<std::string> merge_dirs;
+  std::string merge_out;
+  CLI::App* merge = cli.add_subcommand("merge", "combine the shard folders of one stress campaign into one");
+  merge->add_option("shards", merge_dirs, "the shards' --out folders")->required();
+  merge->add_option("--out", merge_out, "the merged campaign's folder")->required();
 
   // thorgrasp view SCENE [--seed] [--randomize] [--paused] [--speed] [--record] [--log] [--status] [--save-dir] [--headless-steps]
   std::string view_scene, view_tracker = "thor-gicp", view_log, view_record, view_status;
@@ -187,9 +198,17 @@ int main(int argc, char** argv) {
       }
       stress_options.duration_s = stress_duration;
       stress_options.progress = !stress_quiet;
+      if (!stress_shard.empty()) stress_options.shard = app::parse_shard(stress_shard);
       app::validate_stress_scene(stress_scene, stress_options);
       nlohmann::json result = app::run_stress(stress_scene, stress_options);
       result.erase("per_episode");  // the per-episode rows are in the files
+      std::cout << result.dump(2) << std::endl;
+      return 0;
+    }
+    if (*merge) {
+      std::vector<std::filesystem::path> shards(merge_dirs.begin(), merge_dirs.end());
+      nlohmann::json result = app::merge_campaigns(shards, merge_out);
+      result.erase("per_episode");
       std::cout << result.dump(2) << std::endl;
       return 0;
     }

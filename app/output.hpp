@@ -19,6 +19,12 @@ inline std::ofstream open_output(const std::filesystem::path& file, const std::s
   return out;
 }
 
+/// Writes `content` to `file` so that the file is either absent, as before, or complete: written to
+/// FILE.partial, flushed to disk (fsync), renamed over FILE, the folder flushed. A process killed at
+/// any moment leaves no torn FILE. Creates the folder; throws std::runtime_error naming the file and
+/// `what`.
+void write_atomically(const std::filesystem::path& file, const std::string& content, const std::string& what);
+
 /// A vector as a JSON array.
 inline nlohmann::json vec_json(const Eigen::VectorXd& v) { return std::vector<double>(v.data(), v.data() + v.size()); }
 

@@ -45,7 +45,7 @@ nlohmann::json run_episode(const Scene& scene, const RunOptions& options) {
     summary["video"] = video->summary();
     summary["stages_ms"].update(video->stage_times());
   }
-  if (options.summary) open_output(*options.summary, "summary") << summary.dump(2) << '\n';
+  if (options.summary) write_atomically(*options.summary, summary.dump(2) + '\n', "summary");  // complete or absent
   return summary;
 }
 

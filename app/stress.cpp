@@ -159,8 +159,107 @@ std::optional<json> read_summary(const fs::path& file) {
   }
 }
 
+// FNV-1a (64 bit) of a file's bytes, as hex: what identifies a scene file's content and a build.
+std::string fnv1a_file(const fs::path& file) {
+  std::ifstream in(file, std::ios::binary);
+  if (!in) throw std::runtime_error(file.string() + ": cannot read it to identify the campaign");
+  std::uint64_t h = 1469598103934665603ull;
+  char buffer[1 << 16];
+  while (in.read(buffer, sizeof buffer) || in.gcount() > 0) {
+    for (std::streamsize i = 0; i < in.gcount(); ++i) h = (h ^ static_cast<unsigned char>(buffer[i])) * 1099511628211ull;
+  }
+  char text[17];
+  std::snprintf(text, sizeof text, "%016llx", static_cast<unsigned long long>(h));
+  return text;
+}
+
+// The record of an episode whose child did not finish (the child writes the summary of one that did).
+fs::path crash_record(const fs::path& out, std::uint64_t seed) {
+  return out / "episodes" / ("seed_" + std::to_string(seed) + ".crash.json");
+}
+
+// The episode indices of a campaign that a shard runs.
+std::vector<std::size_t> shard_indices(int episodes, const std::optional<Shard>& shard) {
+  std::vector<std::size_t> out;
+  for (int i = 0; i < episodes; ++i) {
+    if (!shard || i % shard->count == shard->index) out.push_back(static_cast<std::size_t>(i));
+  }
+  return out;
+}
+
+// What a folder already holds of an episode: its summary, or a crash not caused from outside.
+// nullopt when the episode must run (no record, a torn one, or one killed from outside).
+std::optional<EpisodeRecord> recorded(const fs::path& out, std::uint64_t seed) {
+  EpisodeRecord r;
+  r.seed = seed;
+  r.summary_file = "episodes/seed_" + std::to_string(seed) + ".json";
+  if (auto summary = read_summary(out / r.summary_file)) {
+    r.summary = std::move(summary);
+  } else if (auto crash = read_summary(crash_record(out, seed)); crash && !crash->value("interrupted", true)) {
+    r.exit_code = crash->value("exit_code", -1);
+    r.crash = crash->value("crash", std::string("crashed"));
+  } else {
+    return std::nullopt;
+  }
+  const fs::path video = out / "videos" / ("seed_" + std::to_string(seed) + ".mp4");
+  std::error_code ignored;
+  if (fs::exists(video, ignored)) r.video = fs::relative(video, out).string();
+  return r;
+}
+
+// The keys of two campaign identities that differ (the scene's path and the shard aside).
+std::vector<std::string> identity_differences(const json& a, const json& b) {
+  std::vector<std::string> keys;
+  for (const auto& [key, value] : a.items()) {
+    if (key == "scene" || key == "shard") continue;
+    if (!b.contains(key) || b.at(key) != value) keys.push_back(key);
+  }
+  for (const auto& [key, value] : b.items()) {
+    if (key != "scene" && key != "shard" && !a.contains(key)) keys.push_back(key);
+  }
+  return keys;
+}
+
+std::string describe_differences(const json& a, const json& b, const std::vector<std::string>& keys) {
+  std::string text;
+  for (const std::string& key : keys) {
+    text += (text.empty() ? "" : "; ") + key + " " + (a.contains(key) ? a.at(key).dump() : "absent") + " vs " +
+            (b.contains(key) ? b.at(key).dump() : "absent");
+  }
+  return text;
+}
+
 }  // namespace
 
+Shard parse_shard(const std::string& text) {
+  Shard shard;
+  char tail = 0;
+  if (std::sscanf(text.c_str(), "%d/%d%c", &shard.index, &shard.count, &tail) != 2 || shard.count < 1 || shard.index < 0 ||
+      shard.index >= shard.count) {
+    throw std::invalid_argument("--shard: expected K/N with 0 <= K < N, got \"" + text + "\"");
+  }
+  return shard;
+}
+
+std::pair<double, double> wilson95(int successes, int trials) {
+  if (trials <= 0) return {0.0, 1.0};
+  const double z = 1.959963984540054, n = trials, p = successes / n;
+  const double centre = (p + z * z / (2 * n)) / (1 + z * z / n);
+  const double half = z * std::sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n);
+  return {std::max(0.0, centre - half), std::min(1.0, centre + half)};
+}
+
+json campaign_identity(const fs::path& scene_file, const StressOptions& options) {
+  return {{"scene", fs::absolute(scene_file).lexically_normal().string()},
+          {"scene_fnv1a", fnv1a_file(scene_file)},
+          {"build_fnv1a", fnv1a_file(options.binary)},
+          {"episodes", options.episodes},
+          {"first_seed", options.first_seed},
+          {"randomized", options.randomize},
+          {"duration_s", options.duration_s ? json(*options.duration_s) : json(nullptr)},
+          {"episode_timeout_s", options.episode_timeout_s},
+          {"shard", options.shard ? json{options.shard->index, options.shard->count} : json(nullptr)}};
+}
 
 json aggregate_stress(const StressRunInfo& info, const std::vector<EpisodeRecord>& episodes) {
   std::vector<const EpisodeRecord*> ordered;
@@ -169,6 +268,7 @@ json aggregate_stress(const StressRunInfo& info, const std::vector<EpisodeRecord
 
   int successes = 0;
   std::map<std::string, int> failures;
+  std::map<std::string, std::vector<std::uint64_t>> failure_seeds;
   std::vector<double> times_s, retries, backsteps, tracking_median_m, control_p95_ms, wall_s;
   json per_episode = json::array();
   for (const EpisodeRecord* e : ordered) {
@@ -178,6 +278,7 @@ json aggregate_stress(const StressRunInfo& info, const std::vector<EpisodeRecord
     // A crashed episode: no metrics, failure "crashed" and why.
     if (crashed) {
       ++failures[kCrashed];
+      failure_seeds[kCrashed].push_back(e->seed);
       row.update({{"success", false},
                   {"failure", kCrashed},
                   {"crash", e->crash.empty() ? "exit code " + std::to_string(e->exit_code) : e->crash},
@@ -202,6 +303,7 @@ json aggregate_stress(const StressRunInfo& info, const std::vector<EpisodeRecord
                 : s.contains("success")                               ? "unknown"
                                                                       : "no_grasp_task";
       ++failures[failure];
+      failure_seeds[failure].push_back(e->seed);
     }
     const auto time_s = success ? number_at(s, "/time_to_grasp_s") : std::nullopt;
     const auto n_retries = number_at(s, "/retries");
@@ -231,8 +333,10 @@ json aggregate_stress(const StressRunInfo& info, const std::vector<EpisodeRecord
 
   // The header and the distributions.
   const auto n = static_cast<int>(ordered.size());
-  json failure_counts = json::object();
+  json failure_counts = json::object(), seeds_of = json::object();
   for (const auto& [reason, count] : failures) failure_counts[reason] = count;
+  for (const auto& [reason, seeds] : failure_seeds) seeds_of[reason] = seeds;
+  const auto [low, high] = wilson95(successes, n);
   const json tracking = distribution(tracking_median_m);
   const json control = distribution(control_p95_ms);
   const json episode_wall = distribution(wall_s);
@@ -242,7 +346,9 @@ json aggregate_stress(const StressRunInfo& info, const std::vector<EpisodeRecord
           {"randomized", info.randomized},
           {"successes", successes},
           {"success_rate", n > 0 ? static_cast<double>(successes) / n : 0.0},
+          {"wilson95", {low, high}},
           {"failures", failure_counts},
+          {"failure_seeds", seeds_of},
           {"time_to_grasp_s", distribution(times_s)},
           {"retries", mean_max(retries)},
           {"backsteps", mean_max(backsteps)},
@@ -250,6 +356,8 @@ json aggregate_stress(const StressRunInfo& info, const std::vector<EpisodeRecord
           {"control_ms_per_tick_p95", {{"max", control["max"]}}},
           {"episode_wall_time_s", {{"median", episode_wall["median"]}, {"max", episode_wall["max"]}}},
           {"wall_s", info.wall_s},
+          {"episodes_per_minute", info.episodes_per_minute},
+          {"shard", info.shard ? json{info.shard->index, info.shard->count} : json(nullptr)},
           {"per_episode", per_episode}};
 }
 
@@ -293,20 +401,58 @@ void validate_stress_scene(const fs::path& scene_file, const StressOptions& opti
 json run_stress(const fs::path& scene_file, const StressOptions& options) {
   if (options.episodes < 1) throw std::invalid_argument("--episodes must be at least 1");
   if (options.jobs < 1) throw std::invalid_argument("--jobs must be at least 1");
+  if (options.shard && (options.shard->count < 1 || options.shard->index < 0 || options.shard->index >= options.shard->count)) {
+    throw std::invalid_argument("--shard: expected K/N with 0 <= K < N");
+  }
   const Clock::time_point started = Clock::now();
   const fs::path episodes_dir = options.out / "episodes";
   const fs::path videos_dir = options.out / "videos";
+
+  // The campaign: a resume must find the same one in the folder.
+  const json identity = campaign_identity(scene_file, options);
+  const fs::path campaign_file = options.out / "campaign.json";
+  if (options.resume && fs::exists(campaign_file)) {
+    const std::optional<json> existing = read_summary(campaign_file);
+    if (!existing) throw std::invalid_argument(campaign_file.string() + ": not a campaign description; remove it or use another --out");
+    if (const auto keys = identity_differences(*existing, identity); !keys.empty()) {
+      throw std::invalid_argument(options.out.string() + " holds another campaign (" +
+                                  describe_differences(*existing, identity, keys) + "): --resume needs the same scene, build and settings");
+    }
+    if (existing->at("shard") != identity.at("shard")) {
+      throw std::invalid_argument(options.out.string() + " holds shard " + existing->at("shard").dump() + ", not " +
+                                  identity.at("shard").dump());
+    }
+  }
   fs::create_directories(episodes_dir);
   if (options.video_failures) fs::create_directories(videos_dir);
+  write_atomically(campaign_file, identity.dump(2) + '\n', "campaign description");
 
-  // One record per seed, filled as the children end.
-  std::vector<EpisodeRecord> records(static_cast<std::size_t>(options.episodes));
-  std::deque<Task> queue;
+  // One record per episode of the shard, filled as the children end (or kept from before on a resume).
+  const std::vector<std::size_t> indices = shard_indices(options.episodes, options.shard);
+  std::vector<EpisodeRecord> records(indices.size());
+  std::deque<Task> queue, video_reruns;  // the episodes to run in seed order, then the video re-runs
+  int kept = 0;
   for (std::size_t i = 0; i < records.size(); ++i) {
-    records[i].seed = options.first_seed + i;
-    records[i].summary_file = "episodes/seed_" + std::to_string(records[i].seed) + ".json";
+    const std::uint64_t seed = options.first_seed + indices[i];
+    if (options.resume) {
+      if (std::optional<EpisodeRecord> before = recorded(options.out, seed)) {
+        records[i] = std::move(*before);
+        ++kept;
+        const bool failed = !records[i].summary || !summary_success(*records[i].summary);
+        if (failed && options.video_failures && !records[i].video) video_reruns.push_back({i, true});
+        continue;
+      }
+    }
+    records[i].seed = seed;
+    records[i].summary_file = "episodes/seed_" + std::to_string(seed) + ".json";
     queue.push_back({i, false});
   }
+  queue.insert(queue.end(), video_reruns.begin(), video_reruns.end());
+  if (options.progress && options.resume) {
+    std::fprintf(stderr, "stress: resuming %s: %d of %zu episodes recorded, %zu to run\n", options.out.c_str(), kept,
+                 records.size(), records.size() - static_cast<std::size_t>(kept));
+  }
+  const int to_run = static_cast<int>(records.size()) - kept;
 
   int done = 0, successes = 0;
   std::map<pid_t, Running> running;
@@ -343,6 +489,18 @@ json run_stress(const fs::path& scene_file, const StressOptions& options) {
     record.exit_code = exit_code;
     record.crash = crash;
     record.summary = std::move(summary);
+    // A crash is recorded too (the child wrote nothing); one killed from outside (not by our
+    // timeout: a kill, a preemption) is marked so that a resume runs it again.
+    const fs::path crash_file = crash_record(options.out, record.seed);
+    if (!crash.empty()) {
+      const bool interrupted = !r.timed_out && WIFSIGNALED(status) &&
+                               (WTERMSIG(status) == SIGKILL || WTERMSIG(status) == SIGTERM || WTERMSIG(status) == SIGINT);
+      write_atomically(crash_file,
+                       json{{"seed", record.seed}, {"exit_code", exit_code}, {"crash", crash}, {"interrupted", interrupted}}.dump(2) + '\n',
+                       "crash record");
+    } else {
+      fs::remove(crash_file, ignored);
+    }
     const bool success = crash.empty() && summary_success(*record.summary);
     ++done;
     successes += success ? 1 : 0;
@@ -356,9 +514,9 @@ json run_stress(const fs::path& scene_file, const StressOptions& options) {
         outcome += f.is_string() ? f.get<std::string>() : "unknown";
       }
       const double elapsed_s = wall_since(started);
-      const double eta_s = elapsed_s / done * (options.episodes - done);
-      std::fprintf(stderr, "stress: %d/%d done, %d successes | seed %llu: %s | elapsed %s, ETA %s\n", done,
-                   options.episodes, successes, static_cast<unsigned long long>(record.seed), outcome.c_str(),
+      const double eta_s = elapsed_s / done * (to_run - done);
+      std::fprintf(stderr, "stress: %d/%d done, %d successes | seed %llu: %s | elapsed %s, ETA %s\n", kept + done,
+                   static_cast<int>(records.size()), successes, static_cast<unsigned long long>(record.seed), outcome.c_str(),
                    format_duration(elapsed_s).c_str(), format_duration(eta_s).c_str());
     }
   };
@@ -373,7 +531,7 @@ json run_stress(const fs::path& scene_file, const StressOptions& options) {
         const fs::path dir = task.video_rerun ? videos_dir : episodes_dir;
         Running r{task, Clock::now(), dir / (stem + ".json"), dir / (stem + ".log")};
         std::error_code ignored;
-        fs::remove(r.summary, ignored);  // a stale summary from an earlier run must not count
+        fs::remove(r.summary, ignored);  // a stale (or torn) summary from an earlier run must not count
         std::optional<fs::path> video;
         if (task.video_rerun) video = videos_dir / (stem + ".mp4");
         const pid_t pid = spawn_episode(options, scene_file, records[task.episode].seed, r.summary, r.log, video);
@@ -416,10 +574,97 @@ json run_stress(const fs::path& scene_file, const StressOptions& options) {
   }
 
   // The aggregate and the table.
-  const StressRunInfo info{scene_file.string(), options.first_seed, options.randomize, wall_since(started)};
+  const double wall_s = wall_since(started);
+  const StressRunInfo info{scene_file.string(), options.first_seed, options.randomize, wall_s,
+                           wall_s > 0.0 ? 60.0 * done / wall_s : 0.0, options.shard};
   const json aggregate = aggregate_stress(info, records);
-  open_output(options.out / "summary.json", "stress summary") << aggregate.dump(2) << '\n';
-  open_output(options.out / "episodes.csv", "episode table") << stress_csv(aggregate);
+  write_atomically(options.out / "summary.json", aggregate.dump(2) + '\n', "stress summary");
+  write_atomically(options.out / "episodes.csv", stress_csv(aggregate), "episode table");
+  return aggregate;
+}
+
+json merge_campaigns(const std::vector<fs::path>& shards, const fs::path& out) {
+  if (shards.empty()) throw std::invalid_argument("merge: no shard folders given");
+  // Every folder a shard of one campaign, each shard once, none missing.
+  std::vector<json> identities, summaries;
+  for (const fs::path& dir : shards) {
+    const std::optional<json> identity = read_summary(dir / "campaign.json");
+    if (!identity) throw std::invalid_argument(dir.string() + ": no campaign.json: not a folder `thorgrasp stress` wrote");
+    const std::optional<json> summary = read_summary(dir / "summary.json");
+    if (!summary) throw std::invalid_argument(dir.string() + ": no summary.json: the shard did not finish (run it again with --resume)");
+    if (!identities.empty()) {
+      if (const auto keys = identity_differences(identities.front(), *identity); !keys.empty()) {
+        throw std::invalid_argument(dir.string() + " is not a shard of the campaign of " + shards.front().string() + " (" +
+                                    describe_differences(identities.front(), *identity, keys) + ")");
+      }
+    }
+    identities.push_back(*identity);
+    summaries.push_back(*summary);
+  }
+  const json& first = identities.front();
+  const int count = first.at("shard").is_null() ? 1 : first.at("shard").at(1).get<int>();
+  std::map<int, fs::path> by_index;
+  for (std::size_t k = 0; k < shards.size(); ++k) {
+    const json& shard = identities[k].at("shard");
+    const int n = shard.is_null() ? 1 : shard.at(1).get<int>(), index = shard.is_null() ? 0 : shard.at(0).get<int>();
+    if (n != count) {
+      throw std::invalid_argument(shards[k].string() + " is a shard of " + std::to_string(n) + ", " + shards.front().string() +
+                                  " of " + std::to_string(count));
+    }
+    if (!by_index.emplace(index, shards[k]).second) {
+      throw std::invalid_argument(shards[k].string() + " and " + by_index.at(index).string() + " are both shard " +
+                                  std::to_string(index) + "/" + std::to_string(count));
+    }
+  }
+  std::string missing;
+  for (int index = 0; index < count; ++index) {
+    if (!by_index.contains(index)) missing += (missing.empty() ? "" : ", ") + std::to_string(index) + "/" + std::to_string(count);
+  }
+  if (!missing.empty()) throw std::invalid_argument("merge: shard " + missing + " missing");
+
+  // The records of every episode, copied into `out` with their logs and videos.
+  const int episodes = first.at("episodes").get<int>();
+  const std::uint64_t first_seed = first.at("first_seed").get<std::uint64_t>();
+  std::vector<EpisodeRecord> records;
+  fs::create_directories(out / "episodes");
+  for (int i = 0; i < episodes; ++i) {
+    const std::uint64_t seed = first_seed + static_cast<std::uint64_t>(i);
+    const fs::path& dir = by_index.at(i % count);
+    std::optional<EpisodeRecord> record = recorded(dir, seed);
+    if (!record) {
+      throw std::invalid_argument(dir.string() + ": episode seed " + std::to_string(seed) +
+                                  " has no record (run the shard again with --resume)");
+    }
+    const std::string stem = "seed_" + std::to_string(seed);
+    for (const fs::path relative : {fs::path("episodes") / (stem + ".json"), fs::path("episodes") / (stem + ".crash.json"),
+                                     fs::path("episodes") / (stem + ".log"), fs::path("videos") / (stem + ".mp4"),
+                                     fs::path("videos") / (stem + ".json")}) {
+      if (!fs::exists(dir / relative)) continue;
+      fs::create_directories((out / relative).parent_path());
+      if (fs::absolute(dir / relative) != fs::absolute(out / relative)) {
+        fs::copy_file(dir / relative, out / relative, fs::copy_options::overwrite_existing);
+      }
+    }
+    records.push_back(std::move(*record));
+  }
+
+  // The campaign as one: the shards ran side by side, so its wall time is the longest shard's and
+  // its rate the sum of theirs.
+  double wall_s = 0.0, per_minute = 0.0;
+  for (const json& s : summaries) {
+    wall_s = std::max(wall_s, s.value("wall_s", 0.0));
+    per_minute += s.value("episodes_per_minute", 0.0);
+  }
+  json identity = first;
+  identity["shard"] = nullptr;
+  identity["merged_from"] = json::array();
+  for (const fs::path& dir : shards) identity["merged_from"].push_back(fs::absolute(dir).lexically_normal().string());
+  write_atomically(out / "campaign.json", identity.dump(2) + '\n', "campaign description");
+  const StressRunInfo info{summaries.front().value("scene", first.at("scene").get<std::string>()), first_seed,
+                           first.at("randomized").get<bool>(), wall_s, per_minute, std::nullopt};
+  const json aggregate = aggregate_stress(info, records);
+  write_atomically(out / "summary.json", aggregate.dump(2) + '\n', "stress summary");
+  write_atomically(out / "episodes.csv", stress_csv(aggregate), "episode table");
   return aggregate;
 }
 

@@ -24,6 +24,7 @@ thorgrasp_add_test(world_test physics/world_test.cpp thorgrasp_physics thorgrasp
 thorgrasp_add_test(robot_description_test physics/robot_description_test.cpp thorgrasp_physics thorgrasp_grasp)
 thorgrasp_add_test(run_test app/run_test.cpp nlohmann_json::nlohmann_json opencv_videoio opencv_core)
 thorgrasp_add_test(stress_test app/stress_test.cpp thorgrasp_app)
+thorgrasp_add_test(slurm_test app/slurm_test.cpp nlohmann_json::nlohmann_json)
 thorgrasp_add_test(episode_test app/episode_test.cpp thorgrasp_app opencv_videoio opencv_core)
 thorgrasp_add_test(view_session_test app/view_session_test.cpp thorgrasp_app)
 thorgrasp_add_test(view_window_test app/view_window_test.cpp nlohmann_json::nlohmann_json Eigen3::Eigen opencv_imgcodecs opencv_core)

@@ -3,14 +3,24 @@
 #include "app/stress.hpp"
 
 #include <gtest/gtest.h>
+#include <signal.h>
+#include <spawn.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
+#include <unistd.h>
 
+#include <chrono>
+#include <thread>
+
+#include <algorithm>
 #include <cstdlib>
+#include <fcntl.h>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
+
+extern char** environ;
 
 namespace {
 
@@ -181,7 +191,8 @@ esac)");
   options.binary = child;
   options.episode_timeout_s = 1.0;
   options.progress = false;
-  const json a = thorgrasp::app::run_stress("scene.json", options);
+  std::ofstream(dir / "scene.json") << "{}";  // the stand-in reads no scene; the campaign names it
+  const json a = thorgrasp::app::run_stress(dir / "scene.json", options);
 
   EXPECT_EQ(a.at("episodes"), 4);
   EXPECT_EQ(a.at("successes"), 1);
@@ -201,6 +212,154 @@ esac)");
   EXPECT_TRUE(fs::exists(options.out / "episodes" / "seed_1.json"));
   EXPECT_TRUE(fs::exists(options.out / "episodes" / "seed_2.log"));
   EXPECT_FALSE(fs::exists(options.out / "episodes" / "seed_1.log"));  // empty logs are removed
+}
+
+// A stand-in episode that writes a summary from its seed (success unless seed % 3 == 0) and notes
+// each run in runs.txt.
+fs::path counting_child(const fs::path& dir) {
+  return script(dir, "child.sh", "seed=\"\"; summary=\"\"\n"
+                                 "while [ $# -gt 0 ]; do\n"
+                                 "  case \"$1\" in --seed) seed=\"$2\"; shift;; --summary) summary=\"$2\"; shift;; esac; shift\n"
+                                 "done\n"
+                                 "echo $seed >> " + (dir / "runs.txt").string() + "\n"
+                                 "if [ $((seed % 3)) -eq 0 ]; then\n"
+                                 "  echo '{\"success\": false, \"failure\": \"missed\", \"retries\": 2}' > \"$summary\"\n"
+                                 "else\n"
+                                 "  echo \"{\\\"success\\\": true, \\\"failure\\\": null, \\\"time_to_grasp_s\\\": $seed.5}\" > \"$summary\"\n"
+                                 "fi");
+}
+
+thorgrasp::app::StressOptions stand_in_options(const fs::path& dir, const std::string& out, int episodes) {
+  thorgrasp::app::StressOptions options;
+  options.episodes = episodes;
+  options.jobs = 2;
+  options.out = dir / out;
+  options.binary = dir / "child.sh";
+  options.progress = false;
+  return options;
+}
+
+std::vector<int> runs_of(const fs::path& dir) {
+  std::ifstream in(dir / "runs.txt");
+  std::vector<int> seeds;
+  for (int seed = 0; in >> seed;) seeds.push_back(seed);
+  std::sort(seeds.begin(), seeds.end());
+  return seeds;
+}
+
+// An aggregate without what depends on the wall clock.
+json without_timing(json a) {
+  for (const char* key : {"wall_s", "episodes_per_minute", "episode_wall_time_s"}) a.erase(key);
+  return a;
+}
+
+TEST(StressWilson, IntervalsOfKnownRates) {
+  const auto [low, high] = thorgrasp::app::wilson95(19, 20);
+  EXPECT_NEAR(low, 0.7639, 1e-4);
+  EXPECT_NEAR(high, 0.9911, 1e-4);
+  const auto [low_all, high_all] = thorgrasp::app::wilson95(10, 10);
+  EXPECT_NEAR(low_all, 0.7225, 1e-4);
+  EXPECT_DOUBLE_EQ(high_all, 1.0);
+  const auto [low_none, high_none] = thorgrasp::app::wilson95(0, 0);
+  EXPECT_EQ(low_none, 0.0);
+  EXPECT_EQ(high_none, 1.0);
+}
+
+TEST(StressRun, AResumeKeepsWhatWasRecordedAndRunsTheRest) {
+  // A finished 6-episode campaign, then damage as a kill would leave it: seed 3's summary gone,
+  // seed 4 killed from outside (an interrupted crash record), seed 5's summary torn mid-write.
+  // The resume runs exactly those three and ends with the first run's summary.
+  const fs::path dir = fresh_dir("resume");
+  counting_child(dir);
+  std::ofstream(dir / "scene.json") << "{}";
+  thorgrasp::app::StressOptions options = stand_in_options(dir, "out", 6);
+  const json first = thorgrasp::app::run_stress(dir / "scene.json", options);
+  EXPECT_EQ(first.at("successes"), 4);
+  EXPECT_EQ(first.at("failure_seeds"), (json{{"missed", {3, 6}}}));
+  EXPECT_EQ(first.at("wilson95").size(), 2u);
+  EXPECT_EQ(runs_of(dir), (std::vector<int>{1, 2, 3, 4, 5, 6}));
+
+  const fs::path episodes = options.out / "episodes";
+  fs::remove(episodes / "seed_3.json");
+  fs::remove(episodes / "seed_4.json");
+  std::ofstream(episodes / "seed_4.crash.json") << R"({"seed": 4, "exit_code": 137, "crash": "killed by signal 9", "interrupted": true})";
+  std::ofstream(episodes / "seed_5.json") << R"({"success": tr)";
+  fs::remove(dir / "runs.txt");
+  options.resume = true;
+  const json resumed = thorgrasp::app::run_stress(dir / "scene.json", options);
+  EXPECT_EQ(runs_of(dir), (std::vector<int>{3, 4, 5}));
+  EXPECT_EQ(without_timing(resumed), without_timing(first));
+  EXPECT_FALSE(fs::exists(episodes / "seed_4.crash.json"));  // superseded by its summary
+
+  // A crash of the episode itself is a result: kept, not run again.
+  std::ofstream(episodes / "seed_2.crash.json") << R"x({"seed": 2, "exit_code": 139, "crash": "killed by signal 11 (Segmentation fault)", "interrupted": false})x";
+  fs::remove(episodes / "seed_2.json");
+  fs::remove(dir / "runs.txt");
+  const json with_crash = thorgrasp::app::run_stress(dir / "scene.json", options);
+  EXPECT_TRUE(runs_of(dir).empty());
+  EXPECT_EQ(with_crash.at("failure_seeds").at("crashed"), (json{2}));
+}
+
+TEST(StressRun, AResumeOfAnotherCampaignIsRefused) {
+  const fs::path dir = fresh_dir("resume_other");
+  counting_child(dir);
+  std::ofstream(dir / "scene.json") << "{}";
+  thorgrasp::app::StressOptions options = stand_in_options(dir, "out", 2);
+  thorgrasp::app::run_stress(dir / "scene.json", options);
+  options.resume = true;
+  options.first_seed = 5;
+  try {
+    thorgrasp::app::run_stress(dir / "scene.json", options);
+    FAIL() << "resumed another campaign";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("first_seed 1 vs 5"), std::string::npos) << e.what();
+  }
+}
+
+TEST(StressRun, ShardsMergedAreTheCampaignInOnePiece) {
+  // Seeds 1..7 in one piece (one child at a time), and as shards 0/3, 1/3, 2/3 (two at a time),
+  // merged: the same records and the same summary, but for the wall times.
+  const fs::path dir = fresh_dir("shards");
+  counting_child(dir);
+  std::ofstream(dir / "scene.json") << "{}";
+  thorgrasp::app::StressOptions whole = stand_in_options(dir, "whole", 7);
+  whole.jobs = 1;
+  const json one_piece = thorgrasp::app::run_stress(dir / "scene.json", whole);
+  std::vector<fs::path> shards;
+  for (int k = 0; k < 3; ++k) {
+    thorgrasp::app::StressOptions shard = stand_in_options(dir, "shard_" + std::to_string(k), 7);
+    shard.shard = thorgrasp::app::Shard{k, 3};
+    const json part = thorgrasp::app::run_stress(dir / "scene.json", shard);
+    EXPECT_EQ(part.at("episodes"), k == 0 ? 3 : 2);
+    EXPECT_EQ(part.at("shard"), (json{k, 3}));
+    shards.push_back(shard.out);
+  }
+  const json merged = thorgrasp::app::merge_campaigns({shards[2], shards[0], shards[1]}, dir / "merged");
+  json expected = without_timing(one_piece);
+  EXPECT_EQ(without_timing(merged), expected);
+  EXPECT_EQ(read_text(dir / "merged" / "episodes.csv"), read_text(whole.out / "episodes.csv"));
+  for (int seed = 1; seed <= 7; ++seed) {
+    const std::string name = "episodes/seed_" + std::to_string(seed) + ".json";
+    EXPECT_EQ(read_text(dir / "merged" / name), read_text(whole.out / name)) << name;
+  }
+
+  // Refused: a shard missing, one twice, a shard of another campaign.
+  const auto refusal = [&](const std::vector<fs::path>& folders) {
+    try {
+      thorgrasp::app::merge_campaigns(folders, dir / "refused");
+    } catch (const std::invalid_argument& e) {
+      return std::string(e.what());
+    }
+    return std::string("merged");
+  };
+  EXPECT_NE(refusal({shards[0], shards[1]}).find("shard 2/3 missing"), std::string::npos);
+  EXPECT_NE(refusal({shards[0], shards[1], shards[1]}).find("both shard 1/3"), std::string::npos);
+  thorgrasp::app::StressOptions other = stand_in_options(dir, "other", 7);
+  other.shard = thorgrasp::app::Shard{2, 3};
+  other.randomize = false;
+  thorgrasp::app::run_stress(dir / "scene.json", other);
+  EXPECT_NE(refusal({shards[0], shards[1], other.out}).find("randomized true vs false"), std::string::npos)
+      << refusal({shards[0], shards[1], other.out});
 }
 
 // End to end through the real binary.
@@ -253,6 +412,124 @@ TEST(StressCommand, TwoYellowCuboidEpisodesInParallelAddUp) {
   const json printed = json::parse(r.stdout_text);
   EXPECT_EQ(printed.at("successes"), a.at("successes"));
   EXPECT_FALSE(printed.contains("per_episode"));
+}
+
+// `thorgrasp stress ARGS` started in a process group of its own (so that a "node reboot" can kill it
+// with all its episodes); returns its pid.
+pid_t start_stress(const std::vector<std::string>& args, const fs::path& err) {
+  std::vector<std::string> all = {THORGRASP_BINARY, "stress"};
+  all.insert(all.end(), args.begin(), args.end());
+  std::vector<char*> argv;
+  for (std::string& a : all) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  posix_spawn_file_actions_t actions;
+  posix_spawn_file_actions_init(&actions);
+  posix_spawn_file_actions_addopen(&actions, STDOUT_FILENO, "/dev/null", O_WRONLY, 0);
+  posix_spawn_file_actions_addopen(&actions, STDERR_FILENO, err.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
+  posix_spawnattr_t attributes;
+  posix_spawnattr_init(&attributes);
+  posix_spawnattr_setflags(&attributes, POSIX_SPAWN_SETPGROUP);
+  posix_spawnattr_setpgroup(&attributes, 0);
+  pid_t pid = -1;
+  if (posix_spawn(&pid, argv[0], &actions, &attributes, argv.data(), environ) != 0) pid = -1;
+  posix_spawn_file_actions_destroy(&actions);
+  posix_spawnattr_destroy(&attributes);
+  return pid;
+}
+
+int summaries_in(const fs::path& episodes) {
+  int n = 0;
+  std::error_code ignored;
+  for (const auto& entry : fs::directory_iterator(episodes, ignored)) {
+    const std::string name = entry.path().filename().string();
+    if (name.ends_with(".json") && !name.ends_with(".crash.json")) ++n;
+  }
+  return n;
+}
+
+// Waits until `episodes` holds at least n summaries (at most a minute).
+void wait_for_summaries(const fs::path& episodes, int n) {
+  for (int i = 0; i < 1200 && summaries_in(episodes) < n; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+}
+
+// The pids whose parent is `parent`.
+std::vector<pid_t> children_of(pid_t parent) {
+  std::vector<pid_t> out;
+  for (const auto& entry : fs::directory_iterator("/proc")) {
+    const std::string name = entry.path().filename().string();
+    if (name.find_first_not_of("0123456789") != std::string::npos) continue;
+    std::ifstream stat(entry.path() / "stat");
+    std::string text;
+    std::getline(stat, text);
+    const std::size_t close = text.rfind(')');
+    if (close == std::string::npos) continue;
+    std::istringstream rest(text.substr(close + 2));
+    char state = 0;
+    pid_t ppid = 0;
+    rest >> state >> ppid;
+    if (ppid == parent) out.push_back(static_cast<pid_t>(std::stoi(name)));
+  }
+  return out;
+}
+
+TEST(StressCommand, KilledWithSigkillAndResumedEveryEpisodeIsThereOnce) {
+  // An 8-episode campaign killed twice with SIGKILL, resumed each time with the same command:
+  // first one episode's child and then the parent alone (its episodes run on as orphans), then the
+  // parent with all its episodes at once (a node going down). The third run finishes it: every
+  // seed recorded once, none crashed, and the outcomes those of the same campaign run in one go.
+  const fs::path dir = fresh_dir("kill");
+  const std::string scene = std::string(THORGRASP_SOURCE_DIR) + "/scenes/yellow_cuboid.json";
+  const auto args = [&](const fs::path& out) {
+    return std::vector<std::string>{scene, "--episodes", "8", "--jobs", "2", "--duration", "0.6", "--out", out.string()};
+  };
+  const Result reference = run("stress " + scene + " --episodes 8 --jobs 2 --duration 0.6 --quiet --out " + (dir / "reference").string(), dir);
+  ASSERT_EQ(reference.exit_code, 0) << reference.stderr_text;
+
+  const fs::path out = dir / "killed", episodes = out / "episodes";
+  std::vector<std::string> resume = args(out);
+  resume.push_back("--resume");
+  pid_t parent = start_stress(resume, dir / "killed.err");
+  ASSERT_GT(parent, 0);
+  wait_for_summaries(episodes, 2);
+  const std::vector<pid_t> running = children_of(parent);
+  ASSERT_FALSE(running.empty()) << "no episode running after two finished";
+  kill(running.front(), SIGKILL);
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  kill(parent, SIGKILL);
+  waitpid(parent, nullptr, 0);
+
+  parent = start_stress(resume, dir / "killed.err");
+  wait_for_summaries(episodes, 5);
+  kill(-parent, SIGKILL);  // the whole process group
+  waitpid(parent, nullptr, 0);
+
+  parent = start_stress(resume, dir / "killed.err");
+  int status = 0;
+  waitpid(parent, &status, 0);
+  ASSERT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << read_text(dir / "killed.err");
+  EXPECT_NE(read_text(dir / "killed.err").find("stress: resuming"), std::string::npos);
+
+  const json a = json::parse(read_text(dir / "reference" / "summary.json"));
+  const json b = json::parse(read_text(out / "summary.json"));
+  EXPECT_EQ(summaries_in(episodes), 8);
+  EXPECT_EQ(b.at("episodes"), 8);
+  EXPECT_EQ(b.at("failures").count("crashed"), 0u) << b.dump(2);
+  ASSERT_EQ(b.at("per_episode").size(), 8u);
+  for (std::size_t i = 0; i < 8; ++i) {
+    const json& x = a.at("per_episode")[i];
+    const json& y = b.at("per_episode")[i];
+    for (const char* key : {"seed", "success", "failure", "time_to_grasp_s", "retries", "backsteps", "target_lift_m",
+                            "tracking_position_error_m_median"}) {
+      EXPECT_EQ(x.at(key), y.at(key)) << "seed " << x.at("seed") << ": " << key;
+    }
+  }
+  for (const char* key : {"successes", "failures", "failure_seeds", "wilson95", "time_to_grasp_s", "retries", "backsteps"}) {
+    EXPECT_EQ(a.at(key), b.at(key)) << key;
+  }
+  std::error_code ignored;
+  for (const auto& entry : fs::directory_iterator(episodes, ignored)) {
+    EXPECT_FALSE(entry.path().string().ends_with(".partial")) << entry.path();
+  }
 }
 
 TEST(StressCommand, MalformedSceneExitsTwoBeforeAnyEpisode) {
