@@ -25,6 +25,7 @@ set(OpenGL_GL_PREFERENCE GLVND)
 find_package(OpenGL REQUIRED COMPONENTS EGL OpenGL)
 find_package(assimp REQUIRED)
 find_package(urdfdom REQUIRED)
+find_package(console_bridge REQUIRED)  # urdfdom's logging, routed into our messages
 find_package(nlohmann_json 3 REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(OpenMP REQUIRED)

@@ -30,6 +30,7 @@ add_library(thorgrasp_app
   stage_physics.cpp
   stage_track.cpp
   stress.cpp
+  stress_report.cpp
   target_detection.cpp
   track_eval.cpp
   video.cpp

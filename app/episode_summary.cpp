@@ -98,6 +98,11 @@ json EpisodeMetrics::summary(const Episode& episode, double wall_s) const {
                   {"physics_us_per_step_median", stats(physics_us_).median},
                   {"renderer", episode.renderer()},
                   {"stages_ms", stages_.to_json()}};
+  // What the scene's random ranges drew for this episode (randomized runs only).
+  if (!scene.sampled.empty()) {
+    json& drawn = summary["random"] = json::object();
+    for (const auto& [pointer, values] : scene.sampled) drawn[pointer] = values.size() == 1 ? json(values.front()) : json(values);
+  }
   summary["events"] = json::array();
   for (const physics::EventState& e : world.events()) {
     summary["events"].push_back({{"name", e.name},

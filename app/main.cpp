@@ -118,6 +118,8 @@ int main(int argc, char** argv) {
   view->add_option("--speed", view_options.speed, "simulated seconds per wall second (0: as fast as it goes)")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
+  std::optional<double> view_duration;
+  view->add_option("--duration", view_duration, "episode length in seconds (overrides the scene's)")->check(CLI::PositiveNumber);
   view->add_option("--tracker", view_tracker, "tracker of the target: thor-gicp, thor-gicp-pcl, particle or none")
       ->capture_default_str();
   view->add_option("--log", view_log, "write one JSON line per camera frame, as run --log (of the current episode)");
@@ -218,6 +220,7 @@ int main(int argc, char** argv) {
       if (!view_status.empty()) view_options.status = view_status;
       if (!view_replay.empty()) view_options.replay = view_replay;
       view_options.tracker = app::parse_tracker(view_tracker);
+      view_options.duration_s = view_duration;
       return app::run_view(view_scene, view_options);
     }
     if (*bench && !bench_json.empty()) return app::run_bench_json(bench_scene, bench_json, bench_repetitions, bench_duration);

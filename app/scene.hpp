@@ -93,6 +93,9 @@ struct Scene : physics::WorldSpec {
   perception::TrackerConfig tracker;  ///< settings of the trackers and the detection ("tracker" section)
   grasp::GraspConfig grasp;  ///< settings of every robot's grasp controller
   SuccessSpec success;
+  /// With Randomize::Yes: each target of the `random` section (a JSON pointer) and the value drawn
+  /// for it (one number, or one per element of an array), in the section's order.
+  std::vector<std::pair<std::string, std::vector<double>>> sampled;
 };
 
 /// The scene format's rotations ({"rpy_deg": [roll, pitch, yaw]}): R = Rz(yaw) Ry(pitch) Rx(roll).

@@ -47,6 +47,7 @@ Scene read_scene(const Node& root, const std::filesystem::path& file) {
   if (const auto robots = root.find("robots")) {
     for (const Node& entry : robots->elements()) {
       RobotEntry robot = read_robot(entry);
+      check_home_clear_of_table(entry, robot.spec, scene.table);
       scene.robots.push_back(std::move(robot.spec));
       robot_links.push_back(std::move(robot.link_names));
       scene.tasks.push_back({read_script(entry, scene.robots.back()), std::nullopt});
@@ -168,6 +169,13 @@ Scene parse_scene(const std::string& json_text, const std::filesystem::path& fil
   try {
     Scene scene = read_scene(root, file);
     scene.seed = effective_seed;
+    if (randomize == Randomize::Yes) {
+      for (const SampledValue& value : sampled) {
+        const json& drawn = document.at(json::json_pointer(value.target));
+        scene.sampled.emplace_back(value.target, drawn.is_array() ? drawn.get<std::vector<double>>()
+                                                                  : std::vector<double>{drawn.get<double>()});
+      }
+    }
     return scene;
   } catch (const SceneError& error) {
     const std::string& at = error.pointer();

@@ -42,6 +42,8 @@ struct RobotEntry {
   std::vector<std::string> link_names;
 };
 RobotEntry read_robot(const Node& node);
+/// The robot's home configuration must be clear of the table (by the controllers' collision model).
+void check_home_clear_of_table(const Node& node, const RobotSpec& robot, const TableSpec& table);
 /// The robot's scripted keyframes (empty without a "script" key).
 std::vector<JointKeyframe> read_script(const Node& node, const RobotSpec& robot);
 CameraSpec read_camera(const Node& node);

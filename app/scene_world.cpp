@@ -7,7 +7,11 @@
 #include <set>
 
 #include "app/scene_parts.hpp"
+#include "grasp/collision_model.hpp"
 #include "grasp/grasp_phase.hpp"
+#include "grasp/kinematics.hpp"
+#include "grasp/robot_model.hpp"
+#include "physics/mesh.hpp"
 #include "physics/robot_description.hpp"
 
 namespace thorgrasp::app::scene_io {
@@ -27,6 +31,12 @@ std::vector<std::string_view> phase_names() {
 }  // namespace
 
 // ---- Geometry ----
+
+/// A robot's home may touch the table by this much (its collision shapes are conservative).
+constexpr double kHomePenetration_m = 0.005;
+
+/// Meshes of objects, hands and occluders: at most this many triangles.
+constexpr std::size_t kMaxMeshTriangles = 1'000'000;
 
 /// {"position": [x, y, z], "rpy_deg": [r, p, y]}.
 Eigen::Isometry3d read_pose(const Node& node) {
@@ -94,6 +104,23 @@ ShapeSpec read_shape(const Node& node) {
     shape.kind = ShapeSpec::Kind::Mesh;
     shape.mesh_file = body.at("file").existing_file();
     body.read("scale", shape.mesh_scale, Range::positive());
+    // The mesh must load as the simulator and the renderer will load it, and be a solid body.
+    physics::TriangleMesh mesh;
+    try {
+      mesh = physics::load_mesh(shape.mesh_file, shape.mesh_scale);
+    } catch (const std::runtime_error& e) {
+      body.at("file").fail(std::string("expected a mesh that can be read: ") + e.what());
+    }
+    if (mesh.triangle_count() > kMaxMeshTriangles) {
+      body.at("file").fail("expected at most " + std::to_string(kMaxMeshTriangles) + " triangles, got " +
+                           std::to_string(mesh.triangle_count()) + " (simplify the mesh: every contact query walks its hull)");
+    }
+    const auto [lo, hi] = physics::bounds(mesh);
+    const Eigen::Vector3d extent = hi - lo;
+    if (extent.minCoeff() < 1e-3) {
+      body.at("file").fail("expected a solid of at least 1 mm in every direction, got a mesh of " + format_number(extent.x()) +
+                           " x " + format_number(extent.y()) + " x " + format_number(extent.z()) + " m (after the scale)");
+    }
   }
   return shape;
 }
@@ -182,8 +209,9 @@ RobotEntry read_robot(const Node& node) {
   // The URDF as the simulator will read it: it must load, and it says how many arm joints there are.
   std::size_t urdf_dof = 0;
   std::vector<std::string> link_names;
+  RobotDescription description;
   try {
-    const RobotDescription description = read_robot_description(robot.urdf_file);
+    description = read_robot_description(robot.urdf_file);
     urdf_dof = static_cast<std::size_t>(description.dof());
     for (const RobotLink& l : description.links) link_names.push_back(l.name);
   } catch (const std::runtime_error& e) {
@@ -198,6 +226,13 @@ RobotEntry read_robot(const Node& node) {
                 "), got " + std::to_string(robot.q_home_rad.size()));
   }
   const std::size_t dof = robot.q_home_rad.size();
+  for (std::size_t i = 0; i < dof; ++i) {  // within the joint limits of the URDF
+    const RobotLink& joint = description.links[static_cast<std::size_t>(description.arm_links[i])];
+    if (robot.q_home_rad[i] < joint.lower - 1e-9 || robot.q_home_rad[i] > joint.upper + 1e-9) {
+      q_home.elements()[i].fail("expected an angle within the limits of " + joint.joint_name + ", [" + format_number(joint.lower) +
+                             ", " + format_number(joint.upper) + "] rad, got " + format_number(robot.q_home_rad[i]));
+    }
+  }
   node.read("gripper_width_m", robot.gripper_width_home_m, Range::non_negative());
   robot.motor_max_torque_nm = default_motor_torques_nm(dof);
   if (const auto torques = node.find("motor_max_torque_nm")) {
@@ -206,6 +241,37 @@ RobotEntry read_robot(const Node& node) {
   }
   node.read("grip_force_n", robot.grip_force_n, Range::positive());
   return {std::move(robot), std::move(link_names)};
+}
+
+void check_home_clear_of_table(const Node& node, const RobotSpec& robot, const TableSpec& table) {
+  // The controllers' own model of the arm (grasp/), at home, against the table top.
+  grasp::RobotModel model;
+  try {
+    model = grasp::load_urdf(robot.urdf_file);
+  } catch (const std::exception&) {
+    return;  // a description the controllers cannot use is reported when an episode is built
+  }
+  grasp::Kinematics kin(model, robot.T_world_base);
+  kin.update(Eigen::Map<const Eigen::VectorXd>(robot.q_home_rad.data(), static_cast<Eigen::Index>(robot.q_home_rad.size())));
+  grasp::Cuboid top;
+  top.T_world_box.translation() = Eigen::Vector3d(table.center_xy_m.x(), table.center_xy_m.y(), table.top_z_m - 0.5 * table.size_m.z());
+  top.half_extents_m = 0.5 * table.size_m;
+  const grasp::CollisionModel collision(model);
+  std::vector<int> base_links;  // the links fixed to the base stand on the table by design
+  for (std::size_t l = 0; l < model.links.size(); ++l) {  // links are in tree order: parents first
+    const int j = model.links[l].parent_joint;
+    const bool fixed_to_base = j >= 0 && model.joints[static_cast<std::size_t>(j)].type == grasp::Joint::Type::Fixed &&
+                               std::find(base_links.begin(), base_links.end(), model.joints[static_cast<std::size_t>(j)].parent_link) !=
+                                   base_links.end();
+    if (j < 0 || fixed_to_base) base_links.push_back(static_cast<int>(l));
+  }
+  for (const grasp::Distance& d : collision.distances(kin, top, base_links)) {
+    if (d.distance_m < -kHomePenetration_m) {
+      node.at("q_home_rad")
+          .fail("expected a home configuration clear of the table, but " + model.links[static_cast<std::size_t>(d.link)].name +
+                " reaches " + format_number(std::round(-1e3 * d.distance_m)) + " mm into it");
+    }
+  }
 }
 
 std::vector<JointKeyframe> read_script(const Node& node, const RobotSpec& robot) {

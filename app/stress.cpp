@@ -22,6 +22,7 @@
 
 #include "app/output.hpp"
 #include "app/scene.hpp"
+#include "app/stress_report.hpp"
 
 extern char** environ;
 
@@ -120,9 +121,11 @@ pid_t spawn_episode(const StressOptions& options, const fs::path& scene_file, st
     args.push_back("--duration");
     args.push_back(json(*options.duration_s).dump());
   }
-  if (video) {
+  if (video) {  // a failure's re-run: its video and its log (the report plots its tracking error)
     args.push_back("--video");
     args.push_back(video->string());
+    args.push_back("--log");
+    args.push_back(fs::path(*video).replace_extension(".jsonl").string());
   }
   std::vector<char*> argv;
   for (std::string& a : args) argv.push_back(a.data());
@@ -580,6 +583,7 @@ json run_stress(const fs::path& scene_file, const StressOptions& options) {
   const json aggregate = aggregate_stress(info, records);
   write_atomically(options.out / "summary.json", aggregate.dump(2) + '\n', "stress summary");
   write_atomically(options.out / "episodes.csv", stress_csv(aggregate), "episode table");
+  write_stress_report(options.out, aggregate, identity);
   return aggregate;
 }
 
@@ -638,7 +642,7 @@ json merge_campaigns(const std::vector<fs::path>& shards, const fs::path& out) {
     const std::string stem = "seed_" + std::to_string(seed);
     for (const fs::path relative : {fs::path("episodes") / (stem + ".json"), fs::path("episodes") / (stem + ".crash.json"),
                                      fs::path("episodes") / (stem + ".log"), fs::path("videos") / (stem + ".mp4"),
-                                     fs::path("videos") / (stem + ".json")}) {
+                                     fs::path("videos") / (stem + ".json"), fs::path("videos") / (stem + ".jsonl")}) {
       if (!fs::exists(dir / relative)) continue;
       fs::create_directories((out / relative).parent_path());
       if (fs::absolute(dir / relative) != fs::absolute(out / relative)) {
@@ -665,6 +669,7 @@ json merge_campaigns(const std::vector<fs::path>& shards, const fs::path& out) {
   const json aggregate = aggregate_stress(info, records);
   write_atomically(out / "summary.json", aggregate.dump(2) + '\n', "stress summary");
   write_atomically(out / "episodes.csv", stress_csv(aggregate), "episode table");
+  write_stress_report(out, aggregate, identity);
   return aggregate;
 }
 

@@ -728,6 +728,7 @@ int run_view(const std::filesystem::path& scene_file, const ViewOptions& options
   session_options.log = options.log;
   session_options.max_ticks = options.headless_steps;
   session_options.settings.tracker = options.tracker;
+  session_options.settings.duration_s = options.duration_s;
   session_options.randomized = options.randomize;
 
   if (options.headless_steps) {

@@ -19,6 +19,7 @@ struct ViewOptions {
   bool paused = false;                           ///< start paused
   double speed = 1.0;                            ///< simulated seconds per wall second; 0: as fast as it goes
   TrackerKind tracker = TrackerKind::ThorGicp;
+  std::optional<double> duration_s;              ///< overrides the scene's episode length
   std::optional<std::filesystem::path> log;      ///< the JSONL log of `run --log`
   std::optional<std::filesystem::path> record;   ///< MP4 of the window from the start (V toggles it later)
   std::optional<std::filesystem::path> status;   ///< a JSON file rewritten twice a second: time, real-time factor, input latency, where each object is in the window

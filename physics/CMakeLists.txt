@@ -14,5 +14,5 @@ add_library(thorgrasp_physics
 target_include_directories(thorgrasp_physics PUBLIC "${PROJECT_SOURCE_DIR}")
 target_link_libraries(thorgrasp_physics
   PUBLIC thorgrasp_perception Eigen3::Eigen opencv_core
-  PRIVATE thorgrasp_bullet assimp::assimp OpenGL::EGL OpenGL::OpenGL urdfdom::urdfdom_model
+  PRIVATE thorgrasp_bullet assimp::assimp OpenGL::EGL OpenGL::OpenGL urdfdom::urdfdom_model console_bridge::console_bridge
           opencv_imgproc opencv_imgcodecs thorgrasp_warnings)

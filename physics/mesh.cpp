@@ -232,6 +232,9 @@ TriangleMesh load_mesh(const std::filesystem::path& file, double scale) {
     }
   }
   if (out.indices.empty()) throw std::runtime_error("mesh " + file.string() + " holds no triangles");
+  for (const Eigen::Vector3f& p : out.positions) {
+    if (!p.allFinite()) throw std::runtime_error("mesh " + file.string() + " has a vertex that is not finite (NaN or infinite)");
+  }
   return out;
 }
 

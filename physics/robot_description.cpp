@@ -1,5 +1,7 @@
 #include "physics/robot_description.hpp"
 
+#include <console_bridge/console.h>
+
 #include <urdf_parser/urdf_parser.h>
 
 #include <deque>
@@ -12,6 +14,26 @@ namespace thorgrasp::physics {
 namespace {
 
 namespace fs = std::filesystem;
+
+// urdfdom reports problems through console_bridge, which prints them on stderr: while one lives,
+// they are collected instead (warnings and errors), for the one message the loader gives.
+class UrdfdomMessages : public console_bridge::OutputHandler {
+ public:
+  UrdfdomMessages() { console_bridge::useOutputHandler(this); }
+  ~UrdfdomMessages() override { console_bridge::restorePreviousOutputHandler(); }
+  UrdfdomMessages(const UrdfdomMessages&) = delete;
+  UrdfdomMessages& operator=(const UrdfdomMessages&) = delete;
+  void log(const std::string& text, console_bridge::LogLevel level, const char*, int) override {
+    if (level < console_bridge::CONSOLE_BRIDGE_LOG_WARN) return;
+    std::string line = text;
+    while (!line.empty() && (line.back() == '\n' || line.back() == ' ')) line.pop_back();
+    text_ += (text_.empty() ? "" : "; ") + line;
+  }
+  const std::string& text() const { return text_; }
+
+ private:
+  std::string text_;
+};
 
 Eigen::Isometry3d pose_of(const urdf::Pose& pose) {
   Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
@@ -120,8 +142,16 @@ RobotDescription read_robot_description(const fs::path& urdf_file, const std::st
   if (!in) throw std::runtime_error(urdf_file.string() + ": cannot open the URDF");
   std::stringstream xml;
   xml << in.rdbuf();
-  const urdf::ModelInterfaceSharedPtr urdf = urdf::parseURDF(xml.str());
-  if (!urdf || !urdf->getRoot()) throw std::runtime_error(urdf_file.string() + ": not a valid URDF (urdfdom could not parse it)");
+  urdf::ModelInterfaceSharedPtr urdf;
+  std::string why;
+  {
+    UrdfdomMessages messages;  // what urdfdom would print on stderr goes into our message
+    urdf = urdf::parseURDF(xml.str());
+    why = messages.text();
+  }
+  if (!urdf || !urdf->getRoot()) {
+    throw std::runtime_error(urdf_file.string() + ": not a valid URDF (" + (why.empty() ? "urdfdom could not parse it" : why) + ")");
+  }
 
   RobotDescription robot;
   robot.name = urdf->getName();

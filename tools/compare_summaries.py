@@ -14,7 +14,7 @@ import sys
 TIMING_KEYS = {
     "wall_time_s", "real_time_factor", "render_ms_per_frame_median", "physics_us_per_step_median",
     "ms_per_frame", "control_ms_per_tick", "carry_plan_ms", "renderer", "episodes_per_minute",
-    "control_ms_per_tick_p95", "wall_s", "eta_s", "stages", "stages_ms",
+    "control_ms_per_tick_p95", "wall_s", "eta_s", "stages", "stages_ms", "episode_wall_time_s",
 }
 
 

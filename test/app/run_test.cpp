@@ -236,4 +236,41 @@ TEST(View, AReplayOfAnotherScenesLogIsRefusedNamingTheLine) {
   EXPECT_NE(broken.stderr_text.find("broken.jsonl:1: missing key \"objects\""), std::string::npos) << broken.stderr_text;
 }
 
+TEST(Run, ARandomizedSummaryHasTheValuesItsRangesDrew) {
+  // The values each random range drew are in the summary (the campaign report bins outcomes by
+  // them), one per range, shaped like the value they replace; a run of the scene as written has none.
+  const std::string scene = (kScenes / "pringles_push.json").string();
+  nlohmann::json randomized, written;
+  run_scene("random_drawn", scene, "--seed 4 --randomize --duration 0.2", randomized);
+  run_scene("random_none", scene, "--seed 4 --duration 0.2", written);
+  EXPECT_FALSE(written.contains("random"));
+  ASSERT_TRUE(randomized.contains("random")) << randomized.dump(2);
+  std::ifstream in(scene);
+  const nlohmann::json document = nlohmann::json::parse(in);
+  ASSERT_EQ(randomized["random"].size(), document["random"].size());
+  for (const auto& [pointer, range] : document["random"].items()) {
+    ASSERT_TRUE(randomized["random"].contains(pointer)) << pointer;
+    const nlohmann::json& drawn = randomized["random"][pointer];
+    const nlohmann::json nominal = document.at(nlohmann::json::json_pointer(pointer));
+    EXPECT_EQ(drawn.is_array(), nominal.is_array()) << pointer;
+    EXPECT_NE(drawn, nominal) << pointer << ": nothing was drawn";
+  }
+}
+
+TEST(Run, AHomeConfigurationInTheTableIsRefusedWithItsPointer) {
+  // The demo scene with the arm's home folded down into the table top: exit 2 before anything runs.
+  const fs::path dir = fresh_dir("home_in_table");
+  std::ifstream in(kScenes / "pringles_push.json");
+  nlohmann::json scene = nlohmann::json::parse(in);
+  scene["objects"][0]["shape"]["mesh"]["file"] = std::string(THORGRASP_SOURCE_DIR) + "/assets/objects/pringles_can.obj";
+  scene["robots"][0]["urdf"] = std::string(THORGRASP_SOURCE_DIR) + "/assets/panda/panda.urdf";
+  scene["robots"][0]["q_home_rad"] = {0.0, 1.7, 0.0, -0.5, 0.0, 3.0, 0.785};
+  std::ofstream(dir / "scene.json") << scene.dump(2);
+  const Result r = run("run " + (dir / "scene.json").string() + " --quiet", dir);
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.stderr_text.find((dir / "scene.json").string() + ": /robots/0/q_home_rad: expected a home configuration clear of the table, but panda_hand reaches"),
+            std::string::npos)
+      << r.stderr_text;
+}
+
 }  // namespace

@@ -112,7 +112,13 @@ class SceneFiles : public ::testing::Test {
  protected:
   SceneFiles() {
     dir_.write("robot.urdf", kTinyUrdf);
-    dir_.write("can.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n");
+    dir_.write("can.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n");
+    dir_.write("empty.obj", "");
+    dir_.write("nan.obj", "v 0 0 0\nv nan 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n");
+    dir_.write("flat.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n");
+    dir_.write("noise.obj", std::string("\x01\x02\x7f binary \xff\xfe", 15));
+    dir_.write("limitless.urdf", "<robot name=\"x\"><link name=\"a\"/><link name=\"b\"/>"
+                                 "<joint name=\"j\" type=\"revolute\"><parent link=\"a\"/><child link=\"b\"/></joint></robot>");
   }
   fs::path scene_file() const { return dir_.path() / "scene.json"; }
   Scene parse(const json& document, std::optional<std::uint64_t> seed = std::nullopt) const {
@@ -246,6 +252,20 @@ std::vector<BadScene> bad_scenes() {
        "/robots/0/urdf", "expected an existing file, but {parent}/nowhere/panda.urdf does not exist"},
       {"MissingTexture", R"([{"op": "add", "path": "/objects/0/texture", "value": "label.png"}])",
        "/objects/0/texture", "expected an existing file, but {dir}/label.png does not exist"},
+      {"EmptyMesh", R"([{"op": "replace", "path": "/objects/1/shape/mesh/file", "value": "empty.obj"}])",
+       "/objects/1/shape/mesh/file", "expected a mesh that can be read: cannot read mesh {dir}/empty.obj", true},
+      {"BinaryNoiseAsMesh", R"([{"op": "replace", "path": "/objects/1/shape/mesh/file", "value": "noise.obj"}])",
+       "/objects/1/shape/mesh/file", "expected a mesh that can be read: ", true},
+      {"MeshWithANaNVertex", R"([{"op": "replace", "path": "/objects/1/shape/mesh/file", "value": "nan.obj"}])",
+       "/objects/1/shape/mesh/file", "expected a mesh that can be read: mesh {dir}/nan.obj has a vertex that is not finite (NaN or infinite)"},
+      {"FlatMesh", R"([{"op": "replace", "path": "/objects/1/shape/mesh/file", "value": "flat.obj"}])",
+       "/objects/1/shape/mesh/file",
+       "expected a solid of at least 1 mm in every direction, got a mesh of 1 x 1 x 0 m (after the scale)"},
+      {"HomeOutsideTheJointLimits", R"([{"op": "replace", "path": "/robots/0/q_home_rad/3", "value": 0.2}])",
+       "/robots/0/q_home_rad/3", "expected an angle within the limits of j4, [-3, -0.1] rad, got 0.2"},
+      {"UrdfThatUrdfdomRejects", R"([{"op": "replace", "path": "/robots/0/urdf", "value": "limitless.urdf"}])", "/robots/0/urdf",
+       "expected a usable robot description: {dir}/limitless.urdf: not a valid URDF (Joint [j] is of type REVOLUTE but it does "
+       "not specify limits; joint xml is not initialized correctly)"},
       {"MeshIsAFolder", R"([{"op": "replace", "path": "/objects/1/shape/mesh/file", "value": "."}])",
        "/objects/1/shape/mesh/file", "expected a regular file, but {dir} is not one"},
 
@@ -962,7 +982,7 @@ TEST_F(SceneFiles, EveryPerturbationTypeAndTrigger) {
 TEST(SceneLoad, RelativePathsResolveAgainstTheSceneFolder) {
   TempDir dir;
   dir.write("assets/robot.urdf", kTinyUrdf);
-  dir.write("assets/meshes/can.obj", "v 0 0 0\n");
+  dir.write("assets/meshes/can.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n");
   json document = json::parse(kBaseScene);
   document["robots"][0]["urdf"] = "../../assets/robot.urdf";
   document["objects"][1]["shape"]["mesh"]["file"] = "../../assets/./meshes/can.obj";

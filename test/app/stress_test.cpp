@@ -223,9 +223,9 @@ fs::path counting_child(const fs::path& dir) {
                                  "done\n"
                                  "echo $seed >> " + (dir / "runs.txt").string() + "\n"
                                  "if [ $((seed % 3)) -eq 0 ]; then\n"
-                                 "  echo '{\"success\": false, \"failure\": \"missed\", \"retries\": 2}' > \"$summary\"\n"
+                                 "  echo \"{\\\"success\\\": false, \\\"failure\\\": \\\"missed\\\", \\\"retries\\\": 2, \\\"random\\\": {\\\"/objects/0/mass_kg\\\": $seed}}\" > \"$summary\"\n"
                                  "else\n"
-                                 "  echo \"{\\\"success\\\": true, \\\"failure\\\": null, \\\"time_to_grasp_s\\\": $seed.5}\" > \"$summary\"\n"
+                                 "  echo \"{\\\"success\\\": true, \\\"failure\\\": null, \\\"time_to_grasp_s\\\": $seed.5, \\\"random\\\": {\\\"/objects/0/mass_kg\\\": $seed}}\" > \"$summary\"\n"
                                  "fi");
 }
 
@@ -338,6 +338,13 @@ TEST(StressRun, ShardsMergedAreTheCampaignInOnePiece) {
   json expected = without_timing(one_piece);
   EXPECT_EQ(without_timing(merged), expected);
   EXPECT_EQ(read_text(dir / "merged" / "episodes.csv"), read_text(whole.out / "episodes.csv"));
+  // The report: the headline, the failures with their seeds and replay commands, the plots.
+  const std::string report = read_text(dir / "merged" / "report.md");
+  EXPECT_NE(report.find("**Success: 5 / 7 = 71.4 %**"), std::string::npos) << report;
+  EXPECT_NE(report.find("| missed | 2 | 3, 6 |"), std::string::npos) << report;
+  EXPECT_NE(report.find("--seed 6 --randomize"), std::string::npos) << report;
+  EXPECT_TRUE(fs::exists(dir / "merged" / "report" / "success_by_parameter.png"));
+  EXPECT_TRUE(fs::exists(dir / "merged" / "report" / "time_to_grasp.png"));
   for (int seed = 1; seed <= 7; ++seed) {
     const std::string name = "episodes/seed_" + std::to_string(seed) + ".json";
     EXPECT_EQ(read_text(dir / "merged" / name), read_text(whole.out / name)) << name;
