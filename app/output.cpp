@@ -5,6 +5,7 @@
 
 #include <cerrno>
 #include <cstring>
+#include <fstream>
 
 namespace thorgrasp::app {
 
@@ -37,6 +38,16 @@ void write_atomically(const std::filesystem::path& file, const std::string& cont
   if (dir >= 0) {
     ::fsync(dir);
     ::close(dir);
+  }
+}
+
+std::optional<nlohmann::json> read_json_file(const std::filesystem::path& file) {
+  std::ifstream in(file);
+  if (!in) return std::nullopt;
+  try {
+    return nlohmann::json::parse(in);
+  } catch (const nlohmann::json::exception&) {
+    return std::nullopt;
   }
 }
 

@@ -6,6 +6,7 @@
 #include <fstream>
 #include <stdexcept>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -24,6 +25,9 @@ inline std::ofstream open_output(const std::filesystem::path& file, const std::s
 /// any moment leaves no torn FILE. Creates the folder; throws std::runtime_error naming the file and
 /// `what`.
 void write_atomically(const std::filesystem::path& file, const std::string& content, const std::string& what);
+
+/// A JSON file's content; nullopt when it is missing or not JSON (a torn or foreign file).
+std::optional<nlohmann::json> read_json_file(const std::filesystem::path& file);
 
 /// A vector as a JSON array.
 inline nlohmann::json vec_json(const Eigen::VectorXd& v) { return std::vector<double>(v.data(), v.data() + v.size()); }

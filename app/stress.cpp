@@ -151,16 +151,8 @@ bool summary_success(const json& summary) {
   return it != summary.end() && it->is_boolean() && it->get<bool>();
 }
 
-// Reads a child's summary; nullopt when it is missing or not JSON.
-std::optional<json> read_summary(const fs::path& file) {
-  std::ifstream in(file);
-  if (!in) return std::nullopt;
-  try {
-    return json::parse(in);
-  } catch (const json::exception&) {
-    return std::nullopt;
-  }
-}
+// Reads a child's summary (or another record); nullopt when it is missing or not JSON.
+std::optional<json> read_summary(const fs::path& file) { return read_json_file(file); }
 
 // FNV-1a (64 bit) of a file's bytes, as hex: what identifies a scene file's content and a build.
 std::string fnv1a_file(const fs::path& file) {

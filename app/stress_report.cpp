@@ -19,16 +19,6 @@ namespace {
 namespace fs = std::filesystem;
 using nlohmann::json;
 
-std::optional<json> read_json(const fs::path& file) {
-  std::ifstream in(file);
-  if (!in) return std::nullopt;
-  try {
-    return json::parse(in);
-  } catch (const json::exception&) {
-    return std::nullopt;
-  }
-}
-
 std::string format(const char* pattern, double value) {
   char text[64];
   std::snprintf(text, sizeof text, pattern, value);
@@ -168,7 +158,7 @@ void write_stress_report(const fs::path& dir, const json& aggregate, const json&
   for (const json& row : aggregate.at("per_episode")) {
     const bool success = row.value("success", false);
     if (row.contains("time_to_grasp_s") && row["time_to_grasp_s"].is_number()) times_s.push_back(row["time_to_grasp_s"].get<double>());
-    const std::optional<json> summary = read_json(dir / row.value("summary", std::string()));
+    const std::optional<json> summary = read_json_file(dir / row.value("summary", std::string()));
     if (!summary || !summary->contains("random")) continue;
     for (const auto& [pointer, value] : (*summary)["random"].items()) {
       const std::vector<double> values = value.is_array() ? value.get<std::vector<double>>() : std::vector<double>{value.get<double>()};
