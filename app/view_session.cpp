@@ -283,7 +283,8 @@ void ViewSession::simulate() {
       double start_s = 0.0;
       Eigen::Vector3d target = Eigen::Vector3d::Zero();
       std::optional<Eigen::Vector3d> pending;
-      std::string label;
+      std::string label;  // the body, as the HUD names it
+      std::string name;   // the perturbation's
     };
     std::optional<Drag> drag;
     std::optional<std::pair<std::size_t, double>> occluder;  // event, start
@@ -351,7 +352,8 @@ void ViewSession::simulate() {
           p.name = "view_drag" + std::to_string(episode.world().events().size());
           p.trigger = physics::Trigger::at_time(episode.time());
           p.action = spec;
-          drag = Drag{episode.add_perturbation(std::move(p)), episode.time(), c.point, std::nullopt, body->label};
+          const std::string name = p.name;
+          drag = Drag{episode.add_perturbation(std::move(p)), episode.time(), c.point, std::nullopt, body->label, name};
           sync_interactions();
           break;
         }
@@ -446,7 +448,7 @@ void ViewSession::simulate() {
       f.drag_point_m.reset();
       if (drag) {
         for (const physics::ProxyVisual& v : f.world.proxies) {
-          if (v.event == perturbation(drag->event).name) f.drag_point_m = v.T_world_body.translation();
+          if (v.event == drag->name) f.drag_point_m = v.T_world_body.translation();
         }
       }
       f.occluder = occluder.has_value();
