@@ -436,6 +436,13 @@ MoveObject read_move(const Node& node, const Timeline& timeline) {
   return move;
 }
 
+/// The person's pull of displace_arm and drag: a spring-damper clipped at a force.
+void read_spring(const Node& node, double& stiffness_n_per_m, double& damping_n_s_per_m, double& max_force_n) {
+  node.read("stiffness_n_per_m", stiffness_n_per_m, Range::positive());
+  node.read("damping_n_s_per_m", damping_n_s_per_m, Range::non_negative());
+  node.read("max_force_n", max_force_n, Range::positive());
+}
+
 /// The link `node` names must be a link of that robot's URDF.
 std::string read_link(const Node& node, const std::string& robot_name, const Timeline& timeline) {
   const std::string link = node.name();
@@ -458,9 +465,7 @@ DisplaceArm read_displace(const Node& node, const Timeline& timeline) {
   node.read("displacement_m", displace.displacement_m);
   node.read("move_s", displace.move_s, Range::positive());
   node.read("hold_s", displace.hold_s, Range::non_negative());
-  node.read("stiffness_n_per_m", displace.stiffness_n_per_m, Range::positive());
-  node.read("damping_n_s_per_m", displace.damping_n_s_per_m, Range::non_negative());
-  node.read("max_force_n", displace.max_force_n, Range::positive());
+  read_spring(node, displace.stiffness_n_per_m, displace.damping_n_s_per_m, displace.max_force_n);
   displace.hand = read_hand(node);
   return displace;
 }
@@ -508,9 +513,7 @@ DragBody read_drag(const Node& node, const Timeline& timeline) {
   }
   if (drag.path.empty()) path.fail("expected at least one target, got none");
   node.read("duration_s", drag.duration_s, Range::positive());
-  node.read("stiffness_n_per_m", drag.stiffness_n_per_m, Range::positive());
-  node.read("damping_n_s_per_m", drag.damping_n_s_per_m, Range::non_negative());
-  node.read("max_force_n", drag.max_force_n, Range::positive());
+  read_spring(node, drag.stiffness_n_per_m, drag.damping_n_s_per_m, drag.max_force_n);
   drag.hand = read_hand(node);
   return drag;
 }

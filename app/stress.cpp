@@ -151,8 +151,6 @@ bool summary_success(const json& summary) {
   return it != summary.end() && it->is_boolean() && it->get<bool>();
 }
 
-// Reads a child's summary (or another record); nullopt when it is missing or not JSON.
-std::optional<json> read_summary(const fs::path& file) { return read_json_file(file); }
 
 // FNV-1a (64 bit) of a file's bytes, as hex: what identifies a scene file's content and a build.
 std::string fnv1a_file(const fs::path& file) {
@@ -188,9 +186,9 @@ std::optional<EpisodeRecord> recorded(const fs::path& out, std::uint64_t seed) {
   EpisodeRecord r;
   r.seed = seed;
   r.summary_file = "episodes/seed_" + std::to_string(seed) + ".json";
-  if (auto summary = read_summary(out / r.summary_file)) {
+  if (auto summary = read_json_file(out / r.summary_file)) {
     r.summary = std::move(summary);
-  } else if (auto crash = read_summary(crash_record(out, seed)); crash && !crash->value("interrupted", true)) {
+  } else if (auto crash = read_json_file(crash_record(out, seed)); crash && !crash->value("interrupted", true)) {
     r.exit_code = crash->value("exit_code", -1);
     r.crash = crash->value("crash", std::string("crashed"));
   } else {
@@ -407,7 +405,7 @@ json run_stress(const fs::path& scene_file, const StressOptions& options) {
   const json identity = campaign_identity(scene_file, options);
   const fs::path campaign_file = options.out / "campaign.json";
   if (options.resume && fs::exists(campaign_file)) {
-    const std::optional<json> existing = read_summary(campaign_file);
+    const std::optional<json> existing = read_json_file(campaign_file);
     if (!existing) throw std::invalid_argument(campaign_file.string() + ": not a campaign description; remove it or use another --out");
     if (const auto keys = identity_differences(*existing, identity); !keys.empty()) {
       throw std::invalid_argument(options.out.string() + " holds another campaign (" +
@@ -466,7 +464,7 @@ json run_stress(const fs::path& scene_file, const StressOptions& options) {
       crash = "exit code " + std::to_string(exit_code);
       if (const std::string why = last_line(r.log); !why.empty()) crash += ": " + why;
     }
-    std::optional<json> summary = exit_code == 0 && crash.empty() ? read_summary(r.summary) : std::nullopt;
+    std::optional<json> summary = exit_code == 0 && crash.empty() ? read_json_file(r.summary) : std::nullopt;
     if (crash.empty() && !summary) crash = "no readable summary " + r.summary.string();
     std::error_code ignored;
     if (fs::exists(r.log, ignored) && fs::file_size(r.log, ignored) == 0) fs::remove(r.log, ignored);
@@ -575,7 +573,7 @@ json run_stress(const fs::path& scene_file, const StressOptions& options) {
   const json aggregate = aggregate_stress(info, records);
   write_atomically(options.out / "summary.json", aggregate.dump(2) + '\n', "stress summary");
   write_atomically(options.out / "episodes.csv", stress_csv(aggregate), "episode table");
-  write_stress_report(options.out, aggregate, identity);
+  write_stress_report(options.out, aggregate, identity, records);
   return aggregate;
 }
 
@@ -584,9 +582,9 @@ json merge_campaigns(const std::vector<fs::path>& shards, const fs::path& out) {
   // Every folder a shard of one campaign, each shard once, none missing.
   std::vector<json> identities, summaries;
   for (const fs::path& dir : shards) {
-    const std::optional<json> identity = read_summary(dir / "campaign.json");
+    const std::optional<json> identity = read_json_file(dir / "campaign.json");
     if (!identity) throw std::invalid_argument(dir.string() + ": no campaign.json: not a folder `thorgrasp stress` wrote");
-    const std::optional<json> summary = read_summary(dir / "summary.json");
+    const std::optional<json> summary = read_json_file(dir / "summary.json");
     if (!summary) throw std::invalid_argument(dir.string() + ": no summary.json: the shard did not finish (run it again with --resume)");
     if (!identities.empty()) {
       if (const auto keys = identity_differences(identities.front(), *identity); !keys.empty()) {
@@ -661,7 +659,7 @@ json merge_campaigns(const std::vector<fs::path>& shards, const fs::path& out) {
   const json aggregate = aggregate_stress(info, records);
   write_atomically(out / "summary.json", aggregate.dump(2) + '\n', "stress summary");
   write_atomically(out / "episodes.csv", stress_csv(aggregate), "episode table");
-  write_stress_report(out, aggregate, identity);
+  write_stress_report(out, aggregate, identity, records);
   return aggregate;
 }
 

@@ -148,18 +148,24 @@ std::string replay_flags(const json& campaign, std::uint64_t seed) {
 }
 }  // namespace
 
-void write_stress_report(const fs::path& dir, const json& aggregate, const json& campaign) {
+void write_stress_report(const fs::path& dir, const json& aggregate, const json& campaign,
+                         const std::vector<EpisodeRecord>& records) {
   const fs::path plots = dir / "report";
   const std::string scene = campaign.value("scene", aggregate.value("scene", std::string("SCENE")));
 
   // Per episode: the values drawn and the outcome; time to grasp of the successes.
   std::map<std::string, Parameter> parameters;
   std::vector<double> times_s;
+  std::map<std::uint64_t, const json*> summaries;
+  for (const EpisodeRecord& r : records) {
+    if (r.summary) summaries[r.seed] = &*r.summary;
+  }
   for (const json& row : aggregate.at("per_episode")) {
     const bool success = row.value("success", false);
     if (row.contains("time_to_grasp_s") && row["time_to_grasp_s"].is_number()) times_s.push_back(row["time_to_grasp_s"].get<double>());
-    const std::optional<json> summary = read_json_file(dir / row.value("summary", std::string()));
-    if (!summary || !summary->contains("random")) continue;
+    const auto found = summaries.find(row.at("seed").get<std::uint64_t>());
+    if (found == summaries.end() || !found->second->contains("random")) continue;
+    const json* summary = found->second;
     for (const auto& [pointer, value] : (*summary)["random"].items()) {
       const std::vector<double> values = value.is_array() ? value.get<std::vector<double>>() : std::vector<double>{value.get<double>()};
       for (std::size_t i = 0; i < values.size(); ++i) {

@@ -374,7 +374,6 @@ class Viewer {
         }
         break;
     }
-    (void)mods;
   }
 
   void button(int button, int action, int mods) {

@@ -596,16 +596,17 @@ void check_bodies(const World::Impl& w, const PerturbationSpec& p) {
   const auto object = [&](const std::string& name) {
     if (!w.scene.find_object(name)) throw std::invalid_argument(p.name + ": no object named \"" + name + "\"");
   };
+  const auto link = [&](const std::string& robot_name, const std::string& link_name) {
+    const auto robot = w.scene.find_robot(robot_name);
+    if (!robot || w.robots[*robot].description.link_index(link_name) < 0) {
+      throw std::invalid_argument(p.name + ": no link \"" + link_name + "\" of a robot \"" + robot_name + "\"");
+    }
+  };
   std::visit(
       [&](const auto& action) {
         using T = std::decay_t<decltype(action)>;
         if constexpr (std::is_same_v<T, PushObject> || std::is_same_v<T, MoveObject>) object(action.object);
-        if constexpr (std::is_same_v<T, DisplaceArm>) {
-          const auto robot = w.scene.find_robot(action.robot);
-          if (!robot || w.robots[*robot].description.link_index(action.link) < 0) {
-            throw std::invalid_argument(p.name + ": no link \"" + action.link + "\" of a robot \"" + action.robot + "\"");
-          }
-        }
+        if constexpr (std::is_same_v<T, DisplaceArm>) link(action.robot, action.link);
         if constexpr (std::is_same_v<T, Occluder>) {
           if (action.waypoints_m.size() < 2) throw std::invalid_argument(p.name + ": an occluder needs 2 waypoints");
         }
@@ -614,10 +615,7 @@ void check_bodies(const World::Impl& w, const PerturbationSpec& p) {
           if (!action.object.empty()) {
             object(action.object);
           } else {
-            const auto robot = w.scene.find_robot(action.robot);
-            if (!robot || w.robots[*robot].description.link_index(action.link) < 0) {
-              throw std::invalid_argument(p.name + ": no link \"" + action.link + "\" of a robot \"" + action.robot + "\"");
-            }
+            link(action.robot, action.link);
           }
         }
       },
