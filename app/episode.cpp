@@ -41,6 +41,7 @@ void Episode::reset(std::uint64_t seed) {
     tracker_.tracker = make_tracker(m.settings.tracker, m.scene.tracker);
     std::mt19937_64 detection_rng(seed * 0x9E3779B97F4A7C15ull + 29);
     tracker_.detection = detect_target(m.scene, *world_, *view_, m.target, detection_rng);
+    tracker_.redetect_rng.seed(seed * 0x9E3779B97F4A7C15ull + 31);
   }
 
   step_ = frame_ = tick_index_ = 0;
@@ -79,6 +80,7 @@ void Episode::sense(TickOutput& tick) {
   }
   if (tracker_.tracker) {
     frame.track = track(tracker_, frame.camera, guess);
+    redetect(tracker_, *model_, *world_, *view_, frame.camera, *frame.track);
     tracked_ = frame.track->cuboid;
   }
   for (EpisodeSubscriber* s : subscribers_) s->on_frame(*this, frame);

@@ -127,6 +127,7 @@ json EpisodeMetrics::summary(const Episode& episode, double wall_s) const {
                            {"position_error_m", to_json(stats(position_errors_))},
                            {"rotation_error_rad", to_json(stats(rotation_errors_))},
                            {"lost_frames", lost_frames_},
+                           {"reacquisitions", episode.tracker().reacquisitions},
                            {"min_visible_fraction", min_visible_fraction_},
                            {"ms_per_frame", {{"median", ms.median}, {"p95", ms.p95}}}};
   }

@@ -36,7 +36,7 @@ Scene read_scene(const Node& root, const std::filesystem::path& file) {
   UniqueNames object_names;
   const Node objects = root.at("objects");
   for (const Node& entry : objects.elements()) {
-    scene.objects.push_back(read_object(entry));
+    scene.objects.push_back(read_object(entry, scene.table));
     object_names.add(scene.objects.back().name, entry.at("name"));
   }
   if (scene.objects.empty()) objects.fail("expected at least one object, got an empty array");

@@ -31,7 +31,7 @@ std::vector<SampledValue> apply_random(json& document, const Context& context, s
 // ---- World keys (app/scene_world.cpp) ----
 
 Eigen::Isometry3d read_pose(const Node& node);
-ObjectSpec read_object(const Node& node);
+ObjectSpec read_object(const Node& node, const TableSpec& table);
 void read_physics(const Node& node, PhysicsSpec& physics);
 void read_table(const Node& node, TableSpec& table);
 void read_light(const Node& node, Light& light);

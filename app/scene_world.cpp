@@ -49,6 +49,28 @@ Eigen::Isometry3d read_pose(const Node& node) {
   return T;
 }
 
+/// A pose of an object (where it starts, where a person puts it): read_pose's keys and "on_table".
+/// With "on_table": true the position's z is the height of the object's lowest point above the
+/// table top (0: standing on it), whatever its shape, scale and orientation.
+Eigen::Isometry3d read_object_pose(const Node& node, const ShapeSpec& shape, const TableSpec& table) {
+  node.expect_keys({"position", "rpy_deg", "on_table"});
+  bool on_table = false;
+  node.read("on_table", on_table);
+  Eigen::Vector3d rpy_deg = Eigen::Vector3d::Zero();
+  node.read("rpy_deg", rpy_deg);
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.translation() = node.at("position").vector<3>();
+  T.linear() = rotation_from_rpy_deg(rpy_deg);
+  if (on_table) {
+    if (T.translation().z() < 0.0) {
+      node.at("position").fail("expected the lowest point's height above the table top (>= 0, \"on_table\": true), got " +
+                               format_number(T.translation().z()));
+    }
+    T.translation().z() += table.top_z_m + reach_below_origin(shape, T.linear());
+  }
+  return T;
+}
+
 /// A direction that is not zero, normalized.
 Eigen::Vector3d read_direction(const Node& node) {
   const Eigen::Vector3d v = node.vector<3>();
@@ -129,7 +151,7 @@ Surface read_surface(const Node& node) {
   return node.one_of(std::array{"matte", "reflective"}) == "matte" ? Surface::Matte : Surface::Reflective;
 }
 
-ObjectSpec read_object(const Node& node) {
+ObjectSpec read_object(const Node& node, const TableSpec& table) {
   node.expect_keys({"name", "shape", "mass_kg", "friction", "spinning_friction", "rolling_friction", "restitution",
                     "color_rgb", "texture", "surface", "symmetry", "pose"});
   ObjectSpec object;
@@ -147,7 +169,7 @@ ObjectSpec read_object(const Node& node) {
   if (const auto symmetry = node.find("symmetry")) {
     object.symmetry = symmetry->one_of(std::array{"none", "axial"}) == "none" ? Symmetry::None : Symmetry::Axial;
   }
-  object.T_world_object = read_pose(node.at("pose"));
+  object.T_world_object = read_object_pose(node.at("pose"), object.shape, table);
   return object;
 }
 
@@ -429,7 +451,8 @@ PushObject read_push(const Node& node, const Timeline& timeline) {
 MoveObject read_move(const Node& node, const Timeline& timeline) {
   MoveObject move;
   move.object = reference(node.at("object"), timeline.object_names, "an object");
-  move.T_world_goal = read_pose(node.at("goal"));
+  const ObjectSpec& moved = timeline.scene.objects[*timeline.scene.find_object(move.object)];
+  move.T_world_goal = read_object_pose(node.at("goal"), moved.shape, timeline.scene.table);
   node.read("duration_s", move.duration_s, Range::positive());
   node.read("max_force_n", move.max_force_n, Range::positive());
   move.hand = read_hand(node);

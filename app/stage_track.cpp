@@ -3,6 +3,7 @@
 
 #include "app/metrics.hpp"
 #include "app/stages.hpp"
+#include "perception/detection.hpp"
 #include "perception/particle_tracker.hpp"
 #include "perception/thor_gicp_tracker.hpp"
 
@@ -37,6 +38,28 @@ TrackOutput track(TrackerState& state, const CameraFrame& frame, const std::opti
   // What the controllers see: the tracked cuboid with the detected size, nothing while lost.
   if (!out.result.lost) out.cuboid = grasp::TrackedCuboid{out.result.T_world_object, state.detection->object.size_m};
   return out;
+}
+
+void redetect(TrackerState& state, const EpisodeModel& model, const physics::World& world, physics::WorldView& view,
+              const CameraFrame& frame, TrackOutput& out) {
+  const perception::DetectionConfig& config = model.scene.tracker.detection;
+  const physics::CameraSpec* camera = model.scene.camera_with_role(physics::CameraSpec::Role::Detection);
+  if (!out.result.lost || !camera || config.redetect_interval_s <= 0.0 || frame.t_s < state.next_redetect_s) return;
+  state.next_redetect_s = frame.t_s + config.redetect_interval_s;
+  out.redetected = true;
+  const physics::RenderOutput top = view.render(*camera, world, state.redetect_rng);
+  const std::vector<perception::DetectedObject> detected = perception::detect_objects(top.frame, config);
+  const Eigen::Vector3d& size_m = state.detection->object.size_m;
+  const std::optional<std::size_t> match = perception::match_detection(
+      detected, size_m, out.result.T_world_object.translation(), config.match_size_tolerance, config.match_size_floor_m);
+  if (!match) return;
+  const std::optional<perception::Pose> pose = state.tracker->reacquire(frame.render.frame, detected[*match]);
+  if (!pose) return;
+  out.result.T_world_object = *pose;
+  out.result.lost = false;
+  out.cuboid = grasp::TrackedCuboid{*pose, size_m};
+  out.reacquired = true;
+  ++state.reacquisitions;
 }
 
 }  // namespace thorgrasp::app

@@ -73,6 +73,9 @@ CameraFrame render_camera(const EpisodeModel& model, const physics::World& world
 struct TrackerState {
   std::unique_ptr<perception::ObjectTracker> tracker;  ///< null with TrackerKind::None
   std::optional<TargetDetection> detection;            ///< the top-down detection of the target at t = 0
+  std::mt19937_64 redetect_rng;                         ///< the detection camera's noise after t = 0
+  double next_redetect_s = 0.0;                         ///< while lost, the detection camera is read from then
+  int reacquisitions = 0;                               ///< losses ended by a re-detection
 };
 
 /// What the track stage produced for one frame.
@@ -80,6 +83,8 @@ struct TrackOutput {
   perception::TrackResult result;                 ///< frame 0: the detected pose
   std::optional<perception::Pose> guess;          ///< the kinematic map it was given (nullopt on frame 0)
   std::optional<grasp::TrackedCuboid> cuboid;     ///< what the controllers see: nullopt while lost
+  bool redetected = false;                        ///< the detection camera was read this frame (lost)
+  bool reacquired = false;                        ///< ... and the tracker took the target up again from it
   double ms = 0.0;                                ///< wall time of track() (0 on frame 0)
 };
 
@@ -88,6 +93,12 @@ std::unique_ptr<perception::ObjectTracker> make_tracker(TrackerKind kind, const 
 /// Frame 0 initializes the tracker from the detection; later frames track from the guess.
 /// Precondition: state.tracker and state.detection are set.
 TrackOutput track(TrackerState& state, const CameraFrame& frame, const std::optional<perception::Pose>& guess);
+/// While the tracker is lost, every redetect_interval_s: the detection camera's frame, its objects,
+/// the one that matches the target's size nearest the last estimate (perception::match_detection),
+/// and the tracker's re-acquisition from it. Sets out.redetected, and on success the pose, the
+/// cuboid and out.reacquired. No ground truth: the detection camera's image and the target's size.
+void redetect(TrackerState& state, const EpisodeModel& model, const physics::World& world, physics::WorldView& view,
+              const CameraFrame& frame, TrackOutput& out);
 
 // ---- observe and control (per controlled robot) ----
 

@@ -122,6 +122,11 @@ SiameseTracker::SiameseTracker(SiameseConfig config, ThorConfig thor, std::uniqu
   std::sort(config_.scales.begin(), config_.scales.end());
 }
 
+void SiameseTracker::move_to(const cv::Rect2d& box) {
+  centre_px_ = {box.x + 0.5 * box.width, box.y + 0.5 * box.height};
+  size_px_ = box.size();
+}
+
 cv::Rect2d SiameseTracker::box() const {
   return {centre_px_.x - 0.5 * size_px_.width, centre_px_.y - 0.5 * size_px_.height, size_px_.width,
           size_px_.height};

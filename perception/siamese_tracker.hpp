@@ -53,6 +53,8 @@ class SiameseTracker {
 
   const ThorMemory& memory() const { return memory_; }
   const SiameseConfig& config() const { return config_; }
+  /// Moves the box (pixels) where another sensor found the target; the templates stay.
+  void move_to(const cv::Rect2d& box);
   /// The current box (pixels).
   cv::Rect2d box() const;
 

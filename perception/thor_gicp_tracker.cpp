@@ -271,6 +271,24 @@ TrackResult ThorGicpTracker::track(const RgbdFrame& frame, const std::optional<P
   return attempt.result;
 }
 
+std::optional<Pose> ThorGicpTracker::reacquire(const RgbdFrame& frame, const DetectedObject& object) {
+  if (!lost_) return std::nullopt;
+  // The detected box stands in for the lost prediction: the recovery's hypotheses (every rotation
+  // of the template frame onto the detected box's, centred on the observation), then the usual mask
+  // and fit from the winner. Only a trusted fit in the tracking frame ends the loss.
+  const Eigen::Vector3d half = 0.5 * object.size_m;
+  const cv::Rect2d box = project_bounds(-half, half, object.T_world_box, frame.camera);
+  Attempt recovered = recover(frame, box, object.T_world_box, 1.0);
+  if (!recovered.trusted) return std::nullopt;
+  Attempt refined = register_frame(frame, box, recovered.result.T_world_object, 1.0);
+  const Pose T = refined.trusted ? refined.result.T_world_object : recovered.result.T_world_object;
+  T_world_object_ = T_world_object_previous_ = T;
+  bad_frames_ = 0;
+  lost_ = false;
+  siamese_->move_to(project_bounds(template_min_, template_max_, T, frame.camera));
+  return T;
+}
+
 ThorGicpTracker::Attempt ThorGicpTracker::register_frame(const RgbdFrame& frame, const cv::Rect2d& box,
                                                          const Pose& prior, double score) const {
   const CameraModel& camera = frame.camera;

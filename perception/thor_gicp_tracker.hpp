@@ -31,6 +31,8 @@ class ThorGicpTracker final : public ObjectTracker {
   ~ThorGicpTracker() override;
   void initialize(const RgbdFrame& frame, const DetectedObject& object) override;
   TrackResult track(const RgbdFrame& frame, const std::optional<Pose>& guess) override;
+  /// The hypotheses of the lost-track recovery around the detected box, confirmed in the tracking frame.
+  std::optional<Pose> reacquire(const RgbdFrame& frame, const DetectedObject& object) override;
   std::string name() const override { return "thor-gicp"; }
 
   const PointCloud& template_cloud() const { return template_object_; }  ///< in the object frame

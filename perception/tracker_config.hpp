@@ -201,6 +201,10 @@ struct DetectionConfig {
   int min_cluster_points = 50;            ///< smaller clusters are noise
   double max_object_size_m = 0.4;         ///< clusters with a larger box edge are not objects
   double top_percentile = 0.98;           ///< box top = this height percentile of the cluster (robust to noise)
+  // Re-detection while the tracker is lost (app/stage_track.cpp, match_detection):
+  double redetect_interval_s = 0.5;       ///< the detection camera is read this often while lost; 0: never
+  double match_size_tolerance = 0.25;     ///< a detection is the target when each sorted edge is this close (relative)
+  double match_size_floor_m = 0.01;       ///< ... or this close (absolute), whichever is larger
 };
 
 /// The settings of every tracker and of the detection, as a scene gives them.

@@ -1,8 +1,33 @@
 #include "physics/world_spec.hpp"
 
 #include <algorithm>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+
+#include "physics/mesh.hpp"
 
 namespace thorgrasp::physics {
+
+double reach_below_origin(const ShapeSpec& shape, const Eigen::Matrix3d& R) {
+  // The world's -z seen in the shape's frame: the support distance of the shape in that direction.
+  const Eigen::Vector3d down = -R.row(2).transpose();
+  const double axial = std::abs(down.z()), radial = down.head<2>().norm();
+  switch (shape.kind) {
+    case ShapeSpec::Kind::Box: return 0.5 * shape.size_m.dot(down.cwiseAbs());
+    case ShapeSpec::Kind::Cylinder: return 0.5 * shape.height_m * axial + shape.radius_m * radial;
+    case ShapeSpec::Kind::Sphere: return shape.radius_m;
+    case ShapeSpec::Kind::Capsule: return 0.5 * shape.height_m * axial + shape.radius_m;
+    case ShapeSpec::Kind::Mesh: {
+      double reach = -std::numeric_limits<double>::infinity();
+      for (const Eigen::Vector3f& p : load_mesh(shape.mesh_file, shape.mesh_scale).positions) {
+        reach = std::max(reach, down.dot(p.cast<double>()));
+      }
+      return reach;
+    }
+  }
+  throw std::logic_error("reach_below_origin: unknown shape kind");
+}
 
 std::string PerturbationSpec::type_name() const { return std::string(kPerturbationTypes.at(action.index())); }
 

@@ -46,6 +46,11 @@ struct ShapeSpec {
   }
 };
 
+/// How far the shape, turned by R about its frame's origin, reaches below that origin along world z
+/// (the support distance in -z): an object at height h above a plane, origin at h + this, touches it.
+/// Exact for the primitives; for a mesh, its lowest vertex.
+double reach_below_origin(const ShapeSpec& shape, const Eigen::Matrix3d& R);
+
 /// Rotations that leave an object looking the same (for evaluating rotation errors).
 enum class Symmetry {
   None,   ///< every rotation counts

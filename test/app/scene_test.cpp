@@ -537,6 +537,10 @@ std::vector<BadScene> bad_scenes() {
        R"([{"op": "add", "path": "/random", "value": {"/objects/0/pose/position": {"add_uniform": [[0, 0], [1, 1]]}}}])",
        "/random/~1objects~10~1pose~1position/add_uniform/0",
        "expected 3 numbers (like /objects/0/pose/position), got 2"},
+      {"OnTableBelowTheTable",
+       R"([{"op": "replace", "path": "/objects/0/pose", "value": {"position": [0.5, 0, -0.01], "on_table": true}}])",
+       "/objects/0/pose/position",
+       "expected the lowest point's height above the table top (>= 0, \"on_table\": true), got -0.01"},
       {"RandomUnknownMode",
        R"([{"op": "add", "path": "/random", "value": {"/objects/0/mass_kg": {"normal": [0.3, 0.1]}}}])",
        "/random/~1objects~10~1mass_kg/normal", "unknown key \"normal\"; allowed keys: uniform, add_uniform"},
@@ -844,6 +848,24 @@ TEST_F(SceneFiles, TrackerSettingsFromJsonReachTheScene) {
   EXPECT_EQ(memory.short_term().size(), 4u);
   for (int frame = 1; frame < 7; ++frame) EXPECT_FALSE(memory.tick()) << "frame " << frame;
   EXPECT_TRUE(memory.tick());
+}
+
+TEST_F(SceneFiles, OnTablePutsTheLowestPointThatHighAboveTheTableTop) {
+  json document = base();
+  document["table"] = {{"top_z_m", 0.02}};
+  document["objects"][0]["pose"] = {{"position", {0.5, 0.0, 0.01}}, {"rpy_deg", {90, 0, 30}}, {"on_table", true}};
+  document["perturbations"] = json::array();
+  document["perturbations"].push_back({{"type", "move_object"}, {"at_s", 1.0}, {"object", "can"},
+                                       {"goal", {{"position", {0.4, 0.1, 0.0}}, {"on_table", true}}}});
+  const Scene scene = parse(document);
+  // The can lying (its axis horizontal) reaches down by its radius; standing, by half its height.
+  EXPECT_NEAR(scene.objects[0].T_world_object.translation().z(), 0.02 + 0.01 + 0.037, 1e-12);
+  EXPECT_NEAR(scene.objects[0].T_world_object.translation().x(), 0.5, 1e-12);
+  const auto& move = std::get<physics::MoveObject>(scene.perturbations[0].action);
+  EXPECT_NEAR(move.T_world_goal.translation().z(), 0.02 + 0.115, 1e-12);
+  // Without on_table the z is the body frame's, as written.
+  document["objects"][0]["pose"].erase("on_table");
+  EXPECT_NEAR(parse(document).objects[0].T_world_object.translation().z(), 0.01, 1e-12);
 }
 
 TEST_F(SceneFiles, RollPitchYawIsRzRyRxInDegrees) {

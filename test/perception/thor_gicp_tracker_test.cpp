@@ -167,5 +167,61 @@ TEST(ThorGicpTracker, ReacquiresAnObjectThatWasPutDownElsewhereOnItsSide) {
   EXPECT_GE(held, 3) << held << " of 8 noise seeds re-acquired within 8 frames and held to frame 20";
 }
 
+TEST(ThorGicpTracker, ReacquiresFromANewDetectionOfTheBoxLyingElsewhere) {
+  // The tracker loses the box (it leaves the view for five frames); it comes back lying on its
+  // side, 12 cm away and turned 50 degrees about the vertical. A detection from the top-down camera,
+  // matched by size alone, starts the re-acquisition; the pose must then be right and stay right.
+  app::Scene standing = app::load_scene(kScenes / "occlusion.json");
+  standing.perturbations.clear();
+  app::Scene gone = standing, lying = standing;
+  gone.objects[0].T_world_object.translation() = Eigen::Vector3d(2.0, 2.0, 0.2);  // off the table, out of view
+  const double half_width_m = 0.5 * standing.objects[0].shape.size_m.x();
+  lying.objects[0].T_world_object.linear() =
+      (Eigen::AngleAxisd(50.0 * M_PI / 180.0, Eigen::Vector3d::UnitZ()) * Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitX()))
+          .toRotationMatrix();
+  lying.objects[0].T_world_object.translation() =
+      standing.objects[0].T_world_object.translation() + Eigen::Vector3d(0.04, -0.11, 0.0);
+  lying.objects[0].T_world_object.translation().z() = half_width_m;
+
+  physics::World world_standing(standing), world_gone(gone), world_lying(lying);
+  physics::Renderer renderer;
+  physics::WorldView view_standing(renderer, world_standing), view_gone(renderer, world_gone),
+      view_lying(renderer, world_lying);
+  const physics::CameraSpec& camera = *standing.camera_with_role(physics::CameraSpec::Role::Tracking);
+  const physics::CameraSpec& top = *standing.camera_with_role(physics::CameraSpec::Role::Detection);
+  const DetectedObject object = detect(standing, world_standing, view_standing);
+  const Pose T_detected_true = object.T_world_box.inverse() * world_standing.object_pose(0);
+  for (int i = 0; i < 240; ++i) world_lying.step();  // settle on the table
+  const Pose T_true = world_lying.object_pose(0);
+
+  int held = 0;
+  for (std::uint64_t seed = 1; seed <= 4; ++seed) {
+    ThorGicpTracker tracker;
+    std::mt19937_64 rng(seed);
+    tracker.initialize(view_standing.render(camera, world_standing, rng).frame, object);
+    EXPECT_FALSE(tracker.reacquire(view_standing.render(camera, world_standing, rng).frame, object))
+        << "only a lost tracker re-acquires";
+    bool lost = false;
+    for (int frame = 0; frame < 8; ++frame) lost = tracker.track(view_gone.render(camera, world_gone, rng).frame, std::nullopt).lost;
+    ASSERT_TRUE(lost) << "seed " << seed;
+
+    const std::vector<DetectedObject> detected = detect_objects(view_lying.render(top, world_lying, rng).frame, {});
+    const std::optional<std::size_t> match =
+        match_detection(detected, object.size_m, object.T_world_box.translation(), 0.25, 0.01);
+    ASSERT_TRUE(match) << "the lying box, its edges in another order, is the target";
+    const std::optional<Pose> pose = tracker.reacquire(view_lying.render(camera, world_lying, rng).frame, detected[*match]);
+    if (!pose) continue;
+    bool good = true;
+    for (int frame = 0; frame < 10; ++frame) {
+      const TrackResult r = tracker.track(view_lying.render(camera, world_lying, rng).frame, std::nullopt);
+      const Pose T_estimate = r.T_world_object * T_detected_true;
+      const double axis_rad = std::acos(std::min(1.0, std::abs(T_estimate.linear().col(2).dot(T_true.linear().col(2)))));
+      good = good && !r.lost && (T_estimate.translation() - T_true.translation()).norm() < 0.005 && axis_rad < 3.0 * M_PI / 180.0;
+    }
+    held += good ? 1 : 0;
+  }
+  EXPECT_GE(held, 3) << held << " of 4 noise seeds re-acquired from the detection and held for 10 frames";
+}
+
 }  // namespace
 }  // namespace thorgrasp::perception

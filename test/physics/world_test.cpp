@@ -102,6 +102,48 @@ TEST(World, MeshObjectRestsOnItsConvexHullAtTheMeshHeight) {
   EXPECT_LT((world.object_pose(0).translation().head<2>() - Eigen::Vector2d(0.5, 0.0)).norm(), 1e-3);
 }
 
+TEST(ReachBelowOrigin, PrimitivesExactlyAndMeshesByTheirLowestVertex) {
+  const Eigen::Matrix3d upright = Eigen::Matrix3d::Identity();
+  const Eigen::Matrix3d lying = Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitX()).toRotationMatrix();
+  const Eigen::Matrix3d tilted = Eigen::AngleAxisd(0.3, Eigen::Vector3d(1, 1, 0).normalized()).toRotationMatrix();
+  ShapeSpec box = ShapeSpec::box({0.1, 0.2, 0.3});
+  EXPECT_NEAR(reach_below_origin(box, upright), 0.15, 1e-12);
+  EXPECT_NEAR(reach_below_origin(box, lying), 0.10, 1e-12);
+  // A turned box reaches down with its lowest corner: the largest -z over the 8 corners.
+  double corner = 0.0;
+  for (int c = 0; c < 8; ++c) {
+    const Eigen::Vector3d p(c & 1 ? 0.05 : -0.05, c & 2 ? 0.1 : -0.1, c & 4 ? 0.15 : -0.15);
+    corner = std::max(corner, -(tilted * p).z());
+  }
+  EXPECT_NEAR(reach_below_origin(box, tilted), corner, 1e-12);
+  const ObjectSpec can = pringles_can({0, 0, 0});
+  EXPECT_NEAR(reach_below_origin(can.shape, upright), 0.115, 1e-12);
+  EXPECT_NEAR(reach_below_origin(can.shape, lying), 0.037, 1e-12);
+  ShapeSpec mesh;
+  mesh.kind = ShapeSpec::Kind::Mesh;
+  mesh.mesh_file = std::filesystem::path(THORGRASP_SOURCE_DIR) / "assets/objects/yellow_cuboid.obj";
+  mesh.mesh_scale = 0.8;
+  EXPECT_NEAR(reach_below_origin(mesh, upright), 0.8 * 0.075, 1e-6);  // 0.05 x 0.05 x 0.15 m, centred
+  EXPECT_NEAR(reach_below_origin(mesh, lying), 0.8 * 0.025, 1e-6);
+}
+
+TEST(World, AnObjectPlacedByItsReachRestsWhereItWasPut) {
+  // The scaled can, its origin reach_below_origin above the table: it neither falls nor is pushed up.
+  WorldSpec scene = scene_with_panda();
+  ObjectSpec can = pringles_can({0.5, 0.0, 0.0});
+  can.shape.kind = ShapeSpec::Kind::Mesh;
+  can.shape.mesh_file = std::filesystem::path(THORGRASP_SOURCE_DIR) / "assets/objects/pringles_can.obj";
+  can.shape.mesh_scale = 0.85;
+  can.T_world_object.translation().z() = scene.table.top_z_m + reach_below_origin(can.shape, can.T_world_object.linear());
+  const double z0 = can.T_world_object.translation().z();
+  scene.objects.push_back(can);
+  World world(scene);
+  run_for(world, 1.0);
+  // Within the 2 mm of the other resting tests: Bullet pads a convex hull by its collision margin.
+  EXPECT_NEAR(world.object_pose(0).translation().z(), z0, 2e-3);
+  EXPECT_LT((world.object_pose(0).translation().head<2>() - Eigen::Vector2d(0.5, 0.0)).norm(), 1e-3);
+}
+
 TEST(World, PushMovesTheCanByAboutThePushPath) {
   WorldSpec scene = scene_with_panda();
   scene.objects.push_back(pringles_can({0.5, 0.1, 0.115}));
