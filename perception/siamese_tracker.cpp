@@ -412,8 +412,10 @@ SiameseResult SiameseTracker::track(const cv::Mat& bgr, const std::optional<cv::
   if (bgr.type() != CV_8UC3 || bgr.empty()) throw std::invalid_argument("SiameseTracker: frame must be CV_8UC3");
   if (prior_box && prior_box->width > 0.0 && prior_box->height > 0.0) {
     centre_px_ = {prior_box->x + 0.5 * prior_box->width, prior_box->y + 0.5 * prior_box->height};
-    size_px_ = {std::max(prior_box->width, config_.min_box_side_px),
-                std::max(prior_box->height, config_.min_box_side_px)};
+    // At most the image, as the box's own scale updates keep it: a prior projected from a pose
+    // near the camera would otherwise ask for crops (and their memory) without bound.
+    size_px_ = {std::clamp(prior_box->width, config_.min_box_side_px, std::max(config_.min_box_side_px, double(bgr.cols))),
+                std::clamp(prior_box->height, config_.min_box_side_px, std::max(config_.min_box_side_px, double(bgr.rows)))};
   }
   const double search_side = exemplar_side_px(size_px_) * config_.search_size_px / config_.template_size_px;
   std::vector<std::uint64_t> ids;

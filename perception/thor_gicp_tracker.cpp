@@ -285,7 +285,9 @@ std::optional<Pose> ThorGicpTracker::reacquire(const RgbdFrame& frame, const Det
   T_world_object_ = T_world_object_previous_ = T;
   bad_frames_ = 0;
   lost_ = false;
-  siamese_->move_to(project_bounds(template_min_, template_max_, T, frame.camera));
+  const cv::Rect2d image(0.0, 0.0, frame.rgb.cols, frame.rgb.rows);
+  const cv::Rect2d seen = project_bounds(template_min_, template_max_, T, frame.camera) & image;
+  if (seen.area() > 0.0) siamese_->move_to(seen);
   return T;
 }
 
