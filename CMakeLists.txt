@@ -12,8 +12,14 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
 option(THORGRASP_BUILD_TESTS "Build the GoogleTest suites and benchmarks" ON)
 option(THORGRASP_SANITIZE "Build with AddressSanitizer and UBSan" OFF)
+option(THORGRASP_FUZZ "Build test/fuzz/scene_fuzz with libFuzzer, ASan and UBSan (clang)" OFF)
 if(THORGRASP_SANITIZE)
-  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer)
+  # Every report fails the run: UBSan does not carry on past undefined behaviour.
+  add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+if(THORGRASP_FUZZ)  # coverage for libFuzzer in every library the target links
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
@@ -66,4 +72,17 @@ add_subdirectory(app)
 if(THORGRASP_BUILD_TESTS)
   enable_testing()
   add_subdirectory(test)
+endif()
+
+# The scene loader's libFuzzer target (tools/fuzz_scene.sh): clang only, never in the normal build.
+if(THORGRASP_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "THORGRASP_FUZZ needs clang (CMAKE_CXX_COMPILER=clang++), got ${CMAKE_CXX_COMPILER_ID}")
+  endif()
+  add_executable(scene_fuzz test/fuzz/scene_fuzz.cpp)
+  target_compile_definitions(scene_fuzz PRIVATE THORGRASP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  target_compile_options(scene_fuzz PRIVATE -fsanitize=fuzzer)
+  target_link_options(scene_fuzz PRIVATE -fsanitize=fuzzer)
+  target_link_libraries(scene_fuzz PRIVATE thorgrasp_scene thorgrasp_warnings)
+  set_target_properties(scene_fuzz PROPERTIES RUNTIME_OUTPUT_DIRECTORY "${PROJECT_BINARY_DIR}")
 endif()

@@ -1,6 +1,20 @@
 find_package(benchmark REQUIRED)
 find_package(glfw3 3.3 REQUIRED)
 
+# The scene loader (JSON -> Scene, every error a SceneError at its pointer): its own library, so
+# that the fuzz target (test/fuzz) links it without the episode, the renderer's users and CLI11.
+add_library(thorgrasp_scene
+  scene_json.cpp
+  scene_loader.cpp
+  scene_random.cpp
+  scene_settings.cpp
+  scene_world.cpp
+)
+target_include_directories(thorgrasp_scene PUBLIC "${PROJECT_SOURCE_DIR}")
+target_link_libraries(thorgrasp_scene
+  PUBLIC thorgrasp_physics thorgrasp_perception thorgrasp_grasp nlohmann_json::nlohmann_json
+  PRIVATE thorgrasp_warnings)
+
 # The steppable episode, its stages and subscribers (log, video, summary), the commands and the
 # benchmarks; main.cpp alone includes CLI11.
 add_library(thorgrasp_app
@@ -18,11 +32,6 @@ add_library(thorgrasp_app
   output.cpp
   plot.cpp
   run.cpp
-  scene_json.cpp
-  scene_loader.cpp
-  scene_random.cpp
-  scene_settings.cpp
-  scene_world.cpp
   stage_camera.cpp
   stage_command.cpp
   stage_control.cpp
@@ -40,7 +49,7 @@ add_library(thorgrasp_app
 )
 target_include_directories(thorgrasp_app PUBLIC "${PROJECT_SOURCE_DIR}")
 target_link_libraries(thorgrasp_app
-  PUBLIC thorgrasp_physics thorgrasp_perception thorgrasp_grasp nlohmann_json::nlohmann_json
+  PUBLIC thorgrasp_scene thorgrasp_physics thorgrasp_perception thorgrasp_grasp nlohmann_json::nlohmann_json
          opencv_core opencv_videoio opencv_imgproc opencv_imgcodecs
   PRIVATE benchmark::benchmark glfw OpenGL::OpenGL thorgrasp_warnings)
 

@@ -175,7 +175,8 @@ ObjectSpec read_object(const Node& node, const TableSpec& table) {
 
 void read_physics(const Node& node, PhysicsSpec& physics) {
   node.expect_keys({"dt_s", "solver_iterations", "gravity_mps2"});
-  node.read("dt_s", physics.dt_s, Range::interval(0.0, true, 0.01, false));
+  // At least 10 us: a smaller step would run an episode for ever (1e-300 s was accepted once).
+  node.read("dt_s", physics.dt_s, Range::interval(1e-5, false, 0.01, false));
   node.read("solver_iterations", physics.solver_iterations, 1, 1000);
   node.read("gravity_mps2", physics.gravity_mps2);
 }

@@ -360,6 +360,7 @@ void SiameseTracker::initialize(const cv::Mat& bgr, const cv::Rect2d& box) {
   if (!(box.width > 0.0 && box.height > 0.0)) throw std::invalid_argument("SiameseTracker: empty initial box");
   centre_px_ = {box.x + 0.5 * box.width, box.y + 0.5 * box.height};
   size_px_ = {std::max(box.width, config_.min_box_side_px), std::max(box.height, config_.min_box_side_px)};
+  initial_size_px_ = size_px_;
 
   // Feature-map geometry of template and search crops
   const double exemplar_side = exemplar_side_px(size_px_);
@@ -513,6 +514,10 @@ SiameseResult SiameseTracker::redetect(const cv::Mat& bgr) {
 
   // The frame at template resolution, padded so that targets at the border fit a template (and to
   // a multiple of the stride)
+  // At the box's size, but not below redetect_min_size_fraction of the first box: a box that shrank
+  // under an occlusion would scale the whole frame up by as much (6x: 1.5 s a frame).
+  const double floor = config_.redetect_min_size_fraction;
+  size_px_ = {std::max(size_px_.width, floor * initial_size_px_.width), std::max(size_px_.height, floor * initial_size_px_.height)};
   const double k = config_.template_size_px / exemplar_side_px(size_px_);
   cv::Mat small;
   const cv::Size small_size(std::max(1, static_cast<int>(std::lround(bgr.cols * k))),

@@ -90,6 +90,7 @@ class SiameseTracker {
   ThorMemory memory_;
   cv::Point2d centre_px_;                 ///< box centre (image pixels)
   cv::Size2d size_px_;                    ///< box size (image pixels)
+  cv::Size2d initial_size_px_;            ///< the box size initialize() was given (clamped as size_px_)
   cv::Size template_cells_, search_cells_, fft_size_;
   cv::Mat weights_;                       ///< CV_32F per template cell: 1 inside the box, context_weight outside
   double weight_sum_ = 0.0;               ///< sum of weights_

@@ -46,6 +46,7 @@ struct SiameseConfig {
   double update_score_threshold = 0.5;  ///< THOR is offered the frame's crop only at this score or above
   double min_box_side_px = 4.0;       ///< the box never shrinks below this side
   double redetect_image_padding = 0.5;  ///< redetect pads the image by this share of the template crop side
+  double redetect_min_size_fraction = 0.5;  ///< redetect searches with a box at least this share of the first one
 };
 
 /// Settings of the training-free gradient + colour features.

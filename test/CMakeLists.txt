@@ -1,15 +1,30 @@
 find_package(GTest REQUIRED)
 include(GoogleTest)
 
+# The unit tests: no episode, no command line, no cluster. Label "unit"; target unit_tests builds
+# only them (the sanitizer build of .ci/run: cmake --build --preset debug --target unit_tests,
+# then ctest --preset debug-unit). The others run whole episodes and stay release-only.
+set(THORGRASP_UNIT_TESTS
+    robot_model_test kinematics_test observer_test ik_test backstepping_test carry_plan_test grasp_controller_test
+    collision_model_test world_test robot_description_test camera_model_test mesh_test renderer_test
+    camera_noise_test scene_test scene_regressions_test features_test thor_memory_test siamese_tracker_test
+    registration_test target_mask_test detection_test particle_tracker_test thor_gicp_tracker_test)
+add_custom_target(unit_tests)
+
 # thorgrasp_add_test(<name> <source> <libraries...>): one GoogleTest executable registered with ctest.
 function(thorgrasp_add_test name source)
+  set(labels "")
   add_executable(${name} ${source})
+  if(name IN_LIST THORGRASP_UNIT_TESTS)
+    set(labels unit)
+    add_dependencies(unit_tests ${name})
+  endif()
   target_link_libraries(${name} PRIVATE ${ARGN} GTest::gtest_main thorgrasp_warnings)
   target_compile_definitions(${name} PRIVATE THORGRASP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   if(TARGET thorgrasp)
     target_compile_definitions(${name} PRIVATE THORGRASP_BINARY="$<TARGET_FILE:thorgrasp>")
   endif()
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 LABELS "${labels}")
 endfunction()
 
 thorgrasp_add_test(robot_model_test grasp/robot_model_test.cpp thorgrasp_grasp)
@@ -20,7 +35,7 @@ thorgrasp_add_test(backstepping_test grasp/backstepping_test.cpp thorgrasp_grasp
 thorgrasp_add_test(carry_plan_test grasp/carry_plan_test.cpp thorgrasp_grasp)
 thorgrasp_add_test(grasp_controller_test grasp/grasp_controller_test.cpp thorgrasp_grasp)
 thorgrasp_add_test(collision_model_test grasp/collision_model_test.cpp thorgrasp_grasp thorgrasp_bullet)
-thorgrasp_add_test(world_test physics/world_test.cpp thorgrasp_physics thorgrasp_app thorgrasp_bullet)
+thorgrasp_add_test(world_test physics/world_test.cpp thorgrasp_physics thorgrasp_scene thorgrasp_bullet)
 thorgrasp_add_test(robot_description_test physics/robot_description_test.cpp thorgrasp_physics thorgrasp_grasp)
 thorgrasp_add_test(run_test app/run_test.cpp nlohmann_json::nlohmann_json opencv_videoio opencv_core)
 thorgrasp_add_test(stress_test app/stress_test.cpp thorgrasp_app)
@@ -32,7 +47,8 @@ thorgrasp_add_test(camera_model_test perception/camera_model_test.cpp thorgrasp_
 thorgrasp_add_test(mesh_test physics/mesh_test.cpp thorgrasp_physics)
 thorgrasp_add_test(renderer_test physics/renderer_test.cpp thorgrasp_physics opencv_imgproc)
 thorgrasp_add_test(camera_noise_test physics/camera_noise_test.cpp thorgrasp_physics opencv_imgproc)
-thorgrasp_add_test(scene_test app/scene_test.cpp thorgrasp_app nlohmann_json::nlohmann_json)
+thorgrasp_add_test(scene_test app/scene_test.cpp thorgrasp_scene nlohmann_json::nlohmann_json)
+thorgrasp_add_test(scene_regressions_test app/scene_regressions_test.cpp thorgrasp_scene)
 thorgrasp_add_test(features_test perception/features_test.cpp thorgrasp_perception opencv_imgproc)
 thorgrasp_add_test(thor_memory_test perception/thor_memory_test.cpp thorgrasp_perception)
 thorgrasp_add_test(siamese_tracker_test perception/siamese_tracker_test.cpp thorgrasp_perception opencv_imgproc)
@@ -40,6 +56,6 @@ thorgrasp_add_test(registration_test perception/registration_test.cpp thorgrasp_
 thorgrasp_add_test(target_mask_test perception/target_mask_test.cpp thorgrasp_perception)
 thorgrasp_add_test(detection_test perception/detection_test.cpp thorgrasp_physics thorgrasp_perception opencv_imgproc)
 thorgrasp_add_test(particle_tracker_test perception/particle_tracker_test.cpp thorgrasp_physics thorgrasp_perception)
-thorgrasp_add_test(thor_gicp_tracker_test perception/thor_gicp_tracker_test.cpp thorgrasp_app thorgrasp_physics thorgrasp_perception)
+thorgrasp_add_test(thor_gicp_tracker_test perception/thor_gicp_tracker_test.cpp thorgrasp_scene thorgrasp_physics thorgrasp_perception)
 thorgrasp_add_test(bench_json_test app/bench_json_test.cpp nlohmann_json::nlohmann_json)
 thorgrasp_add_test(track_eval_test app/track_eval_test.cpp nlohmann_json::nlohmann_json opencv_imgcodecs opencv_core)
