@@ -18,6 +18,13 @@ if(THORGRASP_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer)
   add_link_options(-fsanitize=address,undefined)
 endif()
+if(THORGRASP_SANITIZE OR THORGRASP_FUZZ)
+  # Under ASan, Eigen stops trusting malloc's 16-byte alignment and pads its own allocations, while
+  # the Debian PCL libraries, built without ASan, do not: a cloud allocated on one side and freed on
+  # the other is "free of an address not malloc()-ed". glibc's and ASan's malloc both align to 16,
+  # which is all Eigen needs here (no AVX): keep Eigen on malloc as in the release build.
+  add_compile_definitions(EIGEN_MALLOC_ALREADY_ALIGNED=1)
+endif()
 if(THORGRASP_FUZZ)  # coverage for libFuzzer in every library the target links
   add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer)
   add_link_options(-fsanitize=address,undefined)

@@ -11,6 +11,7 @@ cv::Mat predict_depth(const PointCloud& template_object, const Pose& T_world_obj
                       const cv::Rect& roi, const MaskConfig& config) {
   // Splat the template's points (nearest wins) into the region.
   cv::Mat depth(roi.size(), CV_32FC1, cv::Scalar(0));
+  if (roi.area() <= 0) return depth;  // nothing of the image to predict (the box left the view)
   const Pose T_cam_object = camera.T_world_cam.inverse() * T_world_object;
   const int r = config.splat_radius_px;
   for (const Eigen::Vector3d& p_object : template_object) {

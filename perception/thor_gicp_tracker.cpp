@@ -299,6 +299,14 @@ ThorGicpTracker::Attempt ThorGicpTracker::register_frame(const RgbdFrame& frame,
   const cv::Rect2d predicted_box = project_bounds(template_min_, template_max_, prior, camera);
   const cv::Rect2d search = score >= config_.min_score_2d ? (box | predicted_box) : predicted_box;
   const cv::Rect roi = to_int(inflate(search, 1.1), frame.depth_m.size());
+  if (roi.area() <= 0) {
+    // The box and the prediction both lie outside the image: nothing to register this frame.
+    Attempt none;
+    none.result.T_world_object = prior;
+    none.result.score_2d = score;
+    none.result.box = box;
+    return none;
+  }
   const cv::Mat predicted = predict_depth(template_object_, prior, camera, roi, config_.mask);
   cv::Mat mask = target_mask(frame, search, predicted, roi, colour_, table_plane_, config_.mask);
 

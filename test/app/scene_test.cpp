@@ -116,7 +116,7 @@ class SceneFiles : public ::testing::Test {
     dir_.write("empty.obj", "");
     dir_.write("nan.obj", "v 0 0 0\nv nan 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n");
     dir_.write("flat.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n");
-    dir_.write("noise.obj", std::string("\x01\x02\x7f binary \xff\xfe", 15));
+    dir_.write("noise.obj", std::string("\x01\x02\x7f binary \xff\xfe"));  // 13 bytes
     dir_.write("limitless.urdf", "<robot name=\"x\"><link name=\"a\"/><link name=\"b\"/>"
                                  "<joint name=\"j\" type=\"revolute\"><parent link=\"a\"/><child link=\"b\"/></joint></robot>");
   }

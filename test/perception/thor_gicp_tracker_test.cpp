@@ -223,5 +223,31 @@ TEST(ThorGicpTracker, ReacquiresFromANewDetectionOfTheBoxLyingElsewhere) {
   EXPECT_GE(held, 3) << held << " of 4 noise seeds re-acquired from the detection and held for 10 frames";
 }
 
+TEST(ThorGicpTracker, APredictionOutsideTheImageIsAnUntrustedFrameNotAnError) {
+  // stress_pringles seed 175 stopped with OpenCV's "empty matrix": the 2D box and the prediction
+  // both left the image, and the mask's region was empty. Such a frame is simply not trusted.
+  // The object leaves the view (no 2D match) and the guess lies far above it (no prediction).
+  app::Scene scene = app::load_scene(kScenes / "occlusion.json");
+  scene.perturbations.clear();
+  app::Scene gone = scene;
+  gone.objects[0].T_world_object.translation() = Eigen::Vector3d(2.0, 2.0, 0.2);
+  physics::World world(scene), world_gone(gone);
+  physics::Renderer renderer;
+  physics::WorldView view(renderer, world), view_gone(renderer, world_gone);
+  const physics::CameraSpec& camera = *scene.camera_with_role(physics::CameraSpec::Role::Tracking);
+  const DetectedObject object = detect(scene, world, view);
+  ThorGicpTracker tracker;
+  std::mt19937_64 rng(3);
+  tracker.initialize(view.render(camera, world, rng).frame, object);
+  Pose far_away = object.T_world_box;
+  far_away.translation() += Eigen::Vector3d(0.0, 0.0, 5.0);
+  for (int frame = 0; frame < 6; ++frame) {
+    TrackResult r;
+    ASSERT_NO_THROW(r = tracker.track(view_gone.render(camera, world_gone, rng).frame, far_away));
+    EXPECT_EQ(r.observed_points, 0) << "frame " << frame;
+    EXPECT_EQ(r.lost, frame + 1 >= 5) << "untrusted frames until the fifth, then lost (bad_frames_to_lost)";
+  }
+}
+
 }  // namespace
 }  // namespace thorgrasp::perception
