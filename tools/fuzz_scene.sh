@@ -27,6 +27,6 @@ printf '%s\n' '"{"' '"}"' '"["' '"]"' '":"' '","' '"true"' '"false"' '"null"' '"
 export ASAN_OPTIONS=detect_leaks=0:abort_on_error=1
 export UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1
 parallel=()
-if [ "$jobs" -gt 1 ]; then parallel=(-fork="$jobs"); fi
+if [ "$jobs" -gt 1 ]; then parallel=(-fork="$jobs" -ignore_crashes=1 -ignore_timeouts=1 -ignore_ooms=1); fi  # go on, collect all
 ./build-fuzz/scene_fuzz build-fuzz/corpus -dict=build-fuzz/scene.dict -max_total_time="$seconds" -timeout=10 \
     -rss_limit_mb=4096 -max_len=65536 "${parallel[@]}" -artifact_prefix=build-fuzz/findings/ -print_final_stats=1
