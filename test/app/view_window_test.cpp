@@ -239,7 +239,10 @@ TEST_F(ViewWindow, DraggingTheCanWithTheMouseMovesItAndTheRobotFollows) {
     if (t > end_s + 0.5 && robot.contains("followed")) followed_after = position(robot["followed"]["tcp"]);
   }
   ASSERT_TRUE(can_before && can_after);
-  EXPECT_GT((*can_after - *can_before).head<2>().norm(), drag_m - 0.02) << "the can did not follow the mouse";
+  // The can trails the mouse by the spring's stretch, at most its force bound over its stiffness
+  // (docs/viewer.md: objects 40 N over 1000 N/m, 4 cm), when the drag ends; 1 cm more for friction.
+  const double max_trail_m = 40.0 / 1000.0;
+  EXPECT_GT((*can_after - *can_before).head<2>().norm(), drag_m - max_trail_m - 0.01) << "the can did not follow the mouse";
   ASSERT_TRUE(followed_before && followed_after) << "no followed grasp candidate before and after the drag";
   EXPECT_GT((*followed_after - *followed_before).norm(), 0.05) << "the followed candidate did not move with the can";
 
