@@ -38,15 +38,22 @@ constexpr double kHomePenetration_m = 0.005;
 /// Meshes of objects, hands and occluders: at most this many triangles.
 constexpr std::size_t kMaxMeshTriangles = 1'000'000;
 
-/// {"position": [x, y, z], "rpy_deg": [r, p, y]}.
-Eigen::Isometry3d read_pose(const Node& node) {
-  node.expect_keys({"position", "rpy_deg"});
+namespace {
+/// The "position" and "rpy_deg" of a pose node (its keys checked by the caller).
+Eigen::Isometry3d pose_keys(const Node& node) {
   Eigen::Vector3d rpy_deg = Eigen::Vector3d::Zero();
   node.read("rpy_deg", rpy_deg);
   Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
   T.translation() = node.at("position").vector<3>();
   T.linear() = rotation_from_rpy_deg(rpy_deg);
   return T;
+}
+}  // namespace
+
+/// {"position": [x, y, z], "rpy_deg": [r, p, y]}.
+Eigen::Isometry3d read_pose(const Node& node) {
+  node.expect_keys({"position", "rpy_deg"});
+  return pose_keys(node);
 }
 
 /// A pose of an object (where it starts, where a person puts it): read_pose's keys and "on_table".
@@ -56,11 +63,7 @@ Eigen::Isometry3d read_object_pose(const Node& node, const ShapeSpec& shape, con
   node.expect_keys({"position", "rpy_deg", "on_table"});
   bool on_table = false;
   node.read("on_table", on_table);
-  Eigen::Vector3d rpy_deg = Eigen::Vector3d::Zero();
-  node.read("rpy_deg", rpy_deg);
-  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-  T.translation() = node.at("position").vector<3>();
-  T.linear() = rotation_from_rpy_deg(rpy_deg);
+  Eigen::Isometry3d T = pose_keys(node);
   if (on_table) {
     if (T.translation().z() < 0.0) {
       node.at("position").fail("expected the lowest point's height above the table top (>= 0, \"on_table\": true), got " +

@@ -46,7 +46,6 @@ void redetect(TrackerState& state, const EpisodeModel& model, const physics::Wor
   const physics::CameraSpec* camera = model.scene.camera_with_role(physics::CameraSpec::Role::Detection);
   if (!out.result.lost || !camera || config.redetect_interval_s <= 0.0 || frame.t_s < state.next_redetect_s) return;
   state.next_redetect_s = frame.t_s + config.redetect_interval_s;
-  out.redetected = true;
   const physics::RenderOutput top = view.render(*camera, world, state.redetect_rng);
   const std::vector<perception::DetectedObject> detected = perception::detect_objects(top.frame, config);
   const Eigen::Vector3d& size_m = state.detection->object.size_m;
@@ -58,7 +57,6 @@ void redetect(TrackerState& state, const EpisodeModel& model, const physics::Wor
   out.result.T_world_object = *pose;
   out.result.lost = false;
   out.cuboid = grasp::TrackedCuboid{*pose, size_m};
-  out.reacquired = true;
   ++state.reacquisitions;
 }
 

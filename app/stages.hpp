@@ -83,8 +83,6 @@ struct TrackOutput {
   perception::TrackResult result;                 ///< frame 0: the detected pose
   std::optional<perception::Pose> guess;          ///< the kinematic map it was given (nullopt on frame 0)
   std::optional<grasp::TrackedCuboid> cuboid;     ///< what the controllers see: nullopt while lost
-  bool redetected = false;                        ///< the detection camera was read this frame (lost)
-  bool reacquired = false;                        ///< ... and the tracker took the target up again from it
   double ms = 0.0;                                ///< wall time of track() (0 on frame 0)
 };
 
@@ -95,8 +93,8 @@ std::unique_ptr<perception::ObjectTracker> make_tracker(TrackerKind kind, const 
 TrackOutput track(TrackerState& state, const CameraFrame& frame, const std::optional<perception::Pose>& guess);
 /// While the tracker is lost, every redetect_interval_s: the detection camera's frame, its objects,
 /// the one that matches the target's size nearest the last estimate (perception::match_detection),
-/// and the tracker's re-acquisition from it. Sets out.redetected, and on success the pose, the
-/// cuboid and out.reacquired. No ground truth: the detection camera's image and the target's size.
+/// and the tracker's re-acquisition from it. On success sets out's pose and cuboid and counts
+/// state.reacquisitions. No ground truth: the detection camera's image and the target's size.
 void redetect(TrackerState& state, const EpisodeModel& model, const physics::World& world, physics::WorldView& view,
               const CameraFrame& frame, TrackOutput& out);
 

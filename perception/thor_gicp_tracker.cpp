@@ -244,16 +244,8 @@ TrackResult ThorGicpTracker::track(const RgbdFrame& frame, const std::optional<P
     }
   }
   if (!attempt.trusted && !guess && config_.recover_with_hypotheses) {
-    // Every local start failed (a tumble, a re-acquisition): many starts over the observation, then
-    // the usual mask and fit from the winner.
-    Attempt recovered = recover(frame, found.box, prior, found.score);
-    if (recovered.trusted) {
-      Attempt refined = register_frame(frame, found.box, recovered.result.T_world_object, found.score);
-      refined.result.ms_registration += recovered.result.ms_registration;
-      consider(refined.trusted ? std::move(refined) : std::move(recovered));
-    } else {
-      consider(std::move(recovered));
-    }
+    // Every local start failed (a tumble, a re-acquisition): many starts over the observation.
+    consider(recover_refined(frame, found.box, prior, found.score));
   }
   attempt.result.ms_registration = ms_registration;
 
@@ -278,10 +270,9 @@ std::optional<Pose> ThorGicpTracker::reacquire(const RgbdFrame& frame, const Det
   // and fit from the winner. Only a trusted fit in the tracking frame ends the loss.
   const Eigen::Vector3d half = 0.5 * object.size_m;
   const cv::Rect2d box = project_bounds(-half, half, object.T_world_box, frame.camera);
-  Attempt recovered = recover(frame, box, object.T_world_box, 1.0);
+  const Attempt recovered = recover_refined(frame, box, object.T_world_box, 1.0);
   if (!recovered.trusted) return std::nullopt;
-  Attempt refined = register_frame(frame, box, recovered.result.T_world_object, 1.0);
-  const Pose T = refined.trusted ? refined.result.T_world_object : recovered.result.T_world_object;
+  const Pose T = recovered.result.T_world_object;
   T_world_object_ = T_world_object_previous_ = T;
   bad_frames_ = 0;
   lost_ = false;
@@ -289,6 +280,15 @@ std::optional<Pose> ThorGicpTracker::reacquire(const RgbdFrame& frame, const Det
   const cv::Rect2d seen = project_bounds(template_min_, template_max_, T, frame.camera) & image;
   if (seen.area() > 0.0) siamese_->move_to(seen);
   return T;
+}
+
+ThorGicpTracker::Attempt ThorGicpTracker::recover_refined(const RgbdFrame& frame, const cv::Rect2d& box,
+                                                          const Pose& prior, double score) const {
+  Attempt recovered = recover(frame, box, prior, score);
+  if (!recovered.trusted) return recovered;
+  Attempt refined = register_frame(frame, box, recovered.result.T_world_object, score);
+  refined.result.ms_registration += recovered.result.ms_registration;
+  return refined.trusted ? refined : recovered;
 }
 
 ThorGicpTracker::Attempt ThorGicpTracker::register_frame(const RgbdFrame& frame, const cv::Rect2d& box,

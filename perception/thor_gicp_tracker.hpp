@@ -54,6 +54,8 @@ class ThorGicpTracker final : public ObjectTracker {
   // Re-acquisition: a colour mask independent of the prediction, G-ICP from the 24 rotations of the
   // box frame composed with the prediction, each centred on the observation; the best fit wins.
   Attempt recover(const RgbdFrame& frame, const cv::Rect2d& box, const Pose& prior, double score) const;
+  // recover(), then the usual mask and fit from its winner: the refined fit when trusted, else the winner.
+  Attempt recover_refined(const RgbdFrame& frame, const cv::Rect2d& box, const Pose& prior, double score) const;
 
   ThorGicpConfig config_;
   std::unique_ptr<SiameseTracker> siamese_;
