@@ -10,10 +10,13 @@
 #include <unistd.h>
 
 #include <Eigen/Core>
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <optional>
@@ -32,14 +35,18 @@ bool on_path(const std::string& program) {
   return std::system(("command -v " + program + " > /dev/null 2>&1").c_str()) == 0;
 }
 
-// A child process, killed when it goes out of scope.
+// A child process, stopped when it goes out of scope: SIGTERM first, so that a server such as
+// Xvfb removes its lock file and socket (a SIGKILLed Xvfb leaves /tmp/.X<n>-lock behind), then
+// SIGKILL if it has not exited within two seconds.
 class Child {
  public:
-  Child(const std::vector<std::string>& args, const fs::path& out, const fs::path& err) {
+  /// `pass_fd`, when given, is handed to the child as its file descriptor 3.
+  Child(const std::vector<std::string>& args, const fs::path& out, const fs::path& err, int pass_fd = -1) {
     posix_spawn_file_actions_t actions;
     posix_spawn_file_actions_init(&actions);
     posix_spawn_file_actions_addopen(&actions, 1, out.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
     posix_spawn_file_actions_addopen(&actions, 2, err.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    if (pass_fd >= 0) posix_spawn_file_actions_adddup2(&actions, pass_fd, 3);
     std::vector<char*> argv;
     for (const std::string& a : args) argv.push_back(const_cast<char*>(a.c_str()));
     argv.push_back(nullptr);
@@ -47,7 +54,9 @@ class Child {
     posix_spawn_file_actions_destroy(&actions);
   }
   ~Child() {
-    if (pid_ > 0 && !exited_) {
+    if (pid_ <= 0 || exited_) return;
+    kill(pid_, SIGTERM);
+    if (!wait(2.0)) {
       kill(pid_, SIGKILL);
       waitpid(pid_, nullptr, 0);
     }
@@ -55,24 +64,24 @@ class Child {
   bool started() const { return pid_ > 0; }
   /// The exit code, waiting at most `timeout_s`; nullopt when it is still running.
   std::optional<int> wait(double timeout_s) {
+    if (exited_) return code_;
     const auto until = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
-    while (std::chrono::steady_clock::now() < until) {
+    do {
       int status = 0;
       if (waitpid(pid_, &status, WNOHANG) == pid_) {
         exited_ = true;
-        return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+        code_ = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+        return code_;
       }
       std::this_thread::sleep_for(std::chrono::milliseconds(50));
-    }
+    } while (std::chrono::steady_clock::now() < until);
     return std::nullopt;
-  }
-  void terminate() {
-    if (pid_ > 0 && !exited_) kill(pid_, SIGTERM);
   }
 
  private:
   pid_t pid_ = -1;
   bool exited_ = false;
+  int code_ = 0;
 };
 
 std::optional<json> read_json(const fs::path& file) {
@@ -117,23 +126,29 @@ class ViewWindow : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     if (!on_path("Xvfb") || !on_path("xdotool")) return;
-    // ctest runs each test in its own process, maybe two at once: each picks its own display.
-    int number = 100 + static_cast<int>(getpid() % 400);
-    while (fs::exists("/tmp/.X" + std::to_string(number) + "-lock") && number < 999) ++number;
-    display_ = ":" + std::to_string(number);
-    const fs::path dir = fs::temp_directory_path() / "thorgrasp_view_window_xvfb";
+    // ctest may run two of these test processes at once: Xvfb picks a free display itself
+    // (-displayfd) and writes its number to the pipe once it accepts connections, so that no two
+    // processes race for one number (and none connects to the other's server, which goes away
+    // when the other's tests end).
+    int pipe_fds[2];
+    if (pipe2(pipe_fds, O_CLOEXEC) != 0) return;
+    const fs::path dir = fs::temp_directory_path() / ("thorgrasp_view_window_xvfb_" + std::to_string(getpid()));
     fs::create_directories(dir);
-    xvfb_ = new Child({"Xvfb", display_, "-screen", "0", "1280x800x24", "-nolisten", "tcp"}, dir / "out.txt", dir / "err.txt");
-    for (int i = 0; i < 100 && !fs::exists("/tmp/.X11-unix/X" + std::to_string(number)); ++i) sleep_s(0.1);
-    if (fs::exists("/tmp/.X11-unix/X" + std::to_string(number))) setenv("DISPLAY", display_.c_str(), 1);
-  }
-  static void TearDownTestSuite() {
-    delete xvfb_;
-    xvfb_ = nullptr;
+    xvfb_ = new Child({"Xvfb", "-displayfd", "3", "-screen", "0", "1280x800x24", "-nolisten", "tcp"}, dir / "out.txt",
+                      dir / "err.txt", pipe_fds[1]);
+    close(pipe_fds[1]);
+    std::string number;
+    char c = 0;
+    while (read(pipe_fds[0], &c, 1) == 1 && c != '\n') number += c;  // EOF if Xvfb fails
+    close(pipe_fds[0]);
+    if (!number.empty()) {
+      display_ = ":" + number;
+      setenv("DISPLAY", display_.c_str(), 1);
+    }
   }
   void SetUp() override {
     ASSERT_TRUE(on_path("Xvfb") && on_path("xdotool")) << "this test needs Xvfb and xdotool (Debian: xvfb, xdotool; setup.sh installs them)";
-    ASSERT_TRUE(xvfb_ && xvfb_->started() && std::getenv("DISPLAY")) << "Xvfb did not start";
+    ASSERT_TRUE(xvfb_ && xvfb_->started() && !display_.empty()) << "Xvfb did not start";
   }
   static fs::path fresh_dir(const std::string& name) {
     const fs::path dir = fs::temp_directory_path() / ("thorgrasp_view_window_test_" + name);
@@ -190,10 +205,15 @@ TEST_F(ViewWindow, DraggingTheCanWithTheMouseMovesItAndTheRobotFollows) {
   sleep_s(0.5);
   ASSERT_EQ(xdotool(display, "key --window " + window + " k"), 0);
   sleep_s(0.5);
+  const auto viewer_stderr = [&] {
+    std::ifstream in(dir / "stderr.txt");
+    return std::string(std::istreambuf_iterator<char>(in), {});
+  };
+  ASSERT_FALSE(viewer.wait(0.0).has_value()) << "the viewer quit before Esc; its stderr:\n" << viewer_stderr();
   ASSERT_EQ(xdotool(display, "key --window " + window + " Escape"), 0);
   const std::optional<int> code = viewer.wait(30.0);
   ASSERT_TRUE(code.has_value()) << "the viewer did not quit on Esc";
-  EXPECT_EQ(*code, 0);
+  EXPECT_EQ(*code, 0) << viewer_stderr();
 
   // The screenshot (read back from the window) shows the scene: not blank, the table's brown present.
   const cv::Mat shot = cv::imread((dir / "saved/screenshot_1.png").string());
@@ -227,22 +247,28 @@ TEST_F(ViewWindow, DraggingTheCanWithTheMouseMovesItAndTheRobotFollows) {
   const double start_s = drag["at_s"].get<double>(), end_s = start_s + drag["duration_s"].get<double>();
 
   const std::vector<json> log = read_lines(dir / "log.jsonl");
-  std::optional<Eigen::Vector3d> can_before, can_after, followed_before, followed_after;
+  std::optional<Eigen::Vector3d> can_before, followed_before, followed_after;
+  std::vector<Eigen::Vector3d> can_during;  // from the press to half a second after the release
   for (const json& line : log) {
     const double t = line["t"].get<double>();
     const json& robot = line["robots"][0];
     if (t <= start_s) {
       can_before = position(line["objects"][0]);
       if (robot.contains("followed")) followed_before = position(robot["followed"]["tcp"]);
+    } else if (t <= end_s + 0.5) {
+      can_during.push_back(position(line["objects"][0]));
     }
-    if (t <= end_s + 0.2) can_after = position(line["objects"][0]);
     if (t > end_s + 0.5 && robot.contains("followed")) followed_after = position(robot["followed"]["tcp"]);
   }
-  ASSERT_TRUE(can_before && can_after);
+  ASSERT_TRUE(can_before && !can_during.empty());
   // The can trails the mouse by the spring's stretch, at most its force bound over its stiffness
-  // (docs/viewer.md: objects 40 N over 1000 N/m, 4 cm), when the drag ends; 1 cm more for friction.
+  // (docs/viewer.md: objects 40 N over 1000 N/m, 4 cm), 1 cm more for friction. Where the robot's
+  // hand reaches the can later it may push it on, so the test takes the can's farthest travel
+  // while the mouse held it.
   const double max_trail_m = 40.0 / 1000.0;
-  EXPECT_GT((*can_after - *can_before).head<2>().norm(), drag_m - max_trail_m - 0.01) << "the can did not follow the mouse";
+  double travel_m = 0.0;
+  for (const Eigen::Vector3d& p : can_during) travel_m = std::max(travel_m, (p - *can_before).head<2>().norm());
+  EXPECT_GT(travel_m, drag_m - max_trail_m - 0.01) << "the can did not follow the mouse";
   ASSERT_TRUE(followed_before && followed_after) << "no followed grasp candidate before and after the drag";
   EXPECT_GT((*followed_after - *followed_before).norm(), 0.05) << "the followed candidate did not move with the can";
 
