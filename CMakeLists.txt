@@ -37,6 +37,7 @@ find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs videoio dnn)
 set(OpenGL_GL_PREFERENCE GLVND)
 find_package(OpenGL REQUIRED COMPONENTS EGL OpenGL)
 find_package(assimp REQUIRED)
+find_package(Qhull REQUIRED CONFIG)  # convex hulls of collision meshes (grasp/convex_hull.cpp)
 find_package(urdfdom REQUIRED)
 find_package(console_bridge REQUIRED)  # urdfdom's logging, routed into our messages
 find_package(nlohmann_json 3 REQUIRED)

@@ -3,7 +3,9 @@
 #include <benchmark/benchmark.h>
 
 #include "app/bench.hpp"
+#include "grasp/collision_model.hpp"
 #include "grasp/grasp_controller.hpp"
+#include "grasp/kinematics.hpp"
 #include "app/scene.hpp"
 
 namespace thorgrasp::app {
@@ -41,7 +43,7 @@ void register_grasp_benchmarks(const Scene& scene) {
 
   // One observer tick: N candidates each take one LM step, are re-costed and ranked.
   benchmark::RegisterBenchmark("grasp/observer_tick", [=](benchmark::State& state) {
-    const grasp::RobotModel model = grasp::load_urdf(robot.urdf_file);
+    const grasp::RobotModel model = grasp::load_urdf(robot.urdf_file, urdf_options(robot));
     grasp::ObserverConfig observer_config = config.observer;
     observer_config.candidates = static_cast<int>(state.range(0));
     grasp::GraspObserver observer(model, robot.T_world_base, q_home, observer_config);
@@ -50,10 +52,34 @@ void register_grasp_benchmarks(const Scene& scene) {
     for (auto _ : state) observer.update(q_home, box, env);
   })->Arg(10)->Arg(20)->Unit(benchmark::kMicrosecond);
 
+  // One collision query: every shape of the robot's collision model against a cuboid beside the
+  // hand, at home (the observer and the controller make several per candidate and tick).
+  benchmark::RegisterBenchmark("grasp/collision_query", [=](benchmark::State& state) {
+    const grasp::RobotModel model = grasp::load_urdf(robot.urdf_file, urdf_options(robot));
+    const grasp::CollisionModel collision(model);
+    grasp::Kinematics kin(model, robot.T_world_base);
+    kin.update(q_home, 0.04);
+    grasp::Cuboid cuboid;
+    cuboid.T_world_box.translation() = kin.tcp_pose().translation() + Eigen::Vector3d(0.08, 0.05, -0.1);
+    cuboid.half_extents_m = Eigen::Vector3d(0.03, 0.04, 0.06);
+    std::vector<grasp::Distance> out;
+    for (auto _ : state) {
+      collision.distances(kin, cuboid, {}, out);
+      benchmark::DoNotOptimize(out.data());
+    }
+    state.counters["shapes"] = static_cast<double>(collision.shapes().size());
+  })->Unit(benchmark::kMicrosecond);
+
+  // Reading the URDF with the controllers' code, hulls of collision meshes included (the first
+  // iteration computes them, later ones find them in the process's cache).
+  benchmark::RegisterBenchmark("grasp/load_urdf", [=](benchmark::State& state) {
+    for (auto _ : state) benchmark::DoNotOptimize(grasp::load_urdf(robot.urdf_file, urdf_options(robot)).links.size());
+  })->Unit(benchmark::kMillisecond);
+
   // One control tick in approach: observer + candidate choice + pre-grasp IK + backstepping step,
   // with the arm following the command exactly (restarted every 2 s of control so it keeps approaching).
   benchmark::RegisterBenchmark("grasp/control_tick", [=](benchmark::State& state) {
-    const grasp::RobotModel model = grasp::load_urdf(robot.urdf_file);
+    const grasp::RobotModel model = grasp::load_urdf(robot.urdf_file, urdf_options(robot));
     const double dt = 1.0 / config.control_rate_hz;
     auto controller = std::make_unique<grasp::GraspController>(model, robot.T_world_base, q_home, config);
     auto observer = std::make_unique<grasp::GraspObserver>(model, robot.T_world_base, q_home, config.observer);

@@ -67,7 +67,7 @@ EpisodeModel make_episode_model(Scene scene, EpisodeSettings settings) {
   // The controllers' own models of the robots, from the same URDFs the simulator builds them from.
   for (const physics::RobotSpec& robot : scene.robots) {
     try {
-      m.robots.push_back(grasp::load_urdf(robot.urdf_file));
+      m.robots.push_back(grasp::load_urdf(robot.urdf_file, urdf_options(robot)));
     } catch (const grasp::RobotModelError& e) {
       throw std::runtime_error(scene.file.string() + ": robot '" + robot.name + "': " + e.what());
     }

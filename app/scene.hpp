@@ -17,6 +17,7 @@
 
 #include "grasp/grasp_config.hpp"
 #include "grasp/grasp_phase.hpp"
+#include "grasp/robot_model.hpp"
 #include "perception/tracker_config.hpp"
 #include "physics/world_spec.hpp"
 
@@ -97,6 +98,9 @@ struct Scene : physics::WorldSpec {
   /// for it (one number, or one per element of an array), in the section's order.
   std::vector<std::pair<std::string, std::vector<double>>> sampled;
 };
+
+/// How the controllers read a robot's URDF: its TCP link and offset, its package paths.
+grasp::UrdfOptions urdf_options(const physics::RobotSpec& robot);
 
 /// The scene format's rotations ({"rpy_deg": [roll, pitch, yaw]}): R = Rz(yaw) Ry(pitch) Rx(roll).
 Eigen::Matrix3d rotation_from_rpy_deg(const Eigen::Vector3d& rpy_deg);

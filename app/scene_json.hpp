@@ -333,6 +333,16 @@ class Node {
     return resolved;
   }
 
+  /// A path to an existing folder, resolved against the scene file's folder.
+  std::filesystem::path existing_folder() const {
+    const std::string text = string();
+    if (text.empty()) fail("expected a folder path, got an empty string");
+    const std::filesystem::path resolved = context_->resolve(text);
+    std::error_code error;
+    if (!std::filesystem::is_directory(resolved, error)) fail("expected an existing folder, but " + resolved.string() + " is not one");
+    return resolved;
+  }
+
   // Optional members: `out` keeps its default when the key is absent
 
   void read(std::string_view key, double& out, const Range& range = Range::any()) const {

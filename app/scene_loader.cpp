@@ -3,6 +3,7 @@
 // parts are in app/scene_parts.hpp. The `random` section is sampled into the document before
 // validation, so sampled values are checked like written ones. docs/scene-format.md documents the format.
 
+#include <cmath>
 #include <fstream>
 #include <sstream>
 #include <system_error>
@@ -44,9 +45,11 @@ Scene read_scene(const Node& root, const std::filesystem::path& file) {
   // Robots: any number, unique names.
   UniqueNames robot_names;
   std::vector<std::vector<std::string>> robot_links;
+  std::vector<double> robot_openings_m;  // each gripper's, from its URDF
   if (const auto robots = root.find("robots")) {
     for (const Node& entry : robots->elements()) {
       RobotEntry robot = read_robot(entry);
+      robot_openings_m.push_back(robot.max_opening_m);
       check_home_clear_of_table(entry, robot.spec, scene.table);
       scene.robots.push_back(std::move(robot.spec));
       robot_links.push_back(std::move(robot.link_names));
@@ -56,6 +59,10 @@ Scene read_scene(const Node& root, const std::filesystem::path& file) {
       if (const auto task = entry.find("grasp")) {
         task->expect_keys({"object", "carry_to", "give_to", "take_from", "height_fraction", "min_approach_alignment"});
         if (entry.has("script")) task->fail("expected either \"script\" or \"grasp\" for a robot, got both");
+        if (!(robot_openings_m.back() > 0.0)) {
+          entry.at("urdf").fail("expected a usable robot description: " + scene.robots.back().urdf_file.string() +
+                                ": no finger joints (prismatic joints of a gripper whose upper limits open it) to grasp with");
+        }
         GraspTask grasp_task;
         grasp_task.object = reference(task->at("object"), object_names.names(), "an object");
         if (const auto poses = task->find("carry_to")) {
@@ -106,7 +113,28 @@ Scene read_scene(const Node& root, const std::filesystem::path& file) {
       }
     }
   }
-  if (const auto settings = root.find("grasp")) read_grasp_settings(*settings, scene.grasp);
+  if (const auto settings = root.find("grasp")) {
+    read_grasp_settings(*settings, scene.grasp);
+    // The widths against every robot's gripper: NaN (not given) means fully open.
+    for (std::size_t r = 0; r < robot_openings_m.size(); ++r) {
+      if (!scene.tasks[r].grasp) continue;  // a scripted robot needs no gripper
+      const double opening_m = robot_openings_m[r];
+      const std::string whose = " (robot " + quote_json(scene.robots[r].name) + "'s, from its finger joint limits)";
+      if (scene.grasp.gripper_open_m > opening_m + 1e-9) {
+        settings->at("gripper_open_m").fail("expected at most the gripper's opening " + format_number(opening_m) + whose + ", got " +
+                                            format_number(scene.grasp.gripper_open_m));
+      }
+      const double open_m = std::isnan(scene.grasp.gripper_open_m) ? opening_m : scene.grasp.gripper_open_m;
+      if (scene.grasp.gripper_closed_m > open_m) {
+        settings->fail("expected gripper_closed_m <= gripper_open_m, got " + format_number(scene.grasp.gripper_closed_m) + " > " +
+                       format_number(open_m) + (std::isnan(scene.grasp.gripper_open_m) ? whose : ""));
+      }
+      if (scene.grasp.observer.max_opening_m > opening_m + 1e-9) {
+        settings->at("observer").at("max_opening_m").fail("expected at most the gripper's opening " + format_number(opening_m) + whose +
+                                                          ", got " + format_number(scene.grasp.observer.max_opening_m));
+      }
+    }
+  }
   if (const auto success = root.find("success")) read_success(*success, scene.success);
   if (const auto tracker = root.find("tracker")) read_tracker_settings(*tracker, scene.tracker);
 

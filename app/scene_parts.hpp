@@ -40,6 +40,7 @@ void read_light(const Node& node, Light& light);
 struct RobotEntry {
   RobotSpec spec;
   std::vector<std::string> link_names;
+  double max_opening_m = 0.0;  ///< the gripper's, from the URDF's finger joint limits
 };
 RobotEntry read_robot(const Node& node);
 /// The robot's home configuration must be clear of the table (by the controllers' collision model).

@@ -89,6 +89,8 @@ void read_grasp_settings(const Node& node, grasp::GraspConfig& config) {
                     {"max_blocked_candidates", &G::max_blocked_candidates, 0, 100000},
                     {"carry_replans", &G::carry_replans, 0, 100}},
                    {"observer", "motion", "ik"});
+  // gripper_closed_m against an explicit gripper_open_m; against the gripper's own opening (the
+  // default) the scene loader checks it with the robots.
   if (config.gripper_closed_m > config.gripper_open_m) {
     node.fail("expected gripper_closed_m <= gripper_open_m, got " + format_number(config.gripper_closed_m) + " > " +
               format_number(config.gripper_open_m));

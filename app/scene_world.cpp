@@ -2,6 +2,7 @@
 // (docs/scene-format.md), read into physics::WorldSpec.
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <map>
 #include <numbers>
 #include <set>
@@ -225,21 +226,41 @@ void expect_joint_count(const Node& node, std::size_t count, std::size_t dof) {
 }
 
 RobotEntry read_robot(const Node& node) {
-  node.expect_keys({"name", "urdf", "base", "q_home_rad", "gripper_width_m", "motor_max_torque_nm", "grip_force_n",
-                    "script", "grasp"});
+  node.expect_keys({"name", "urdf", "tcp_link", "tcp_offset", "package_paths", "base", "q_home_rad", "gripper_width_m",
+                    "motor_max_torque_nm", "grip_force_n", "script", "grasp"});
   RobotSpec robot;
   robot.name = node.at("name").name();
   robot.urdf_file = node.at("urdf").existing_file();
+  if (const auto tcp = node.find("tcp_link")) {
+    robot.tcp_link = tcp->string();
+    if (robot.tcp_link.empty()) tcp->fail("expected the name of a link, got an empty string");
+  }
+  if (const auto offset = node.find("tcp_offset")) robot.T_link_tcp = read_pose(*offset);
+  // package://NAME/... meshes: the scene's folders first, then THORGRASP_PACKAGE_PATH's (':'-separated).
+  if (const auto paths = node.find("package_paths")) {
+    for (const Node& path : paths->elements()) robot.package_paths.push_back(path.existing_folder());
+  }
+  if (const char* env = std::getenv("THORGRASP_PACKAGE_PATH")) {
+    std::string list = env;
+    for (std::size_t start = 0; start <= list.size();) {
+      const std::size_t end = std::min(list.find(':', start), list.size());
+      if (end > start) robot.package_paths.emplace_back(list.substr(start, end - start));
+      start = end + 1;
+    }
+  }
   if (const auto base = node.find("base")) robot.T_world_base = read_pose(*base);
 
-  // The URDF as the simulator will read it: it must load, and it says how many arm joints there are.
+  // The URDF as the simulator and as the controllers will read it: both must load it (meshes, the
+  // TCP link, the finger joints), and it says how many arm joints there are.
   std::size_t urdf_dof = 0;
   std::vector<std::string> link_names;
   RobotDescription description;
+  double max_opening_m = 0.0;
   try {
-    description = read_robot_description(robot.urdf_file);
+    description = read_robot_description(robot.urdf_file, robot.tcp_link, robot.package_paths);
     urdf_dof = static_cast<std::size_t>(description.dof());
     for (const RobotLink& l : description.links) link_names.push_back(l.name);
+    max_opening_m = grasp::load_urdf(robot.urdf_file, urdf_options(robot)).max_opening_m;
   } catch (const std::runtime_error& e) {
     node.at("urdf").fail(std::string("expected a usable robot description: ") + e.what());
   }
@@ -266,16 +287,16 @@ RobotEntry read_robot(const Node& node) {
     expect_joint_count(*torques, robot.motor_max_torque_nm.size(), dof);
   }
   node.read("grip_force_n", robot.grip_force_n, Range::positive());
-  return {std::move(robot), std::move(link_names)};
+  return {std::move(robot), std::move(link_names), max_opening_m};
 }
 
 void check_home_clear_of_table(const Node& node, const RobotSpec& robot, const TableSpec& table) {
   // The controllers' own model of the arm (grasp/), at home, against the table top.
   grasp::RobotModel model;
   try {
-    model = grasp::load_urdf(robot.urdf_file);
+    model = grasp::load_urdf(robot.urdf_file, urdf_options(robot));
   } catch (const std::exception&) {
-    return;  // a description the controllers cannot use is reported when an episode is built
+    return;  // read_robot has reported a description the controllers cannot use
   }
   grasp::Kinematics kin(model, robot.T_world_base);
   kin.update(Eigen::Map<const Eigen::VectorXd>(robot.q_home_rad.data(), static_cast<Eigen::Index>(robot.q_home_rad.size())));
@@ -620,6 +641,14 @@ void resolve_after(const Context& context, const std::vector<PerturbationSpec>& 
 }  // namespace thorgrasp::app::scene_io
 
 namespace thorgrasp::app {
+
+grasp::UrdfOptions urdf_options(const physics::RobotSpec& robot) {
+  grasp::UrdfOptions options;
+  options.tcp_link = robot.tcp_link;
+  options.T_link_tcp = robot.T_link_tcp;
+  options.package_paths = robot.package_paths;
+  return options;
+}
 
 Eigen::Matrix3d rotation_from_rpy_deg(const Eigen::Vector3d& rpy_deg) {
   const Eigen::Vector3d rpy_rad = rpy_deg * std::numbers::pi / 180.0;

@@ -10,15 +10,17 @@ namespace {
 using Eigen::Matrix3d;
 using Eigen::Vector3d;
 
-// Every shape is a core (a point, a segment or a box) grown by a radius: sphere = point + r,
-// capsule = segment + r, box = box + 0. Distances are computed between the cores.
+// Every shape is a core (a point, a segment, a box or a polytope) grown by a radius: sphere =
+// point + r, capsule = segment + r, box = box + 0, hull = polytope + its growth. Distances are
+// computed between the cores.
 struct Core {
-  enum class Kind { Point, Segment, Box };
+  enum class Kind { Point, Segment, Box, Hull };
   Kind kind = Kind::Point;
   Vector3d c = Vector3d::Zero();  ///< centre, world
   Vector3d u = Vector3d::Zero();  ///< segment: from the centre to one end, world
-  Matrix3d R = Matrix3d::Identity();  ///< box: its axes as columns, world
+  Matrix3d R = Matrix3d::Identity();  ///< box, hull: its axes as columns, world
   Vector3d h = Vector3d::Zero();  ///< box: half extents (m)
+  const ConvexHull* hull = nullptr;  ///< hull: in the frame (c, R)
   double radius_m = 0.0;
 
   /// The core's farthest point along dir.
@@ -32,19 +34,36 @@ struct Core {
                               d_local.z() >= 0.0 ? h.z() : -h.z());
         return c + R * corner;
       }
+      case Kind::Hull: return c + R * hull->support(R.transpose() * dir);
     }
     return c;
   }
 
-  /// Half the width of the core's projection onto the unit axis L.
-  double projected_radius(const Vector3d& L) const {
+  /// The core's projection onto the unit axis L: [lo, hi].
+  std::pair<double, double> interval(const Vector3d& L) const {
+    const double centre = c.dot(L);
     switch (kind) {
-      case Kind::Point: return 0.0;
-      case Kind::Segment: return std::abs(u.dot(L));
-      case Kind::Box: return h.x() * std::abs(R.col(0).dot(L)) + h.y() * std::abs(R.col(1).dot(L)) +
-                             h.z() * std::abs(R.col(2).dot(L));
+      case Kind::Point: return {centre, centre};
+      case Kind::Segment: {
+        const double r = std::abs(u.dot(L));
+        return {centre - r, centre + r};
+      }
+      case Kind::Box: {
+        const double r = h.x() * std::abs(R.col(0).dot(L)) + h.y() * std::abs(R.col(1).dot(L)) + h.z() * std::abs(R.col(2).dot(L));
+        return {centre - r, centre + r};
+      }
+      case Kind::Hull: {
+        const Vector3d L_local = R.transpose() * L;
+        double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+        for (const Vector3d& v : hull->vertices) {
+          const double d = v.dot(L_local);
+          lo = std::min(lo, d);
+          hi = std::max(hi, d);
+        }
+        return {centre + lo, centre + hi};
+      }
     }
-    return 0.0;
+    return {centre, centre};
   }
 };
 
@@ -65,6 +84,12 @@ Core make_core(const Shape& s, const Eigen::Isometry3d& T_world_shape) {
       core.kind = Core::Kind::Box;
       core.R = T_world_shape.linear();
       core.h = s.half_extents_m;
+      break;
+    case Shape::Kind::Hull:
+      core.kind = Core::Kind::Hull;
+      core.R = T_world_shape.linear();
+      core.hull = s.hull.get();
+      core.radius_m = s.radius_m;
       break;
   }
   return core;
@@ -327,19 +352,18 @@ GjkResult gjk(const Core& a, const Core& b) {
   return result;
 }
 
-// ---- Separating axes for segment-box and box-box ----
+// ---- Separating axes for the pairs with a box or a hull ----
 
-// Tests the edge and face axes of two cores of which one is a box. Overlapping on every axis (true):
-// depth and n give the smallest translation of a along n that separates them. Separated (false):
-// n is a separating axis pointing from b towards a.
+// Tests the face and edge axes of two cores of which one is a box or a hull. Overlapping on every
+// axis (true): depth and n give the smallest translation of a along n that separates them.
+// Separated (false): n is a separating axis pointing from b towards a.
 bool overlap_on_all_axes(const Core& a, const Core& b, double& depth, Vector3d& n) {
   depth = std::numeric_limits<double>::infinity();
-  const Vector3d centre_diff = a.c - b.c;
   auto test = [&](const Vector3d& axis) {
-    const double c_ab = centre_diff.dot(axis);
-    const double reach = a.projected_radius(axis) + b.projected_radius(axis);
-    const double move_plus = reach - c_ab;   // translation of a along +axis to separate
-    const double move_minus = reach + c_ab;  // translation of a along -axis
+    const auto [a_lo, a_hi] = a.interval(axis);
+    const auto [b_lo, b_hi] = b.interval(axis);
+    const double move_plus = b_hi - a_lo;   // translation of a along +axis to separate
+    const double move_minus = a_hi - b_lo;  // translation of a along -axis
     if (move_plus < 0.0 || move_minus < 0.0) {
       n = move_plus < 0.0 ? axis : Vector3d(-axis);
       return false;
@@ -354,24 +378,33 @@ bool overlap_on_all_axes(const Core& a, const Core& b, double& depth, Vector3d& 
     }
     return true;
   };
-  // Edge directions: a segment's axis, a box's three axes.
-  Vector3d edges_a[3], edges_b[3];
-  int na = 0, nb = 0;
-  if (a.kind == Core::Kind::Segment) edges_a[na++] = a.u.normalized();
-  if (a.kind == Core::Kind::Box) for (int i = 0; i < 3; ++i) edges_a[na++] = a.R.col(i);
-  if (b.kind == Core::Kind::Segment) edges_b[nb++] = b.u.normalized();
-  if (b.kind == Core::Kind::Box) for (int i = 0; i < 3; ++i) edges_b[nb++] = b.R.col(i);
-  // Face normals of the boxes, then the cross products of edge pairs.
-  if (a.kind == Core::Kind::Box) for (int i = 0; i < 3; ++i) if (!test(a.R.col(i))) return false;
-  if (b.kind == Core::Kind::Box) for (int i = 0; i < 3; ++i) if (!test(b.R.col(i))) return false;
-  for (int i = 0; i < na; ++i) {
-    for (int j = 0; j < nb; ++j) {
-      const Vector3d axis = edges_a[i].cross(edges_b[j]);
-      const double norm = axis.norm();
-      if (norm > 1e-9 && !test(axis / norm)) return false;
+  // A core's face normals and edge directions (world): a box's three axes serve as both, a
+  // segment has one edge, a hull its own lists.
+  const auto faces = [&](const Core& core, auto&& visit) {
+    if (core.kind == Core::Kind::Box) {
+      for (int i = 0; i < 3; ++i) if (!visit(Vector3d(core.R.col(i)))) return false;
+    } else if (core.kind == Core::Kind::Hull) {
+      for (const Vector3d& f : core.hull->face_normals) if (!visit(Vector3d(core.R * f))) return false;
     }
-  }
-  return true;
+    return true;
+  };
+  const auto edges = [&](const Core& core, auto&& visit) {
+    if (core.kind == Core::Kind::Segment) return visit(Vector3d(core.u.normalized()));
+    if (core.kind == Core::Kind::Box) {
+      for (int i = 0; i < 3; ++i) if (!visit(Vector3d(core.R.col(i)))) return false;
+    } else if (core.kind == Core::Kind::Hull) {
+      for (const Vector3d& e : core.hull->edge_directions) if (!visit(Vector3d(core.R * e))) return false;
+    }
+    return true;
+  };
+  if (!faces(a, test) || !faces(b, test)) return false;
+  return edges(a, [&](const Vector3d& ea) {
+    return edges(b, [&](const Vector3d& eb) {
+      const Vector3d axis = ea.cross(eb);
+      const double norm = axis.norm();
+      return norm <= 1e-9 || test(axis / norm);
+    });
+  });
 }
 
 // Witness points of penetrating cores: shift a out along n by the depth plus a margin, take the
@@ -392,17 +425,18 @@ CoreDistance penetration(const Core& a, const Core& b, double depth, const Vecto
 
 CoreDistance core_distance(const Core& a, const Core& b) {
   using K = Core::Kind;
+  const bool polytope_a = a.kind == K::Box || a.kind == K::Hull, polytope_b = b.kind == K::Box || b.kind == K::Hull;
   // Point and segment pairs: closed forms.
-  if (a.kind != K::Box && b.kind != K::Box) {
+  if (!polytope_a && !polytope_b) {
     if (a.kind == K::Point && b.kind == K::Point) return point_point(a, b);
     if (a.kind == K::Point) return point_segment(a, b);
     if (b.kind == K::Point) return flipped(point_segment(b, a));
     return segment_segment(a, b);
   }
   // Point and box: closed form.
-  if (a.kind == K::Point) return point_box(a, b);
-  if (b.kind == K::Point) return flipped(point_box(b, a));
-  // Segment or box against a box: separating axes, then GJK for the separated ones.
+  if (a.kind == K::Point && b.kind == K::Box) return point_box(a, b);
+  if (b.kind == K::Point && a.kind == K::Box) return flipped(point_box(b, a));
+  // The rest (one of them a box or a hull): separating axes, then GJK for the separated ones.
   double depth = 0.0;
   Vector3d n = Vector3d::UnitZ();
   if (overlap_on_all_axes(a, b, depth, n)) return penetration(a, b, depth, n);
@@ -456,7 +490,16 @@ CollisionModel::CollisionModel(const RobotModel& model, double inflate_m) {
           s.kind = Shape::Kind::Box;
           s.half_extents_m = 0.5 * g.size_m + Eigen::Vector3d::Constant(inflate_m);
           break;
-        case Geometry::Kind::Mesh: continue;  // no convex primitive for a mesh
+        case Geometry::Kind::Mesh:
+          // Each part's hull, in the mesh's frame scaled as the URDF says.
+          for (const std::shared_ptr<const ConvexHull>& hull : g.hulls) {
+            Shape part = s;
+            part.kind = Shape::Kind::Hull;
+            part.hull = hull;
+            part.radius_m = hull->outside_m + inflate_m;
+            shapes_.push_back(part);
+          }
+          continue;
       }
       shapes_.push_back(s);
     }

@@ -4,22 +4,26 @@
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
+#include <memory>
 #include <vector>
 
+#include "grasp/convex_hull.hpp"
 #include "grasp/kinematics.hpp"
 #include "grasp/robot_model.hpp"
 
 namespace thorgrasp::grasp {
 
-/// A convex primitive of the controller's collision model.
+/// A convex shape of the controller's collision model: a primitive, or a mesh part's convex hull
+/// grown by `radius_m` (its simplification error plus any inflation).
 struct Shape {
-  enum class Kind { Sphere, Capsule, Box };
+  enum class Kind { Sphere, Capsule, Box, Hull };
   Kind kind = Kind::Sphere;
   int link = -1;  ///< robot link it is attached to (-1: not a robot shape)
   Eigen::Isometry3d T_link_shape = Eigen::Isometry3d::Identity();  ///< capsule axis = shape z
-  double radius_m = 0.0;                                            ///< sphere, capsule
+  double radius_m = 0.0;                                            ///< sphere, capsule, hull (its growth)
   double half_length_m = 0.0;  ///< capsule: half distance between the cap centres
   Eigen::Vector3d half_extents_m = Eigen::Vector3d::Zero();  ///< box
+  std::shared_ptr<const ConvexHull> hull;                    ///< hull, in the shape's frame
 };
 
 /// An obstacle box in the world (the tracked object's cuboid, the table).
@@ -40,8 +44,8 @@ struct Distance {
 };
 
 /// Signed distance between two convex shapes given their world poses (closed forms for sphere and
-/// capsule pairs and sphere-box, GJK for separated capsule-box and box-box, the separating-axis
-/// theorem for their penetration). point_robot_world is on `a`, point_other_world on `b`, and
+/// capsule pairs and sphere-box, GJK for the separated pairs with a box or a hull, the
+/// separating-axis theorem for their penetration). point_robot_world is on `a`, point_other_world on `b`, and
 /// point_robot_world - point_other_world = distance_m * normal_world. Allocates nothing.
 Distance shape_distance(const Shape& a, const Eigen::Isometry3d& T_world_a, const Shape& b,
                         const Eigen::Isometry3d& T_world_b);
@@ -50,8 +54,9 @@ Distance shape_distance(const Shape& a, const Eigen::Isometry3d& T_world_a, cons
 class CollisionModel {
  public:
   /// From the URDF collision geometry: spheres stay spheres, cylinders become capsules of the same
-  /// radius and length (conservative caps), boxes stay boxes; meshes are left out. `inflate_m` grows
-  /// every shape (radii and box half extents).
+  /// radius and length (conservative caps), boxes stay boxes, each part of a mesh becomes its convex
+  /// hull (grown by the hull's simplification error). `inflate_m` grows every shape (radii and box
+  /// half extents).
   explicit CollisionModel(const RobotModel& model, double inflate_m = 0.0);
 
   const std::vector<Shape>& shapes() const { return shapes_; }

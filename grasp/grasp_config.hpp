@@ -5,6 +5,7 @@
 
 #include <Eigen/Core>
 #include <cstdint>
+#include <limits>
 
 namespace thorgrasp::grasp {
 
@@ -32,7 +33,8 @@ struct ObserverConfig {
   double damping_increase = 4.0;       ///< mu times this after a rejected step
   double closing_axis_window_deg = 15.0;  ///< the closing direction counts as along a cuboid axis within this angle
   double ranking_tie_m = 1e-3;         ///< centre distances this close rank as a tie (the homing cost decides)
-  double max_opening_m = 0.08;         ///< the gripper's largest opening
+  /// The gripper's largest opening; NaN (the default): RobotModel::max_opening_m, from the URDF's finger joint limits.
+  double max_opening_m = std::numeric_limits<double>::quiet_NaN();
   double opening_tolerance_m = 0.006;  ///< tracked extents this much above the opening still fit (measurement noise)
   double max_penetration_m = 0.002;    ///< deeper collisions make a candidate infeasible
   int reseed_age_ticks = 240;          ///< an infeasible candidate this old is re-seeded
@@ -86,7 +88,8 @@ struct GraspConfig {
   double posture_window_m = 0.005;         ///< candidates this much farther from the grasp point than the best count as about as good
   double switch_posture_rad = 1.0;         ///< an about as good candidate this much nearer the command in joint space takes over
   int chosen_patience_ticks = 30;          ///< the followed candidate may be unusable this long before it is dropped
-  double gripper_open_m = 0.08;            ///< width while approaching
+  /// Width while approaching; NaN (the default): RobotModel::max_opening_m, the gripper fully open.
+  double gripper_open_m = std::numeric_limits<double>::quiet_NaN();
   double gripper_closed_m = 0.0;           ///< commanded width when closing (the motor is force-limited)
   double close_min_s = 0.1;                ///< the fingers are given this long to start moving before "stopped" counts
   double close_settle_s = 0.3;             ///< fingers stopped this long: closed
@@ -117,5 +120,12 @@ struct GraspConfig {
   double release_gap_m = 0.01;             ///< ... they are open once each finger is this far off the held width
   int max_retries = 8;                     ///< more retries: failure (the last reason)
 };
+
+struct RobotModel;
+
+/// `config` with its gripper widths left at NaN (the defaults) set from the robot's finger joint
+/// limits (RobotModel::max_opening_m).
+ObserverConfig with_gripper_of(const RobotModel& model, ObserverConfig config);
+GraspConfig with_gripper_of(const RobotModel& model, GraspConfig config);
 
 }  // namespace thorgrasp::grasp

@@ -49,14 +49,25 @@ const char* failure_name(GraspFailure failure) {
   return "?";
 }
 
+ObserverConfig with_gripper_of(const RobotModel& model, ObserverConfig config) {
+  if (std::isnan(config.max_opening_m)) config.max_opening_m = model.max_opening_m;
+  return config;
+}
+
+GraspConfig with_gripper_of(const RobotModel& model, GraspConfig config) {
+  if (std::isnan(config.gripper_open_m)) config.gripper_open_m = model.max_opening_m;
+  config.observer = with_gripper_of(model, config.observer);
+  return config;
+}
+
 GraspController::GraspController(const RobotModel& model, const Eigen::Isometry3d& T_world_base,
                                  const Eigen::VectorXd& q_home, GraspConfig config)
-    : config_(config),
+    : config_(with_gripper_of(model, config)),
       motion_(model, T_world_base, q_home, config.motion),
       kin_(model, T_world_base),
       q_home_(q_home),
       q_cmd_(q_home),
-      gripper_cmd_m_(config.gripper_open_m) {
+      gripper_cmd_m_(config_.gripper_open_m) {
   approach_.q_star = q_home;
   approach_.q_pre = q_home;
 }

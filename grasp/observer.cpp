@@ -109,7 +109,7 @@ bool ranks_before(const GraspCandidate& a, const GraspCandidate& b, double tie_m
 GraspObserver::GraspObserver(const RobotModel& model, const Eigen::Isometry3d& T_world_base,
                              const Eigen::VectorXd& q_home, ObserverConfig config)
     : model_(&model),
-      config_(config),
+      config_(with_gripper_of(model, config)),
       kin_(model, T_world_base),
       collision_(model),
       q_home_(q_home),

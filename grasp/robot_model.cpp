@@ -1,5 +1,7 @@
 #include "grasp/robot_model.hpp"
 
+#include "grasp/convex_hull.hpp"
+
 #include <urdf_parser/urdf_parser.h>
 
 #include <deque>
@@ -18,38 +20,8 @@ Eigen::Isometry3d to_isometry(const urdf::Pose& pose) {
   return T;
 }
 
-// Resolves a URDF mesh file name to a path on disk.
-std::filesystem::path resolve_mesh(const std::string& name, const std::filesystem::path& urdf_dir,
-                                   const std::filesystem::path& urdf_file) {
-  namespace fs = std::filesystem;
-  const std::string package_prefix = "package://";
-  const std::string file_prefix = "file://";
-  fs::path resolved;
-  if (name.rfind(package_prefix, 0) == 0) {
-    const std::string rest = name.substr(package_prefix.size());
-    const auto slash = rest.find('/');
-    const std::string package = rest.substr(0, slash);
-    const std::string inside = slash == std::string::npos ? "" : rest.substr(slash + 1);
-    for (fs::path dir = fs::absolute(urdf_dir); !dir.empty(); dir = dir.parent_path()) {
-      if (dir.filename() == package && fs::exists(dir / inside)) { resolved = dir / inside; break; }
-      if (fs::exists(dir / package / inside)) { resolved = dir / package / inside; break; }
-      if (dir == dir.root_path()) break;
-    }
-  } else if (name.rfind(file_prefix, 0) == 0) {
-    resolved = name.substr(file_prefix.size());
-  } else {
-    resolved = fs::path(name).is_absolute() ? fs::path(name) : urdf_dir / name;
-  }
-  if (resolved.empty() || !fs::exists(resolved)) {
-    throw RobotModelError(urdf_file.string() + ": mesh '" + name + "' not found" +
-                          (resolved.empty() ? "" : " (looked for " + resolved.string() + ")"));
-  }
-  return fs::weakly_canonical(resolved);
-}
-
-Geometry to_geometry(const urdf::GeometrySharedPtr& g, const urdf::Pose& origin,
-                     const std::filesystem::path& urdf_dir, const std::filesystem::path& urdf_file,
-                     const std::string& link_name) {
+Geometry to_geometry(const urdf::GeometrySharedPtr& g, const urdf::Pose& origin, const std::filesystem::path& urdf_file,
+                     const std::string& link_name, const UrdfOptions& options, bool collision) {
   Geometry out;
   out.T_link_geometry = to_isometry(origin);
   if (!g) throw RobotModelError(urdf_file.string() + ": link '" + link_name + "' has a shape without geometry");
@@ -74,8 +46,23 @@ Geometry to_geometry(const urdf::GeometrySharedPtr& g, const urdf::Pose& origin,
     case urdf::Geometry::MESH: {
       const auto& mesh = static_cast<const urdf::Mesh&>(*g);
       out.kind = Geometry::Kind::Mesh;
-      out.mesh_file = resolve_mesh(mesh.filename, urdf_dir, urdf_file);
+      try {
+        out.mesh_file = resolve_mesh_uri(mesh.filename, urdf_file, options.package_paths);
+      } catch (const std::runtime_error& e) {
+        throw RobotModelError(e.what());
+      }
       out.mesh_scale = {mesh.scale.x, mesh.scale.y, mesh.scale.z};
+      if (!out.mesh_scale.allFinite() || out.mesh_scale.minCoeff() <= 0.0) {
+        throw RobotModelError(urdf_file.string() + ": link '" + link_name + "': mesh '" + mesh.filename +
+                              "' needs a positive scale");
+      }
+      if (collision) {
+        try {
+          out.hulls = mesh_hulls(out.mesh_file, out.mesh_scale, options.hull_max_vertices);
+        } catch (const std::runtime_error& e) {
+          throw RobotModelError(urdf_file.string() + ": link '" + link_name + "': " + e.what());
+        }
+      }
       break;
     }
   }
@@ -84,7 +71,42 @@ Geometry to_geometry(const urdf::GeometrySharedPtr& g, const urdf::Pose& origin,
 
 }  // namespace
 
-RobotModel load_urdf(const std::filesystem::path& file, const std::string& tcp_link_name) {
+std::filesystem::path resolve_mesh_uri(const std::string& name, const std::filesystem::path& urdf_file,
+                                       const std::vector<std::filesystem::path>& package_paths) {
+  namespace fs = std::filesystem;
+  const fs::path urdf_dir = fs::absolute(urdf_file).parent_path();
+  fs::path resolved;
+  std::string looked;
+  if (name.rfind("package://", 0) == 0) {
+    const std::string rest = name.substr(10);
+    const auto slash = rest.find('/');
+    const std::string package = rest.substr(0, slash);
+    const fs::path inside = slash == std::string::npos ? fs::path() : fs::path(rest.substr(slash + 1));
+    const auto look = [&](const fs::path& dir) {
+      if (!resolved.empty()) return;
+      if (dir.filename() == package && fs::exists(dir / inside)) resolved = dir / inside;
+      else if (fs::exists(dir / package / inside)) resolved = dir / package / inside;
+    };
+    for (const fs::path& dir : package_paths) look(fs::absolute(dir));
+    for (fs::path dir = urdf_dir; resolved.empty(); dir = dir.parent_path()) {
+      look(dir);
+      if (dir == dir.root_path()) break;
+    }
+    looked = " (package '" + package + "' looked for in " +
+             (package_paths.empty() ? std::string() : std::to_string(package_paths.size()) + " package path(s) and ") +
+             "the URDF's folder and its ancestors)";
+  } else {
+    const fs::path plain = name.rfind("file://", 0) == 0 ? fs::path(name.substr(7)) : fs::path(name);
+    resolved = plain.is_absolute() ? plain : urdf_dir / plain;
+    looked = " (looked for " + resolved.string() + ")";
+  }
+  if (resolved.empty() || !fs::is_regular_file(resolved)) {
+    throw std::runtime_error(urdf_file.string() + ": mesh '" + name + "' not found" + looked);
+  }
+  return fs::weakly_canonical(resolved);
+}
+
+RobotModel load_urdf(const std::filesystem::path& file, const UrdfOptions& options) {
   // Parse the XML.
   std::ifstream in(file);
   if (!in) throw RobotModelError(file.string() + ": cannot open the URDF");
@@ -94,8 +116,6 @@ RobotModel load_urdf(const std::filesystem::path& file, const std::string& tcp_l
   if (!urdf_model || !urdf_model->getRoot()) {
     throw RobotModelError(file.string() + ": not a valid URDF (urdfdom could not parse it)");
   }
-  const std::filesystem::path urdf_dir = std::filesystem::absolute(file).parent_path();
-
   RobotModel model;
   model.name = urdf_model->getName();
   model.urdf_file = file;
@@ -120,10 +140,10 @@ RobotModel load_urdf(const std::filesystem::path& file, const std::string& tcp_l
       link.inertia_kgm2 = T_link_inertial.linear() * inertia * T_link_inertial.linear().transpose();
     }
     for (const auto& c : ulink->collision_array) {
-      link.collisions.push_back(to_geometry(c->geometry, c->origin, urdf_dir, file, link.name));
+      link.collisions.push_back(to_geometry(c->geometry, c->origin, file, link.name, options, true));
     }
     for (const auto& v : ulink->visual_array) {
-      Geometry g = to_geometry(v->geometry, v->origin, urdf_dir, file, link.name);
+      Geometry g = to_geometry(v->geometry, v->origin, file, link.name, options, false);
       if (v->material) {
         const auto& c = v->material->color;
         g.color_rgba = {c.r, c.g, c.b, c.a};
@@ -201,9 +221,43 @@ RobotModel load_urdf(const std::filesystem::path& file, const std::string& tcp_l
   }
   if (model.arm_joints.empty()) throw RobotModelError(file.string() + ": the robot has no revolute joints");
 
-  // The TCP: the named link, else the child of the last arm joint.
-  model.tcp_link = model.link_index(tcp_link_name);
-  if (model.tcp_link < 0) model.tcp_link = model.joints[model.arm_joints.back()].child_link;
+  // The gripper's opening from its finger joints' limits.
+  for (int j : model.finger_joints) {
+    const Joint& joint = model.joints[static_cast<std::size_t>(j)];
+    model.max_opening_m += joint.mimic_of < 0 ? joint.upper
+                                              : joint.mimic_multiplier * model.joints[static_cast<std::size_t>(joint.mimic_of)].upper +
+                                                    joint.mimic_offset;
+  }
+
+  // The TCP: the named link, else one of the usual names; with an offset, a frame fixed to it.
+  std::string tcp_name = options.tcp_link;
+  if (tcp_name.empty()) {
+    for (const char* usual : {"panda_hand_tcp", "panda_grasptarget"}) {
+      if (model.link_index(usual) >= 0) {
+        tcp_name = usual;
+        break;
+      }
+    }
+    if (tcp_name.empty()) {
+      throw RobotModelError(file.string() + ": no link named panda_hand_tcp or panda_grasptarget: name the TCP link (tcp_link)");
+    }
+  }
+  model.tcp_link = model.link_index(tcp_name);
+  if (model.tcp_link < 0) throw RobotModelError(file.string() + ": no link named '" + tcp_name + "' for the TCP (tcp_link)");
+  if (options.T_link_tcp.matrix() != Eigen::Matrix4d::Identity()) {
+    Joint offset;
+    offset.name = tcp_name + "_offset_joint";
+    offset.type = Joint::Type::Fixed;
+    offset.parent_link = model.tcp_link;
+    offset.child_link = static_cast<int>(model.links.size());
+    offset.T_parent_joint = options.T_link_tcp;
+    Link frame;
+    frame.name = tcp_name + "_offset";
+    frame.parent_joint = static_cast<int>(model.joints.size());
+    model.joints.push_back(offset);
+    model.links.push_back(frame);
+    model.tcp_link = offset.child_link;
+  }
   return model;
 }
 

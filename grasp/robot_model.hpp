@@ -4,11 +4,14 @@
 
 #include <Eigen/Geometry>
 #include <filesystem>
+#include <memory>
 #include <stdexcept>
 #include <string>
 #include <vector>
 
 namespace thorgrasp::grasp {
+
+struct ConvexHull;
 
 /// A URDF that cannot be used; the message names the file and the element.
 class RobotModelError : public std::runtime_error {
@@ -26,6 +29,9 @@ struct Geometry {
   double length_m = 0.0;                            ///< cylinder
   std::filesystem::path mesh_file;                  ///< mesh: resolved absolute path
   Eigen::Vector3d mesh_scale = Eigen::Vector3d::Ones();
+  /// A collision mesh: the convex hull of each of its parts (scaled, in the mesh's frame), cut to
+  /// UrdfOptions::hull_max_vertices; shared between models loaded from the same file.
+  std::vector<std::shared_ptr<const ConvexHull>> hulls;
   Eigen::Vector4f color_rgba{0.9f, 0.9f, 0.9f, 1.0f};  ///< visuals only
 };
 
@@ -68,6 +74,9 @@ struct RobotModel {
   std::vector<int> arm_joints;      ///< independent revolute joints in chain order: the arm's q
   std::vector<int> finger_joints;   ///< prismatic joints (independent first, then mimics)
   int tcp_link = -1;                ///< the tool centre point frame
+  /// The gripper's largest opening (m): the sum of the finger joints' upper limits (a mimic's
+  /// through its multiplier and offset); 0 without finger joints.
+  double max_opening_m = 0.0;
 
   int link_index(const std::string& link_name) const;   ///< -1 if absent
   int joint_index(const std::string& joint_name) const; ///< -1 if absent
@@ -78,10 +87,32 @@ struct RobotModel {
   Eigen::VectorXd effort_limits() const;
 };
 
+/// How a URDF is read.
+struct UrdfOptions {
+  /// The TCP link. Empty: a link named panda_hand_tcp, else one named panda_grasptarget; a URDF
+  /// with neither (or without the link named) is refused.
+  std::string tcp_link;
+  /// The TCP in the TCP link's frame. When it is not the identity, the model gets a fixed link
+  /// "<tcp_link>_offset" at that pose, and that link is the TCP.
+  Eigen::Isometry3d T_link_tcp = Eigen::Isometry3d::Identity();
+  /// Folders searched for package://NAME/... before the URDF's folder and its ancestors: a folder
+  /// that is NAME itself, or holds NAME.
+  std::vector<std::filesystem::path> package_paths;
+  /// Vertex budget of a collision mesh part's hull (0: the exact hull).
+  int hull_max_vertices = 48;
+};
+
 /// Reads a URDF with urdfdom. Mesh file names may be relative to the URDF, absolute, file:// or
-/// package://pkg/... (pkg is searched in the URDF's folder and its ancestors). `tcp_link_name` names
-/// the TCP frame; when it is absent, the last link of the arm chain is used.
-RobotModel load_urdf(const std::filesystem::path& file, const std::string& tcp_link_name = "panda_hand_tcp");
+/// package://NAME/... (see UrdfOptions::package_paths). Collision meshes are read (assimp) and
+/// their parts' convex hulls computed. Throws RobotModelError naming the file and the element.
+RobotModel load_urdf(const std::filesystem::path& file, const UrdfOptions& options = {});
+
+/// Where a URDF's mesh name is on disk: package://NAME/rest is looked for in each of
+/// `package_paths` (a folder that is NAME, or holds NAME), then in the URDF's folder and its
+/// ancestors; file:// and plain names are paths (relative ones to the URDF's folder). Throws
+/// std::runtime_error naming the URDF, the mesh and where it was looked for.
+std::filesystem::path resolve_mesh_uri(const std::string& name, const std::filesystem::path& urdf_file,
+                                       const std::vector<std::filesystem::path>& package_paths);
 
 /// Position of every joint (the joint-space vector of all joints, fixed ones ignored) from the
 /// arm configuration and the width of one finger; mimic joints follow their master.

@@ -238,6 +238,33 @@ TriangleMesh load_mesh(const std::filesystem::path& file, double scale) {
   return out;
 }
 
+std::vector<std::vector<Eigen::Vector3d>> load_mesh_parts(const std::filesystem::path& file, const Eigen::Vector3d& scale) {
+  Assimp::Importer importer;
+  const aiScene* scene = importer.ReadFile(file.string(), aiProcess_JoinIdenticalVertices);
+  if (scene == nullptr || scene->mRootNode == nullptr) {
+    throw std::runtime_error("cannot read mesh " + file.string() + ": " + importer.GetErrorString());
+  }
+  std::vector<std::vector<Eigen::Vector3d>> parts;
+  std::vector<std::pair<const aiNode*, aiMatrix4x4>> stack{{scene->mRootNode, scene->mRootNode->mTransformation}};
+  while (!stack.empty()) {
+    const auto [node, T] = stack.back();
+    stack.pop_back();
+    std::vector<Eigen::Vector3d> part;
+    for (unsigned m = 0; m < node->mNumMeshes; ++m) {
+      const aiMesh* mesh = scene->mMeshes[node->mMeshes[m]];
+      for (unsigned i = 0; i < mesh->mNumVertices; ++i) {
+        const aiVector3D p = T * mesh->mVertices[i];
+        part.emplace_back(scale.x() * p.x, scale.y() * p.y, scale.z() * p.z);
+        if (!part.back().allFinite()) throw std::runtime_error("mesh " + file.string() + " has a vertex that is not finite (NaN or infinite)");
+      }
+    }
+    if (!part.empty()) parts.push_back(std::move(part));
+    for (unsigned c = node->mNumChildren; c-- > 0;) stack.emplace_back(node->mChildren[c], T * node->mChildren[c]->mTransformation);
+  }
+  if (parts.empty()) throw std::runtime_error("mesh " + file.string() + " holds no vertices");
+  return parts;
+}
+
 std::pair<Eigen::Vector3d, Eigen::Vector3d> bounds(const TriangleMesh& mesh) {
   if (mesh.positions.empty()) return {Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero()};
   Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());

@@ -31,6 +31,11 @@ TriangleMesh make_capsule(double radius_m, double length_m, int segments = 24);
 /// Throws std::runtime_error naming the file when it cannot be read or holds no triangles.
 TriangleMesh load_mesh(const std::filesystem::path& file, double scale = 1.0);
 
+/// The vertices of each part of a mesh file (each node of the file that holds meshes: an OBJ object
+/// or group, a DAE geometry), carried to the file's frame and scaled per axis. Throws
+/// std::runtime_error naming the file when it cannot be read or holds no vertices.
+std::vector<std::vector<Eigen::Vector3d>> load_mesh_parts(const std::filesystem::path& file, const Eigen::Vector3d& scale);
+
 /// Axis-aligned bounds of the mesh's vertices (min, max).
 std::pair<Eigen::Vector3d, Eigen::Vector3d> bounds(const TriangleMesh& mesh);
 

@@ -44,9 +44,10 @@ Eigen::Isometry3d pose_of(const urdf::Pose& pose) {
   return T;
 }
 
-// Where a URDF mesh name points on disk: package://pkg/rest is searched for as a folder named pkg
-// (or holding pkg) from the URDF's folder up to the root; file:// and plain names are paths.
-fs::path mesh_path(const std::string& name, const fs::path& urdf_file) {
+// Where a URDF mesh name points on disk: package://NAME/rest is looked for in each package path
+// (a folder that is NAME or holds it), then from the URDF's folder up to the root; file:// and
+// plain names are paths.
+fs::path mesh_path(const std::string& name, const fs::path& urdf_file, const std::vector<fs::path>& package_paths) {
   const fs::path urdf_dir = fs::absolute(urdf_file).parent_path();
   fs::path found;
   if (name.starts_with("package://")) {
@@ -54,24 +55,30 @@ fs::path mesh_path(const std::string& name, const fs::path& urdf_file) {
     const std::size_t slash = rest.find('/');
     const std::string package = rest.substr(0, slash);
     const fs::path inside = slash == std::string::npos ? fs::path() : fs::path(rest.substr(slash + 1));
-    for (fs::path dir = urdf_dir; found.empty(); dir = dir.parent_path()) {
+    const auto look = [&](const fs::path& dir) {
+      if (!found.empty()) return;
       if (dir.filename() == package && fs::exists(dir / inside)) found = dir / inside;
       else if (fs::exists(dir / package / inside)) found = dir / package / inside;
+    };
+    for (const fs::path& dir : package_paths) look(fs::absolute(dir));
+    for (fs::path dir = urdf_dir; found.empty(); dir = dir.parent_path()) {
+      look(dir);
       if (dir == dir.root_path()) break;
     }
   } else {
     const fs::path plain = name.starts_with("file://") ? fs::path(name.substr(7)) : fs::path(name);
     found = plain.is_absolute() ? plain : urdf_dir / plain;
   }
-  if (found.empty() || !fs::exists(found)) {
+  if (found.empty() || !fs::is_regular_file(found)) {
     throw std::runtime_error(urdf_file.string() + ": mesh '" + name + "' not found" +
-                             (found.empty() ? "" : " (looked for " + found.string() + ")"));
+                             (found.empty() ? " (looked for its package in the package paths and the URDF's folder and ancestors)"
+                                            : " (looked for " + found.string() + ")"));
   }
   return fs::weakly_canonical(found);
 }
 
 LinkShape link_shape(const urdf::GeometrySharedPtr& geometry, const urdf::Pose& origin, const fs::path& urdf_file,
-                     const std::string& link) {
+                     const std::string& link, const std::vector<fs::path>& package_paths) {
   if (!geometry) throw std::runtime_error(urdf_file.string() + ": link '" + link + "' has a shape without geometry");
   LinkShape out;
   out.T_link_shape = pose_of(origin);
@@ -92,7 +99,7 @@ LinkShape link_shape(const urdf::GeometrySharedPtr& geometry, const urdf::Pose& 
     case urdf::Geometry::MESH: {
       const auto& mesh = static_cast<const urdf::Mesh&>(*geometry);
       out.shape.kind = ShapeSpec::Kind::Mesh;
-      out.shape.mesh_file = mesh_path(mesh.filename, urdf_file);
+      out.shape.mesh_file = mesh_path(mesh.filename, urdf_file, package_paths);
       out.scale = {mesh.scale.x, mesh.scale.y, mesh.scale.z};
       break;
     }
@@ -137,7 +144,8 @@ int RobotDescription::link_index(const std::string& link_name) const {
   return -1;
 }
 
-RobotDescription read_robot_description(const fs::path& urdf_file, const std::string& tcp_link_name) {
+RobotDescription read_robot_description(const fs::path& urdf_file, const std::string& tcp_link_name,
+                                        const std::vector<fs::path>& package_paths) {
   std::ifstream in(urdf_file);
   if (!in) throw std::runtime_error(urdf_file.string() + ": cannot open the URDF");
   std::stringstream xml;
@@ -181,9 +189,9 @@ RobotDescription read_robot_description(const fs::path& urdf_file, const std::st
       link.com_m = T_link_inertial.translation();
       link.inertia_kgm2 = T_link_inertial.linear() * I * T_link_inertial.linear().transpose();
     }
-    for (const auto& c : source->collision_array) link.collisions.push_back(link_shape(c->geometry, c->origin, urdf_file, link.name));
+    for (const auto& c : source->collision_array) link.collisions.push_back(link_shape(c->geometry, c->origin, urdf_file, link.name, package_paths));
     for (const auto& v : source->visual_array) {
-      link.visuals.push_back(link_shape(v->geometry, v->origin, urdf_file, link.name));
+      link.visuals.push_back(link_shape(v->geometry, v->origin, urdf_file, link.name, package_paths));
       if (v->material) link.visuals.back().color_rgb = {v->material->color.r, v->material->color.g, v->material->color.b};
     }
     const int index = static_cast<int>(robot.links.size());
@@ -213,8 +221,13 @@ RobotDescription read_robot_description(const fs::path& urdf_file, const std::st
     }
   }
   if (robot.arm_links.empty()) throw std::runtime_error(urdf_file.string() + ": the robot has no revolute joints");
-  robot.tcp_link = robot.link_index(tcp_link_name);
-  if (robot.tcp_link < 0) robot.tcp_link = robot.arm_links.back();
+  std::string tcp = tcp_link_name;
+  if (tcp.empty()) tcp = robot.link_index("panda_hand_tcp") >= 0 ? "panda_hand_tcp" : "panda_grasptarget";
+  robot.tcp_link = robot.link_index(tcp);
+  if (robot.tcp_link < 0) {
+    throw std::runtime_error(urdf_file.string() + (tcp_link_name.empty() ? ": no link named panda_hand_tcp or panda_grasptarget: name the TCP link (tcp_link)"
+                                                                         : ": no link named '" + tcp + "' for the TCP (tcp_link)"));
+  }
   return robot;
 }
 

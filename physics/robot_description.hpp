@@ -56,10 +56,11 @@ struct RobotDescription {
   int dof() const { return static_cast<int>(arm_links.size()); }
 };
 
-/// Reads a URDF. Mesh names may be relative to the URDF, absolute, file:// or package://pkg/...
-/// (pkg searched in the URDF's folder and its ancestors). The TCP is the link `tcp_link_name`, else
-/// the last arm link. Throws std::runtime_error naming the file and the element.
-RobotDescription read_robot_description(const std::filesystem::path& urdf_file,
-                                        const std::string& tcp_link_name = "panda_hand_tcp");
+/// Reads a URDF. Mesh names may be relative to the URDF, absolute, file:// or package://NAME/...
+/// (NAME looked for in each of `package_paths`, as a folder that is NAME or holds it, then in the
+/// URDF's folder and its ancestors). The TCP is the link `tcp_link_name`; empty: panda_hand_tcp,
+/// else panda_grasptarget. Throws std::runtime_error naming the file and the element.
+RobotDescription read_robot_description(const std::filesystem::path& urdf_file, const std::string& tcp_link_name = "",
+                                        const std::vector<std::filesystem::path>& package_paths = {});
 
 }  // namespace thorgrasp::physics

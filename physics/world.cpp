@@ -139,21 +139,23 @@ Eigen::VectorXd SimRobot::gravity_torques(const Eigen::Vector3d& gravity_mps2) c
 
 namespace {
 
-// A btCollisionShape for one URDF shape (primitives exact, meshes as convex hulls).
-std::unique_ptr<btCollisionShape> urdf_shape(const LinkShape& link_shape) {
-  if (link_shape.shape.kind != ShapeSpec::Kind::Mesh) return build_shape(link_shape.shape).shape;
-  // Non-uniform URDF mesh scales: build the hull unscaled and scale the shape.
-  BuiltShape built = build_shape(link_shape.shape);
-  auto hull = std::make_unique<btConvexHullShape>();
-  const auto* src = static_cast<const btConvexHullShape*>(built.shape.get());
-  const Eigen::Vector3d offset = built.T_body_shape.inverse().translation();
-  for (int i = 0; i < src->getNumPoints(); ++i) {
-    const Eigen::Vector3d p = (to_eigen(src->getUnscaledPoints()[i]) + offset).cwiseProduct(link_shape.scale);
-    hull->addPoint(to_bt(p), false);
+// The btCollisionShapes of one URDF shape, in its frame: a primitive exactly, a mesh as the convex
+// hull of each of its parts (a non-convex link described as convex parts is their compound).
+std::vector<std::unique_ptr<btCollisionShape>> urdf_shapes(const LinkShape& link_shape) {
+  std::vector<std::unique_ptr<btCollisionShape>> out;
+  if (link_shape.shape.kind != ShapeSpec::Kind::Mesh) {
+    out.push_back(build_shape(link_shape.shape).shape);
+    return out;
   }
-  hull->setMargin(kMargin_m);
-  hull->recalcLocalAabb();
-  return hull;
+  for (const std::vector<Eigen::Vector3d>& part : load_mesh_parts(link_shape.shape.mesh_file, link_shape.scale)) {
+    auto hull = std::make_unique<btConvexHullShape>();
+    for (const Eigen::Vector3d& p : part) hull->addPoint(to_bt(p), false);
+    hull->optimizeConvexHull();  // keep the exact hull's vertices only
+    hull->setMargin(kMargin_m);
+    hull->recalcLocalAabb();
+    out.push_back(std::move(hull));
+  }
+  return out;
 }
 
 void configure_material(btCollisionObject& body, double friction, double spinning, double rolling, double restitution) {
@@ -222,7 +224,7 @@ World::Impl::Impl(const WorldSpec& scene_in) : scene(scene_in) {
     SimRobot robot;
     robot.name = spec.name;
     try {
-      robot.description = read_robot_description(spec.urdf_file);
+      robot.description = read_robot_description(spec.urdf_file, spec.tcp_link, spec.package_paths);
     } catch (const std::runtime_error& e) {
       throw std::runtime_error(scene.file.string() + ": robot '" + spec.name + "': " + e.what());
     }
@@ -287,8 +289,10 @@ World::Impl::Impl(const WorldSpec& scene_in) : scene(scene_in) {
       if (link.collisions.empty()) continue;
       auto compound = std::make_unique<btCompoundShape>();
       for (const LinkShape& shape : link.collisions) {
-        robot.shapes.push_back(urdf_shape(shape));
-        compound->addChildShape(to_bt(Eigen::Translation3d(-link.com_m) * shape.T_link_shape), robot.shapes.back().get());
+        for (std::unique_ptr<btCollisionShape>& part : urdf_shapes(shape)) {
+          robot.shapes.push_back(std::move(part));
+          compound->addChildShape(to_bt(Eigen::Translation3d(-link.com_m) * shape.T_link_shape), robot.shapes.back().get());
+        }
       }
       compound->setMargin(kMargin_m);
       auto collider = std::make_unique<btMultiBodyLinkCollider>(robot.body.get(), SimRobot::bullet_link(l));
@@ -417,7 +421,7 @@ void World::Impl::update_timeline() {
         case Trigger::Kind::AtTime: holds = time_s + 1e-9 >= trigger.at_s; break;
         case Trigger::Kind::TcpWithin: {
           const std::size_t r = *scene.find_robot(trigger.robot);
-          const Eigen::Vector3d tcp = link_poses(r)[robots[r].description.tcp_link].translation();
+          const Eigen::Vector3d tcp = (link_poses(r)[robots[r].description.tcp_link] * scene.robots[r].T_link_tcp).translation();
           holds = (tcp - object_pose(*scene.find_object(trigger.object)).translation()).norm() < trigger.distance_m;
           break;
         }
@@ -503,7 +507,7 @@ RobotState World::robot_state(std::size_t r) const {
     state.dq_radps[static_cast<Eigen::Index>(i)] = robot.body->getJointVel(robot.arm_links[i]);
   }
   state.gripper_width_m = 2.0 * robot.finger_position_m();
-  state.T_world_tcp = impl_->link_poses(r)[robot.description.tcp_link];
+  state.T_world_tcp = impl_->link_poses(r)[robot.description.tcp_link] * impl_->scene.robots[r].T_link_tcp;
   return state;
 }
 

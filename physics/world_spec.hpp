@@ -87,6 +87,11 @@ struct TableSpec {
 struct RobotSpec {
   std::string name;
   std::filesystem::path urdf_file;
+  /// The TCP link; empty: panda_hand_tcp, else panda_grasptarget (a URDF with neither is refused).
+  std::string tcp_link;
+  Eigen::Isometry3d T_link_tcp = Eigen::Isometry3d::Identity();  ///< the TCP in the TCP link's frame
+  /// Folders searched for the URDF's package://NAME/... meshes before its own folder and ancestors.
+  std::vector<std::filesystem::path> package_paths;
   Eigen::Isometry3d T_world_base = Eigen::Isometry3d::Identity();
   std::vector<double> q_home_rad;        ///< home configuration of the arm joints
   double gripper_width_home_m = 0.08;

@@ -60,8 +60,8 @@ class TempDir {
   fs::path path_;
 };
 
-/// A URDF with the Panda's link names and its seven arm joints (no geometry, no inertia: the
-/// loader reads the names and counts the arm joints).
+/// A URDF with the Panda's link names, its seven arm joints and its two fingers (no geometry, no
+/// inertia: the loader reads the names, counts the arm joints and sums the fingers' opening).
 constexpr const char* kTinyUrdf = R"(<?xml version="1.0"?>
 <robot name="panda">
   <!-- <link name="commented_out"/> -->
@@ -78,6 +78,9 @@ constexpr const char* kTinyUrdf = R"(<?xml version="1.0"?>
   <joint name="f8" type="fixed"><parent link="panda_link7"/><child link="panda_link8"/></joint>
   <joint name="fh" type="fixed"><parent link="panda_link8"/><child link="panda_hand"/></joint>
   <joint name="ft" type="fixed"><parent link="panda_hand"/><child link="panda_hand_tcp"/></joint>
+  <link name="panda_leftfinger"/> <link name="panda_rightfinger"/>
+  <joint name="f1" type="prismatic"><parent link="panda_hand"/><child link="panda_leftfinger"/><axis xyz="0 1 0"/><limit lower="0" upper="0.04" effort="20" velocity="0.2"/></joint>
+  <joint name="f2" type="prismatic"><parent link="panda_hand"/><child link="panda_rightfinger"/><axis xyz="0 -1 0"/><limit lower="0" upper="0.04" effort="20" velocity="0.2"/><mimic joint="f1"/></joint>
 </robot>
 )";
 
@@ -245,7 +248,7 @@ std::vector<BadScene> bad_scenes() {
        "/perturbations/0/link",
        "expected a link of robot \"panda\" (one of \"panda_link0\", \"panda_link1\", \"panda_link2\", "
        "\"panda_link3\", \"panda_link4\", \"panda_link5\", \"panda_link6\", \"panda_link7\", \"panda_link8\", "
-       "\"panda_hand\", \"panda_hand_tcp\"), got \"hand\""},
+       "\"panda_hand\", \"panda_leftfinger\", \"panda_rightfinger\", \"panda_hand_tcp\"), got \"hand\""},
 
       // Files: relative paths resolve against the scene's folder.
       {"MissingMeshFile", R"([{"op": "replace", "path": "/objects/1/shape/mesh/file", "value": "meshes/missing.obj"}])",
@@ -301,7 +304,7 @@ std::vector<BadScene> bad_scenes() {
        "/perturbations/0/link",
        "expected a link of robot \"panda\" (one of \"panda_link0\", \"panda_link1\", \"panda_link2\", "
        "\"panda_link3\", \"panda_link4\", \"panda_link5\", \"panda_link6\", \"panda_link7\", \"panda_link8\", "
-       "\"panda_hand\", \"panda_hand_tcp\"), got \"panda_link44\""},
+       "\"panda_hand\", \"panda_leftfinger\", \"panda_rightfinger\", \"panda_hand_tcp\"), got \"panda_link44\""},
       {"UnknownAfter", R"([{"op": "replace", "path": "/perturbations/1/when/after", "value": "push2"}])",
        "/perturbations/1/when/after", "expected the name of another perturbation (one of \"push1\"), got \"push2\""},
       {"AfterItself", R"([{"op": "replace", "path": "/perturbations/1/when/after", "value": "occluder1"}])",
@@ -405,8 +408,14 @@ std::vector<BadScene> bad_scenes() {
       {"GripperClosedWiderThanOpen",
        R"([{"op": "add", "path": "/grasp", "value": {"gripper_open_m": 0.05, "gripper_closed_m": 0.06}}])", "/grasp",
        "expected gripper_closed_m <= gripper_open_m, got 0.06 > 0.05"},
-      {"GripperClosedWiderThanDefaultOpen", R"([{"op": "add", "path": "/grasp", "value": {"gripper_closed_m": 0.1}}])",
-       "/grasp", "expected gripper_closed_m <= gripper_open_m, got 0.1 > 0.08"},
+      {"GripperClosedWiderThanDefaultOpen",
+       R"([{"op": "remove", "path": "/robots/0/script"}, {"op": "add", "path": "/robots/0/grasp", "value": {"object": "can"}},
+           {"op": "add", "path": "/grasp", "value": {"gripper_closed_m": 0.1}}])",
+       "/grasp", "expected gripper_closed_m <= gripper_open_m, got 0.1 > 0.08 (robot \"panda\"'s, from its finger joint limits)"},
+      {"GripperOpenWiderThanTheFingers",
+       R"([{"op": "remove", "path": "/robots/0/script"}, {"op": "add", "path": "/robots/0/grasp", "value": {"object": "can"}},
+           {"op": "add", "path": "/grasp", "value": {"gripper_open_m": 0.09}}])",
+       "/grasp/gripper_open_m", "expected at most the gripper's opening 0.08 (robot \"panda\"'s, from its finger joint limits), got 0.09"},
       {"GraspTaskNamesNoObject",
        R"([{"op": "remove", "path": "/robots/0/script"},
            {"op": "add", "path": "/robots/0/grasp", "value": {"object": "cup"}}])",
@@ -1215,7 +1224,8 @@ TEST(ShippedScenes, YellowCuboidGraspsAGraspableCuboid) {
   // The 0.05 x 0.05 x 0.15 m cuboid fits the gripper across its 0.05 m faces, and the success
   // height is below the controller's lift.
   EXPECT_EQ(scene.objects[*target].shape.kind, ShapeSpec::Kind::Mesh);
-  EXPECT_LE(0.05, scene.grasp.observer.max_opening_m);
+  EXPECT_TRUE(std::isnan(scene.grasp.observer.max_opening_m)) << "not set: the gripper's own opening";
+  EXPECT_LE(0.05, grasp::load_urdf(scene.robots[0].urdf_file, urdf_options(scene.robots[0])).max_opening_m);
   EXPECT_GE(scene.success.lift_m, 0.10);
   EXPECT_LT(scene.success.lift_m, scene.grasp.lift_m);
 }

@@ -1,7 +1,9 @@
 #include "grasp/collision_model.hpp"
+#include "grasp/convex_hull.hpp"
 
 #include <BulletCollision/CollisionShapes/btBoxShape.h>
 #include <BulletCollision/CollisionShapes/btCapsuleShape.h>
+#include <BulletCollision/CollisionShapes/btConvexHullShape.h>
 #include <BulletCollision/CollisionShapes/btSphereShape.h>
 #include <BulletCollision/NarrowPhaseCollision/btGjkEpaPenetrationDepthSolver.h>
 #include <BulletCollision/NarrowPhaseCollision/btGjkPairDetector.h>
@@ -37,6 +39,13 @@ std::unique_ptr<btConvexShape> to_bullet(const Shape& s) {
       auto box = std::make_unique<btBoxShape>(btVector3(s.half_extents_m.x(), s.half_extents_m.y(), s.half_extents_m.z()));
       box->setMargin(0.0);  // sharp corners, the full half extents
       return box;
+    }
+    case Shape::Kind::Hull: {
+      auto hull = std::make_unique<btConvexHullShape>();
+      for (const Vector3d& v : s.hull->vertices) hull->addPoint(btVector3(v.x(), v.y(), v.z()), false);
+      hull->recalcLocalAabb();
+      hull->setMargin(s.radius_m);  // Bullet grows a hull by its margin as the model grows it by its radius
+      return hull;
     }
   }
   return nullptr;
@@ -79,6 +88,7 @@ double point_sdf(const Shape& s, const Isometry3d& T_world_shape, const Vector3d
       const Vector3d q = p.cwiseAbs() - s.half_extents_m;
       return q.cwiseMax(0.0).norm() + std::min(q.maxCoeff(), 0.0);
     }
+    case Shape::Kind::Hull: break;  // not used: the hull tests compare with Bullet and with boxes
   }
   return 0.0;
 }
@@ -125,6 +135,70 @@ TEST(ShapeDistance, EqualsBulletGjkEpaForEveryKindPair) {
       // Both regimes must have been exercised.
       EXPECT_GT(separated, 50) << name(ka) << "-" << name(kb);
       EXPECT_GT(penetrating, 50) << name(ka) << "-" << name(kb);
+    }
+  }
+}
+
+// A random convex polytope: the hull of 6 to 30 points in a random box, grown by up to 1 cm.
+Shape random_hull(std::mt19937_64& rng) {
+  std::uniform_real_distribution<double> size(0.01, 0.1), unit(-1.0, 1.0), growth(0.0, 0.01);
+  const Vector3d half(size(rng), size(rng), size(rng));
+  std::vector<Vector3d> points(static_cast<std::size_t>(std::uniform_int_distribution<int>(6, 30)(rng)));
+  for (Vector3d& p : points) p = Vector3d(unit(rng), unit(rng), unit(rng)).cwiseProduct(half);
+  Shape s;
+  s.kind = Shape::Kind::Hull;
+  s.hull = std::make_shared<const ConvexHull>(convex_hull(points));
+  s.radius_m = growth(rng);
+  return s;
+}
+
+// Hulls against every kind, hulls included: as for the primitives, separated pairs to 1e-6 m,
+// penetrating ones to Bullet's EPA accuracy.
+TEST(ShapeDistance, HullPairsEqualBulletGjkEpa) {
+  std::mt19937_64 rng(11);
+  for (const Shape::Kind kb : {Shape::Kind::Sphere, Shape::Kind::Capsule, Shape::Kind::Box, Shape::Kind::Hull}) {
+    int separated = 0, penetrating = 0;
+    for (int trial = 0; trial < 400; ++trial) {
+      const Shape a = random_hull(rng);
+      const Shape b = kb == Shape::Kind::Hull ? random_hull(rng) : random_shape(kb, rng);
+      const Isometry3d Ta = random_pose(rng, 0.1), Tb = random_pose(rng, 0.1);
+      const double expected = bullet_distance(a, Ta, b, Tb);
+      for (const bool swapped : {false, true}) {
+        const Distance d = swapped ? shape_distance(b, Tb, a, Ta) : shape_distance(a, Ta, b, Tb);
+        if (expected > 1e-4) {
+          EXPECT_NEAR(d.distance_m, expected, 1e-6) << "hull-" << static_cast<int>(kb) << " trial " << trial << " swapped " << swapped;
+        } else if (expected < -1e-4) {
+          EXPECT_NEAR(d.distance_m, expected, 2e-4) << "hull-" << static_cast<int>(kb) << " trial " << trial << " swapped " << swapped;
+        }
+        // The witness points are distance * normal apart.
+        EXPECT_LT((d.point_robot_world - d.point_other_world - d.distance_m * d.normal_world).norm(), 1e-6);
+      }
+      separated += expected > 1e-4;
+      penetrating += expected < -1e-4;
+    }
+    EXPECT_GT(separated, 50) << static_cast<int>(kb);
+    EXPECT_GT(penetrating, 50) << static_cast<int>(kb);
+  }
+}
+
+// The hull of a box's eight corners is that box: same distances to every kind, separated or not
+// (the hull takes the general polytope path, the box its own), to 1e-9 m.
+TEST(ShapeDistance, TheHullOfABoxIsTheBox) {
+  std::mt19937_64 rng(12);
+  for (int trial = 0; trial < 300; ++trial) {
+    const Shape box = random_shape(Shape::Kind::Box, rng);
+    std::vector<Vector3d> corners;
+    for (int i = 0; i < 8; ++i) {
+      corners.push_back(Vector3d(i & 1 ? 1 : -1, i & 2 ? 1 : -1, i & 4 ? 1 : -1).cwiseProduct(box.half_extents_m));
+    }
+    Shape hull;
+    hull.kind = Shape::Kind::Hull;
+    hull.hull = std::make_shared<const ConvexHull>(convex_hull(corners));
+    const Isometry3d Ta = random_pose(rng, 0.1), Tb = random_pose(rng, 0.1);
+    for (const Shape::Kind kb : kKinds) {
+      const Shape other = random_shape(kb, rng);
+      EXPECT_NEAR(shape_distance(hull, Ta, other, Tb).distance_m, shape_distance(box, Ta, other, Tb).distance_m, 1e-9)
+          << name(kb) << " trial " << trial;
     }
   }
 }

@@ -2,10 +2,12 @@
 
 #include <gtest/gtest.h>
 
+#include <array>
 #include <cmath>
 #include <fstream>
 #include <random>
 
+#include "grasp/convex_hull.hpp"
 #include "grasp_test_support.hpp"
 
 namespace thorgrasp::grasp {
@@ -95,25 +97,132 @@ TEST(RobotModel, GravityTorquesEqualPotentialEnergyGradient) {
   }
 }
 
-TEST(RobotModel, AcceptsMeshGeometryWithPackageUrls) {
-  const auto dir = std::filesystem::temp_directory_path() / "thorgrasp_urdf_mesh_test";
-  std::filesystem::create_directories(dir / "my_description/meshes");
-  std::ofstream(dir / "my_description/meshes/link.stl") << "solid x\nendsolid x\n";
-  std::ofstream(dir / "my_description/robot.urdf") << R"(<?xml version="1.0"?>
+// A 2 x 4 x 6 cm box as an ASCII STL, corners at +-(1, 2, 3) cm.
+void write_box_stl(const std::filesystem::path& file) {
+  std::ofstream out(file);
+  out << "solid box\n";
+  const double h[3] = {0.01, 0.02, 0.03};
+  for (int axis = 0; axis < 3; ++axis) {
+    for (int sign : {-1, 1}) {
+      const int u = (axis + 1) % 3, v = (axis + 2) % 3;
+      double quad[4][3];
+      const int su[4] = {-1, 1, 1, -1}, sv[4] = {-1, -1, 1, 1};
+      for (int k = 0; k < 4; ++k) {
+        quad[k][axis] = sign * h[axis];
+        quad[k][u] = su[k] * h[u];
+        quad[k][v] = sv[k] * h[v];
+      }
+      for (const auto& tri : {std::array<int, 3>{0, 1, 2}, std::array<int, 3>{0, 2, 3}}) {
+        out << "facet normal 0 0 0\nouter loop\n";
+        for (int k : tri) out << "vertex " << quad[k][0] << " " << quad[k][1] << " " << quad[k][2] << "\n";
+        out << "endloop\nendfacet\n";
+      }
+    }
+  }
+  out << "endsolid box\n";
+}
+
+std::string one_joint_urdf(const std::string& collision_mesh, const std::string& tip = "tip") {
+  return R"(<?xml version="1.0"?>
 <robot name="r">
   <link name="base"><visual><geometry><mesh filename="package://my_description/meshes/link.stl" scale="0.001 0.001 0.001"/></geometry></visual>
-    <collision><geometry><mesh filename="meshes/link.stl"/></geometry></collision></link>
-  <link name="tip"/>
-  <joint name="j" type="revolute"><parent link="base"/><child link="tip"/><axis xyz="0 0 1"/>
+    <collision><geometry><mesh filename=")" + collision_mesh + R"(" scale="1 2 1"/></geometry></collision></link>
+  <link name=")" + tip + R"("/>
+  <joint name="j" type="revolute"><parent link="base"/><child link=")" + tip + R"("/><axis xyz="0 0 1"/>
     <limit lower="-1" upper="1" effort="10" velocity="1"/></joint>
 </robot>)";
-  const RobotModel m = load_urdf(dir / "my_description/robot.urdf", "tip");
+}
+
+TEST(RobotModel, AcceptsMeshGeometryWithPackageUrlsAndHullsItsCollisionMeshes) {
+  const auto dir = std::filesystem::temp_directory_path() / "thorgrasp_urdf_mesh_test";
+  std::filesystem::create_directories(dir / "my_description/meshes");
+  write_box_stl(dir / "my_description/meshes/link.stl");
+  std::ofstream(dir / "my_description/robot.urdf") << one_joint_urdf("meshes/link.stl");
+  UrdfOptions options;
+  options.tcp_link = "tip";
+  const RobotModel m = load_urdf(dir / "my_description/robot.urdf", options);
   ASSERT_EQ(m.links[0].visuals.size(), 1u);
   EXPECT_EQ(m.links[0].visuals[0].kind, Geometry::Kind::Mesh);
   EXPECT_TRUE(std::filesystem::equivalent(m.links[0].visuals[0].mesh_file, dir / "my_description/meshes/link.stl"));
   EXPECT_NEAR(m.links[0].visuals[0].mesh_scale.x(), 0.001, 1e-15);
-  EXPECT_EQ(m.links[0].collisions[0].kind, Geometry::Kind::Mesh);
+  EXPECT_TRUE(m.links[0].visuals[0].hulls.empty()) << "visual meshes need no hull";
+  // The collision mesh: one part, the box scaled 2x along y: its eight corners and six faces.
+  const Geometry& collision = m.links[0].collisions[0];
+  ASSERT_EQ(collision.kind, Geometry::Kind::Mesh);
+  ASSERT_EQ(collision.hulls.size(), 1u);
+  const ConvexHull& hull = *collision.hulls[0];
+  EXPECT_EQ(hull.vertices.size(), 8u);
+  EXPECT_EQ(hull.face_normals.size(), 6u);
+  EXPECT_DOUBLE_EQ(hull.outside_m, 0.0);
+  for (const Eigen::Vector3d& v : hull.vertices) {
+    EXPECT_NEAR(std::abs(v.x()), 0.01, 1e-7);
+    EXPECT_NEAR(std::abs(v.y()), 0.04, 1e-7);
+    EXPECT_NEAR(std::abs(v.z()), 0.03, 1e-7);
+  }
   EXPECT_EQ(m.links[m.tcp_link].name, "tip");
+}
+
+TEST(RobotModel, PackagePathsAreSearchedBeforeTheUrdfsFolder) {
+  const auto dir = std::filesystem::temp_directory_path() / "thorgrasp_urdf_package_path_test";
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir / "robot");
+  std::filesystem::create_directories(dir / "elsewhere/my_description/meshes");
+  write_box_stl(dir / "elsewhere/my_description/meshes/link.stl");
+  std::ofstream(dir / "robot/robot.urdf") << one_joint_urdf("package://my_description/meshes/link.stl");
+  UrdfOptions options;
+  options.tcp_link = "tip";
+  EXPECT_THROW(load_urdf(dir / "robot/robot.urdf", options), RobotModelError) << "not found without the package path";
+  options.package_paths = {dir / "elsewhere"};
+  const RobotModel m = load_urdf(dir / "robot/robot.urdf", options);
+  EXPECT_TRUE(std::filesystem::equivalent(m.links[0].collisions[0].mesh_file, dir / "elsewhere/my_description/meshes/link.stl"));
+  options.package_paths = {dir / "elsewhere/my_description"};  // a folder that is the package itself
+  EXPECT_NO_THROW(load_urdf(dir / "robot/robot.urdf", options));
+}
+
+TEST(RobotModel, TheTcpIsTheNamedLinkOrAUsualNameElseRefused) {
+  const auto dir = std::filesystem::temp_directory_path() / "thorgrasp_urdf_tcp_test";
+  std::filesystem::create_directories(dir / "my_description/meshes");
+  write_box_stl(dir / "my_description/meshes/link.stl");
+  std::ofstream(dir / "my_description/grasptarget.urdf") << one_joint_urdf("meshes/link.stl", "panda_grasptarget");
+  EXPECT_EQ(load_urdf(dir / "my_description/grasptarget.urdf").links[1].name, "panda_grasptarget");
+  EXPECT_EQ(load_urdf(dir / "my_description/grasptarget.urdf").tcp_link, 1);
+  std::ofstream(dir / "my_description/tip.urdf") << one_joint_urdf("meshes/link.stl", "tip");
+  try {
+    load_urdf(dir / "my_description/tip.urdf");
+    FAIL() << "expected RobotModelError";
+  } catch (const RobotModelError& e) {
+    EXPECT_NE(std::string(e.what()).find("tcp_link"), std::string::npos) << e.what();
+  }
+  UrdfOptions options;
+  options.tcp_link = "no_such_link";
+  try {
+    load_urdf(dir / "my_description/tip.urdf", options);
+    FAIL() << "expected RobotModelError";
+  } catch (const RobotModelError& e) {
+    EXPECT_NE(std::string(e.what()).find("no_such_link"), std::string::npos) << e.what();
+  }
+}
+
+TEST(RobotModel, ATcpOffsetIsAFixedFrameOnTheTcpLink) {
+  UrdfOptions options;
+  options.T_link_tcp = Eigen::Translation3d(0.01, -0.02, 0.05) * Eigen::AngleAxisd(0.3, Eigen::Vector3d::UnitZ());
+  const RobotModel plain = load_urdf(kPandaUrdf);
+  const RobotModel offset = load_urdf(kPandaUrdf, options);
+  EXPECT_EQ(offset.links.size(), plain.links.size() + 1);
+  EXPECT_EQ(offset.links[offset.tcp_link].name, "panda_hand_tcp_offset");
+  std::mt19937_64 rng(3);
+  for (int trial = 0; trial < 10; ++trial) {
+    const Eigen::VectorXd q = random_q(plain, rng);
+    const Eigen::Isometry3d expected = forward_kinematics(plain, q)[plain.tcp_link] * options.T_link_tcp;
+    EXPECT_LT((forward_kinematics(offset, q)[offset.tcp_link].matrix() - expected.matrix()).norm(), 1e-12);
+  }
+}
+
+TEST(RobotModel, TheOpeningIsTheSumOfTheFingerJointLimits) {
+  // The Panda: finger_joint1 up to 0.04 m, finger_joint2 mimics it one to one.
+  const RobotModel m = load_urdf(kPandaUrdf);
+  ASSERT_EQ(m.finger_joints.size(), 2u);
+  EXPECT_DOUBLE_EQ(m.max_opening_m, 0.08);
 }
 
 TEST(RobotModel, MissingMeshNamesTheFile) {
