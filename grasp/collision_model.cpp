@@ -21,6 +21,7 @@ struct Core {
   Matrix3d R = Matrix3d::Identity();  ///< box, hull: its axes as columns, world
   Vector3d h = Vector3d::Zero();  ///< box: half extents (m)
   const ConvexHull* hull = nullptr;  ///< hull: in the frame (c, R)
+  mutable int hint = -1;             ///< hull: the last support vertex, where the next search starts
   double radius_m = 0.0;
 
   /// The core's farthest point along dir.
@@ -34,22 +35,33 @@ struct Core {
                               d_local.z() >= 0.0 ? h.z() : -h.z());
         return c + R * corner;
       }
-      case Kind::Hull: return c + R * hull->support(R.transpose() * dir);
+      case Kind::Hull:
+        hint = hull->support_index(R.transpose() * dir, hint);
+        return c + R * hull->vertices[static_cast<std::size_t>(hint)];
     }
     return c;
+  }
+
+  /// Half the width of a primitive core's projection onto the unit axis L.
+  double projected_radius(const Vector3d& L) const {
+    switch (kind) {
+      case Kind::Point: return 0.0;
+      case Kind::Segment: return std::abs(u.dot(L));
+      case Kind::Box: return h.x() * std::abs(R.col(0).dot(L)) + h.y() * std::abs(R.col(1).dot(L)) +
+                             h.z() * std::abs(R.col(2).dot(L));
+      case Kind::Hull: break;  // not symmetric about c: see interval()
+    }
+    return 0.0;
   }
 
   /// The core's projection onto the unit axis L: [lo, hi].
   std::pair<double, double> interval(const Vector3d& L) const {
     const double centre = c.dot(L);
     switch (kind) {
-      case Kind::Point: return {centre, centre};
-      case Kind::Segment: {
-        const double r = std::abs(u.dot(L));
-        return {centre - r, centre + r};
-      }
+      case Kind::Point:
+      case Kind::Segment:
       case Kind::Box: {
-        const double r = h.x() * std::abs(R.col(0).dot(L)) + h.y() * std::abs(R.col(1).dot(L)) + h.z() * std::abs(R.col(2).dot(L));
+        const double r = projected_radius(L);
         return {centre - r, centre + r};
       }
       case Kind::Hull: {
@@ -297,8 +309,9 @@ GjkResult gjk(const Core& a, const Core& b) {
   double weight[4] = {1.0, 0.0, 0.0, 0.0};
   int n = 1;
 
-  // Start from the support point opposite to the centre difference.
-  Vector3d v = a.c - b.c;
+  // Start from the support point opposite to the centre difference (a hull's centre: its centroid).
+  const auto centre = [](const Core& core) { return core.kind == Core::Kind::Hull ? Vector3d(core.c + core.R * core.hull->centroid) : core.c; };
+  Vector3d v = centre(a) - centre(b);
   if (v.squaredNorm() == 0.0) v = Vector3d::UnitX();
   simplex[0].pa = a.support(-v);
   simplex[0].pb = b.support(v);
@@ -359,11 +372,21 @@ GjkResult gjk(const Core& a, const Core& b) {
 // Separated (false): n is a separating axis pointing from b towards a.
 bool overlap_on_all_axes(const Core& a, const Core& b, double& depth, Vector3d& n) {
   depth = std::numeric_limits<double>::infinity();
+  const bool primitives = a.kind != Core::Kind::Hull && b.kind != Core::Kind::Hull;
+  const Vector3d centre_diff = a.c - b.c;
   auto test = [&](const Vector3d& axis) {
-    const auto [a_lo, a_hi] = a.interval(axis);
-    const auto [b_lo, b_hi] = b.interval(axis);
-    const double move_plus = b_hi - a_lo;   // translation of a along +axis to separate
-    const double move_minus = a_hi - b_lo;  // translation of a along -axis
+    double move_plus = 0.0, move_minus = 0.0;  // translation of a along +axis, -axis to separate
+    if (primitives) {  // symmetric projections about the centres
+      const double c_ab = centre_diff.dot(axis);
+      const double reach = a.projected_radius(axis) + b.projected_radius(axis);
+      move_plus = reach - c_ab;
+      move_minus = reach + c_ab;
+    } else {
+      const auto [a_lo, a_hi] = a.interval(axis);
+      const auto [b_lo, b_hi] = b.interval(axis);
+      move_plus = b_hi - a_lo;
+      move_minus = a_hi - b_lo;
+    }
     if (move_plus < 0.0 || move_minus < 0.0) {
       n = move_plus < 0.0 ? axis : Vector3d(-axis);
       return false;
@@ -436,9 +459,18 @@ CoreDistance core_distance(const Core& a, const Core& b) {
   // Point and box: closed form.
   if (a.kind == K::Point && b.kind == K::Box) return point_box(a, b);
   if (b.kind == K::Point && a.kind == K::Box) return flipped(point_box(b, a));
-  // The rest (one of them a box or a hull): separating axes, then GJK for the separated ones.
+  // With a hull: GJK first (the separating-axis test of a hull has many axes, and most pairs are
+  // apart), the separating axes only for a penetration's depth and normal.
   double depth = 0.0;
   Vector3d n = Vector3d::UnitZ();
+  if (a.kind == K::Hull || b.kind == K::Hull) {
+    const GjkResult g = gjk(a, b);
+    const Vector3d centres = a.c - b.c;
+    if (!g.intersect) return from_points(g.pa, g.pb, centres.norm() > 0.0 ? Vector3d(centres.normalized()) : Vector3d::UnitZ());
+    if (overlap_on_all_axes(a, b, depth, n)) return penetration(a, b, depth, n);
+    return from_points(g.pa, g.pb, n);  // touching within GJK's tolerance: the distance is ~0
+  }
+  // The rest (boxes with segments or boxes): separating axes, then GJK for the separated ones.
   if (overlap_on_all_axes(a, b, depth, n)) return penetration(a, b, depth, n);
   const GjkResult g = gjk(a, b);
   return from_points(g.pa, g.pb, n);

@@ -144,6 +144,33 @@ ConvexHull assemble(const RawHull& raw, const std::vector<Vector3d>& points, dou
     add_direction(hull.face_normals, raw.normals[f], false);
     if (hull.face_normals.size() > before) hull.face_offsets.push_back(raw.offsets[f]);
   }
+  // Adjacency along the edges, by hull vertex index.
+  std::map<int, int> index_of;
+  for (std::size_t i = 0; i < raw.vertices.size(); ++i) index_of[raw.vertices[i]] = static_cast<int>(i);
+  std::vector<std::vector<int>> adjacent(raw.vertices.size());
+  for (const auto& t : raw.triangles) {
+    for (int k = 0; k < 3; ++k) {
+      const int from = index_of.at(t[static_cast<std::size_t>(k)]), to = index_of.at(t[static_cast<std::size_t>((k + 1) % 3)]);
+      for (const auto& [i, j] : {std::pair{from, to}, std::pair{to, from}}) {
+        auto& list = adjacent[static_cast<std::size_t>(i)];
+        if (std::find(list.begin(), list.end(), j) == list.end()) list.push_back(j);
+      }
+    }
+  }
+  for (const Vector3d& v : hull.vertices) hull.centroid += v / static_cast<double>(hull.vertices.size());
+  for (int axis = 0; axis < 3; ++axis) {
+    for (int sign = 0; sign < 2; ++sign) {
+      Vector3d dir = Vector3d::Zero();
+      dir[axis] = sign == 0 ? 1.0 : -1.0;
+      const Vector3d& best = hull.support(dir);
+      hull.axis_support[2 * axis + sign] = static_cast<int>(&best - hull.vertices.data());
+    }
+  }
+  hull.neighbour_offsets.push_back(0);
+  for (const auto& list : adjacent) {
+    hull.neighbours.insert(hull.neighbours.end(), list.begin(), list.end());
+    hull.neighbour_offsets.push_back(static_cast<int>(hull.neighbours.size()));
+  }
   for (const auto& t : raw.triangles) {
     for (int k = 0; k < 3; ++k) {
       const Vector3d e = points[static_cast<std::size_t>(t[static_cast<std::size_t>((k + 1) % 3)])] -
@@ -167,6 +194,29 @@ const Eigen::Vector3d& ConvexHull::support(const Eigen::Vector3d& dir) const {
     }
   }
   return vertices[best];
+}
+
+int ConvexHull::support_index(const Eigen::Vector3d& dir, int start) const {
+  int current = start;
+  if (current < 0) {
+    int axis = 0;
+    dir.cwiseAbs().maxCoeff(&axis);
+    current = axis_support[2 * axis + (dir[axis] >= 0.0 ? 0 : 1)];
+  }
+  double best = vertices[static_cast<std::size_t>(current)].dot(dir);
+  for (bool moved = true; moved;) {
+    moved = false;
+    for (int k = neighbour_offsets[static_cast<std::size_t>(current)]; k < neighbour_offsets[static_cast<std::size_t>(current) + 1]; ++k) {
+      const int next = neighbours[static_cast<std::size_t>(k)];
+      const double d = vertices[static_cast<std::size_t>(next)].dot(dir);
+      if (d > best) {
+        best = d;
+        current = next;
+        moved = true;
+      }
+    }
+  }
+  return current;
 }
 
 ConvexHull convex_hull(const std::vector<Eigen::Vector3d>& points, int max_vertices) {

@@ -31,8 +31,20 @@ struct ConvexHull {
   /// by this much, so that the simplified hull still holds every input point.
   double outside_m = 0.0;
 
-  /// The vertex farthest along `dir` (hull frame).
+  /// Each vertex's neighbours along the hull's edges: neighbours[neighbour_offsets[i] ..
+  /// neighbour_offsets[i + 1]).
+  std::vector<int> neighbour_offsets;
+  std::vector<int> neighbours;
+  Eigen::Vector3d centroid = Eigen::Vector3d::Zero();  ///< of the vertices
+  int axis_support[6] = {0, 0, 0, 0, 0, 0};  ///< the support vertex along +x, -x, +y, -y, +z, -z
+
+  /// The vertex farthest along `dir` (hull frame), by trying every vertex.
   const Eigen::Vector3d& support(const Eigen::Vector3d& dir) const;
+  /// The index of a vertex farthest along `dir`, climbing from vertex `start` to a neighbour
+  /// farther along it until none is: on a convex polytope the first vertex without a farther
+  /// neighbour is a farthest one. From the previous answer, as GJK asks, a few steps; `start` < 0:
+  /// from the support vertex of the axis direction nearest `dir`.
+  int support_index(const Eigen::Vector3d& dir, int start) const;
 };
 
 /// The convex hull of `points`. With `max_vertices` > 0 and a hull of more vertices, the hull is

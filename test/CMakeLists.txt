@@ -6,7 +6,7 @@ include(GoogleTest)
 # then ctest --preset debug-unit). The others run whole episodes and stay release-only.
 set(THORGRASP_UNIT_TESTS
     robot_model_test kinematics_test observer_test ik_test backstepping_test carry_plan_test grasp_controller_test
-    collision_model_test world_test robot_description_test camera_model_test mesh_test renderer_test
+    collision_model_test convex_hull_test world_test robot_description_test camera_model_test mesh_test renderer_test
     camera_noise_test scene_test scene_regressions_test features_test thor_memory_test siamese_tracker_test
     registration_test target_mask_test detection_test particle_tracker_test thor_gicp_tracker_test)
 add_custom_target(unit_tests)
@@ -35,6 +35,7 @@ thorgrasp_add_test(backstepping_test grasp/backstepping_test.cpp thorgrasp_grasp
 thorgrasp_add_test(carry_plan_test grasp/carry_plan_test.cpp thorgrasp_grasp)
 thorgrasp_add_test(grasp_controller_test grasp/grasp_controller_test.cpp thorgrasp_grasp)
 thorgrasp_add_test(collision_model_test grasp/collision_model_test.cpp thorgrasp_grasp thorgrasp_bullet)
+thorgrasp_add_test(convex_hull_test grasp/convex_hull_test.cpp thorgrasp_grasp)
 thorgrasp_add_test(world_test physics/world_test.cpp thorgrasp_physics thorgrasp_scene thorgrasp_bullet)
 thorgrasp_add_test(robot_description_test physics/robot_description_test.cpp thorgrasp_physics thorgrasp_grasp)
 thorgrasp_add_test(run_test app/run_test.cpp nlohmann_json::nlohmann_json opencv_videoio opencv_core)

@@ -12,6 +12,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <map>
 #include <numbers>
 #include <sstream>
@@ -713,6 +714,62 @@ TEST_F(SceneFiles, ARobotDescriptionWithoutArmJointsFailsAtItsUrdf) {
     EXPECT_NE(e.message().find("expected a usable robot description"), std::string::npos) << e.message();
     EXPECT_NE(e.message().find("frame.urdf: the robot has no revolute joints"), std::string::npos) << e.message();
   }
+}
+
+// Robot descriptions as users bring them: what the controllers cannot use is refused at the robot's
+// urdf key, naming the file and what is wrong.
+SceneError robot_error(const std::function<Scene()>& parse_it) {
+  try {
+    parse_it();
+  } catch (const SceneError& e) {
+    return e;
+  }
+  ADD_FAILURE() << "expected a SceneError";
+  return SceneError("", "", "");
+}
+
+TEST_F(SceneFiles, AnUnknownTcpLinkFailsAtTheUrdf) {
+  json document = base();
+  document["robots"][0]["tcp_link"] = "no_such_link";
+  const SceneError e = robot_error([&] { return parse(document); });
+  EXPECT_EQ(e.pointer(), "/robots/0/urdf");
+  EXPECT_NE(e.message().find("robot.urdf: no link named 'no_such_link' for the TCP (tcp_link)"), std::string::npos) << e.message();
+}
+
+TEST_F(SceneFiles, AGraspingRobotWithoutFingersFailsAtItsUrdf) {
+  dir_.write("arm.urdf", R"(<?xml version="1.0"?><robot name="arm"><link name="base"/><link name="l1"/><link name="panda_hand_tcp"/>
+    <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><limit lower="-1" upper="1" effort="10" velocity="1"/></joint>
+    <joint name="t" type="fixed"><parent link="l1"/><child link="panda_hand_tcp"/></joint></robot>)");
+  json document = base();
+  document["robots"][0]["urdf"] = "arm.urdf";
+  document["robots"][0]["q_home_rad"] = {0.0};
+  document["robots"][0].erase("script");
+  EXPECT_NO_THROW(parse(document)) << "a scripted arm needs no gripper";
+  document["robots"][0]["grasp"] = {{"object", "can"}};
+  const SceneError e = robot_error([&] { return parse(document); });
+  EXPECT_EQ(e.pointer(), "/robots/0/urdf");
+  EXPECT_NE(e.message().find("arm.urdf: no finger joints"), std::string::npos) << e.message();
+}
+
+TEST_F(SceneFiles, AnUnreadableCollisionMeshFailsAtTheUrdf) {
+  dir_.write("broken.obj", "this is not a mesh\n");
+  std::string urdf = kTinyUrdf;
+  urdf.replace(urdf.find(R"(<link name="panda_link0"/>)"), std::string(R"(<link name="panda_link0"/>)").size(),
+               R"(<link name="panda_link0"><collision><geometry><mesh filename="broken.obj"/></geometry></collision></link>)");
+  dir_.write("robot.urdf", urdf);
+  const SceneError e = robot_error([&] { return parse(base()); });
+  EXPECT_EQ(e.pointer(), "/robots/0/urdf");
+  EXPECT_NE(e.message().find("broken.obj"), std::string::npos) << e.message();
+}
+
+TEST_F(SceneFiles, PackagePathsMustBeFolders) {
+  json document = base();
+  document["robots"][0]["package_paths"] = {"."};
+  EXPECT_EQ(parse(document).robots[0].package_paths.size(), 1u);
+  document["robots"][0]["package_paths"] = {"nowhere"};
+  const SceneError e = robot_error([&] { return parse(document); });
+  EXPECT_EQ(e.pointer(), "/robots/0/package_paths/0");
+  EXPECT_NE(e.message().find("expected an existing folder"), std::string::npos) << e.message();
 }
 
 TEST_F(SceneFiles, ZeroFrictionIsAllowed) {

@@ -11,6 +11,8 @@
 #include <BulletCollision/NarrowPhaseCollision/btVoronoiSimplexSolver.h>
 #include <gtest/gtest.h>
 
+#include <filesystem>
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -467,6 +469,72 @@ TEST_F(PandaCollision, DistancesToACuboidEqualBullet) {
       const Shape& s = collision.shapes()[d.shape];
       EXPECT_EQ(d.link, s.link);
       EXPECT_EQ(d.other_shape, -1);
+      const double expected =
+          bullet_distance(s, fk_shape_pose(T_world_base, q, finger_m, d.shape), box_shape(cuboid.half_extents_m), cuboid.T_world_box);
+      if (expected > 1e-4) {
+        ++separated;
+        EXPECT_NEAR(d.distance_m, expected, 1e-6) << model.links[s.link].name;
+      } else if (expected < -1e-4) {
+        ++penetrating;
+        EXPECT_NEAR(d.distance_m, expected, 2e-4) << model.links[s.link].name;
+      }
+    }
+  }
+  EXPECT_GT(separated, 1000);
+  EXPECT_GT(penetrating, 20);
+}
+
+// The mesh variant of the Panda (assets/panda_mesh_description): every collision mesh part is a
+// hull shape that holds the part's vertices, and the distances of the whole robot to cuboids equal
+// Bullet's for the same hulls.
+class MeshPandaCollision : public PandaCollision {
+ protected:
+  void SetUp() override {
+    model = load_urdf(std::filesystem::path(THORGRASP_SOURCE_DIR) / "assets/panda_mesh_description/urdf/panda.urdf");
+    collision = CollisionModel(model);
+  }
+};
+
+TEST_F(MeshPandaCollision, EveryMeshPartIsAHullThatHoldsItsVertices) {
+  std::size_t parts = 0;
+  for (const Link& link : model.links) {
+    for (const Geometry& g : link.collisions) {
+      ASSERT_EQ(g.kind, Geometry::Kind::Mesh) << link.name;
+      const std::vector<std::vector<Vector3d>> vertices = mesh_part_vertices(g.mesh_file, g.mesh_scale);
+      ASSERT_EQ(vertices.size(), g.hulls.size());
+      for (std::size_t p = 0; p < g.hulls.size(); ++p) {
+        ++parts;
+        for (const Vector3d& v : vertices[p]) {
+          Shape point;
+          point.kind = Shape::Kind::Sphere;
+          Shape hull;
+          hull.kind = Shape::Kind::Hull;
+          hull.hull = g.hulls[p];
+          hull.radius_m = g.hulls[p]->outside_m;
+          EXPECT_LE(shape_distance(point, Isometry3d(Eigen::Translation3d(v)), hull, Isometry3d::Identity()).distance_m, 1e-9)
+              << link.name << " part " << p;
+        }
+      }
+    }
+  }
+  EXPECT_EQ(collision.shapes().size(), parts);
+  EXPECT_EQ(parts, 17u) << "one part per primitive of the built-in Panda";
+  for (const Shape& s : collision.shapes()) EXPECT_EQ(s.kind, Shape::Kind::Hull);
+}
+
+TEST_F(MeshPandaCollision, DistancesToACuboidEqualBullet) {
+  std::mt19937_64 rng(5);
+  const Isometry3d T_world_base = Isometry3d(Eigen::Translation3d(0.1, -0.2, 0.05) * Eigen::AngleAxisd(0.3, Vector3d::UnitZ()));
+  Kinematics kin(model, T_world_base);
+  int separated = 0, penetrating = 0;
+  for (int trial = 0; trial < 300; ++trial) {
+    const Eigen::VectorXd q = random_q(model, rng);
+    const double finger_m = std::uniform_real_distribution<double>(0.0, 0.04)(rng);
+    kin.update(q, finger_m);
+    Cuboid cuboid = random_cuboid(rng);
+    cuboid.T_world_box = T_world_base * cuboid.T_world_box;
+    for (const Distance& d : collision.distances(kin, cuboid)) {
+      const Shape& s = collision.shapes()[d.shape];
       const double expected =
           bullet_distance(s, fk_shape_pose(T_world_base, q, finger_m, d.shape), box_shape(cuboid.half_extents_m), cuboid.T_world_box);
       if (expected > 1e-4) {
