@@ -14,6 +14,7 @@
 
 #include "app/episode_summary.hpp"
 #include "app/run.hpp"
+#include "physics/world.hpp"
 #include "physics/world_view.hpp"
 #include "physics/camera_noise.hpp"
 
@@ -215,6 +216,26 @@ TEST(Episode, TheVideoChangesNothingAndHasEveryFrame) {
   ASSERT_TRUE(written.read(panel));
   EXPECT_EQ(panel.cols, 1280);
   EXPECT_EQ(panel.rows, 480);
+}
+
+TEST(Episode, TheMeshPandaGraspsTheCanAsThePrimitiveOneDoes) {
+  // The Pringles push with the robot described by meshes (assets/panda_mesh_description: collision
+  // hulls, package:// paths, TCP link panda_grasptarget): the can is grasped and lifted, and the TCP
+  // is where the primitive Panda's is (both descriptions put it at the same point of the hand).
+  std::ifstream in(kScenes / "pringles_push.json");
+  json document = json::parse(in);
+  document["robots"][0]["urdf"] = "../assets/panda_mesh_description/urdf/panda.urdf";
+  const Scene mesh_scene = parse_scene(document.dump(), kScenes / "pringles_push.json");
+  RunOptions options;
+  options.progress = false;
+  const json summary = run_episode(mesh_scene, options);
+  EXPECT_TRUE(summary["success"].get<bool>()) << summary.dump(2);
+  EXPECT_GT(summary["target_lift_m"].get<double>(), 0.1);
+
+  const Scene primitive_scene = load_scene(kScenes / "pringles_push.json");
+  physics::World mesh_world(mesh_scene), primitive_world(primitive_scene);
+  const Eigen::Isometry3d a = mesh_world.robot_state(0).T_world_tcp, b = primitive_world.robot_state(0).T_world_tcp;
+  EXPECT_LT((a.matrix() - b.matrix()).norm(), 1e-9);
 }
 
 TEST(CameraNoise, DrawnAheadItIsTheNoiseDrawnInPlace) {
