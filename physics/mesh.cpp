@@ -238,6 +238,52 @@ TriangleMesh load_mesh(const std::filesystem::path& file, double scale) {
   return out;
 }
 
+std::vector<MeshMaterialPart> load_mesh_materials(const std::filesystem::path& file, double scale) {
+  // The whole mesh as load_mesh reads it, then its triangles grouped by the material of the
+  // assimp mesh they came from (aiProcess_PreTransformVertices keeps one material per mesh).
+  Assimp::Importer importer;
+  const aiScene* scene = importer.ReadFile(file.string(), aiProcess_Triangulate | aiProcess_JoinIdenticalVertices |
+                                                              aiProcess_GenSmoothNormals | aiProcess_PreTransformVertices);
+  if (scene == nullptr) throw std::runtime_error("cannot read mesh " + file.string() + ": " + importer.GetErrorString());
+  const TriangleMesh whole = load_mesh(file, scale);
+  std::vector<MeshMaterialPart> parts;
+  std::vector<int> part_of_material(scene->mNumMaterials, -1);
+  std::size_t vertex = 0, triangle = 0;
+  for (unsigned m = 0; m < scene->mNumMeshes; ++m) {
+    const aiMesh* mesh = scene->mMeshes[m];
+    const unsigned material_index = mesh->mMaterialIndex;
+    int& index = part_of_material[material_index];
+    if (index < 0) {
+      index = static_cast<int>(parts.size());
+      MeshMaterialPart part;
+      const aiMaterial* material = scene->mMaterials[material_index];
+      aiColor4D diffuse;
+      if (material->Get(AI_MATKEY_COLOR_DIFFUSE, diffuse) == AI_SUCCESS) part.color_rgb = {diffuse.r, diffuse.g, diffuse.b};
+      aiString texture;
+      if (material->GetTexture(aiTextureType_DIFFUSE, 0, &texture) == AI_SUCCESS && texture.length > 0 && texture.data[0] != '*') {
+        part.texture_file = file.parent_path() / texture.C_Str();
+      }
+      parts.push_back(std::move(part));
+    }
+    // This mesh's vertices and triangles in `whole` (load_mesh appends the meshes in order).
+    TriangleMesh& out = parts[static_cast<std::size_t>(index)].mesh;
+    const auto first = static_cast<std::uint32_t>(out.positions.size());
+    for (unsigned i = 0; i < mesh->mNumVertices; ++i, ++vertex) {
+      out.positions.push_back(whole.positions[vertex]);
+      out.normals.push_back(whole.normals[vertex]);
+      out.uvs.push_back(whole.uvs[vertex]);
+    }
+    for (unsigned f = 0; f < mesh->mNumFaces; ++f) {
+      if (mesh->mFaces[f].mNumIndices != 3) continue;
+      for (int k = 0; k < 3; ++k) out.indices.push_back(first + mesh->mFaces[f].mIndices[k]);
+      ++triangle;
+    }
+  }
+  if (triangle * 3 != whole.indices.size()) throw std::logic_error("load_mesh_materials: the mesh read differently twice");
+  std::erase_if(parts, [](const MeshMaterialPart& p) { return p.mesh.indices.empty(); });
+  return parts;
+}
+
 std::vector<std::vector<Eigen::Vector3d>> load_mesh_parts(const std::filesystem::path& file, const Eigen::Vector3d& scale) {
   Assimp::Importer importer;
   const aiScene* scene = importer.ReadFile(file.string(), aiProcess_JoinIdenticalVertices);

@@ -31,6 +31,17 @@ TriangleMesh make_capsule(double radius_m, double length_m, int segments = 24);
 /// Throws std::runtime_error naming the file when it cannot be read or holds no triangles.
 TriangleMesh load_mesh(const std::filesystem::path& file, double scale = 1.0);
 
+/// One material's share of a mesh file: its triangles, its diffuse colour and diffuse texture.
+struct MeshMaterialPart {
+  TriangleMesh mesh;
+  Eigen::Vector3f color_rgb{0.9f, 0.9f, 0.9f};
+  std::filesystem::path texture_file;  ///< empty: none (resolved against the mesh file's folder)
+};
+
+/// A mesh file split by material, scaled by `scale`: what a renderer needs to show it in its own
+/// colours. Throws std::runtime_error naming the file when it cannot be read or holds no triangles.
+std::vector<MeshMaterialPart> load_mesh_materials(const std::filesystem::path& file, double scale = 1.0);
+
 /// The vertices of each part of a mesh file (each node of the file that holds meshes: an OBJ object
 /// or group, a DAE geometry), carried to the file's frame and scaled per axis. Throws
 /// std::runtime_error naming the file when it cannot be read or holds no vertices.

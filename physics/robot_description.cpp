@@ -192,7 +192,10 @@ RobotDescription read_robot_description(const fs::path& urdf_file, const std::st
     for (const auto& c : source->collision_array) link.collisions.push_back(link_shape(c->geometry, c->origin, urdf_file, link.name, package_paths));
     for (const auto& v : source->visual_array) {
       link.visuals.push_back(link_shape(v->geometry, v->origin, urdf_file, link.name, package_paths));
-      if (v->material) link.visuals.back().color_rgb = {v->material->color.r, v->material->color.g, v->material->color.b};
+      if (v->material) {
+        link.visuals.back().color_rgb = {v->material->color.r, v->material->color.g, v->material->color.b};
+        link.visuals.back().urdf_color = true;
+      }
     }
     const int index = static_cast<int>(robot.links.size());
     robot.links.push_back(std::move(link));

@@ -19,6 +19,9 @@ struct LinkShape {
   Eigen::Isometry3d T_link_shape = Eigen::Isometry3d::Identity();
   Eigen::Vector3d scale = Eigen::Vector3d::Ones();                ///< a mesh's per-axis scale
   Eigen::Vector3f color_rgb{0.9f, 0.9f, 0.9f};                    ///< visuals only
+  /// Visuals: the URDF gave a <material> colour. Without one, a visual mesh shows the colours and
+  /// diffuse textures of its own materials (an OBJ's .mtl, a DAE's effects).
+  bool urdf_color = false;
 };
 
 /// One body of the multibody and the joint to its parent.

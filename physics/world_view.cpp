@@ -47,8 +47,27 @@ WorldView::WorldView(Renderer& renderer, const World& world) : renderer_(rendere
     const RobotDescription& robot = world.robot_description(r);
     for (std::size_t l = 0; l < robot.links.size(); ++l) {
       for (const LinkShape& visual : robot.links[l].visuals) {
-        link_visuals_.push_back(LinkVisual{r, static_cast<int>(l), mesh_for(visual.shape), visual.T_link_shape, visual.scale,
-                                           visual.color_rgb});
+        LinkVisual v{r, static_cast<int>(l), -1, visual.T_link_shape, visual.scale, Material{}};
+        if (visual.shape.kind != ShapeSpec::Kind::Mesh || visual.urdf_color) {
+          v.mesh = mesh_for(visual.shape);
+          v.material.color_rgb = visual.color_rgb;
+          link_visuals_.push_back(v);
+          continue;
+        }
+        // A mesh without a URDF colour shows its own materials: one draw per material.
+        for (const MeshMaterialPart& part : load_mesh_materials(visual.shape.mesh_file, visual.shape.mesh_scale)) {
+          v.mesh = renderer_.add_mesh(part.mesh);
+          v.material = Material{};
+          v.material.color_rgb = part.color_rgb;
+          if (!part.texture_file.empty()) {
+            const cv::Mat image = cv::imread(part.texture_file.string(), cv::IMREAD_COLOR);
+            if (image.empty()) {
+              throw std::runtime_error(visual.shape.mesh_file.string() + ": cannot read its texture image " + part.texture_file.string());
+            }
+            v.material.texture = renderer_.add_texture(image);
+          }
+          link_visuals_.push_back(v);
+        }
       }
     }
   }
@@ -92,7 +111,7 @@ std::vector<DrawItem> WorldView::draw_items(const WorldSnapshot& world) {
     item.mesh = v.mesh;
     item.T_world_item = world.link_poses[v.robot][v.link] * v.T_link_visual;
     item.scale = v.scale;
-    item.material.color_rgb = v.color;
+    item.material = v.material;
     item.segment_id = segment::kRobotBase + 100 * static_cast<std::int32_t>(v.robot) + v.link;
     items.push_back(item);
   }

@@ -62,7 +62,7 @@ class WorldView {
     int mesh;
     Eigen::Isometry3d T_link_visual;
     Eigen::Vector3d scale;
-    Eigen::Vector3f color;
+    Material material;
   };
   Renderer& renderer_;
   Light light_;

@@ -3,8 +3,15 @@
 
 #include <gtest/gtest.h>
 
+#include <array>
+#include <fstream>
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+
 #include "app/scene.hpp"
 #include "physics/perturbation.hpp"
+#include "physics/renderer.hpp"
+#include "physics/world_view.hpp"
 
 namespace thorgrasp::physics {
 namespace {
@@ -473,6 +480,87 @@ TEST(ShippedScenes, PringlesPushMovesTheCanSidewaysAndItStaysUpright) {
   const Eigen::Vector3d moved = world.object_pose(0).translation() - scene.objects[0].T_world_object.translation();
   EXPECT_NEAR(moved.dot(push.direction.normalized()), push.distance_m, 0.02);
   EXPECT_GT(world.object_pose(0).linear().col(2).z(), std::cos(5.0 * M_PI / 180.0));
+}
+
+
+// ---- Robot visuals ----
+
+// A robot whose base shows a mesh of two boxes in two materials (an OBJ and its .mtl), with or
+// without a URDF colour, rendered from above.
+enum class Paint { OwnMaterials, UrdfColour, Texture };
+cv::Mat render_two_material_robot(Paint paint) {
+  const bool urdf_colour = paint == Paint::UrdfColour;
+  const auto dir = std::filesystem::temp_directory_path() / ("thorgrasp_visual_materials_" + std::to_string(static_cast<int>(paint)));
+  std::filesystem::create_directories(dir);
+  // Texture: the first material white with a green image (the renderer multiplies the two).
+  cv::imwrite((dir / "green.png").string(), cv::Mat(8, 8, CV_8UC3, cv::Scalar(20, 230, 20)));
+  std::ofstream(dir / "two.mtl") << (paint == Paint::Texture ? "newmtl red\nKd 1 1 1\nmap_Kd green.png\n" : "newmtl red\nKd 0.9 0.05 0.05\n")
+                                 << "newmtl blue\nKd 0.05 0.05 0.9\n";
+  std::ofstream obj(dir / "two.obj");
+  obj << "mtllib two.mtl\n";
+  for (int b = 0; b < 2; ++b) {
+    const double x0 = b == 0 ? -0.25 : 0.05, x1 = x0 + 0.2;
+    obj << "o box" << b << "\nusemtl " << (b == 0 ? "red" : "blue") << "\n";
+    for (int i = 0; i < 8; ++i) obj << "v " << (i & 1 ? x1 : x0) << " " << (i & 2 ? 0.1 : -0.1) << " " << (i & 4 ? 1.1 : 0.9) << "\n";
+    const int o = 8 * b;
+    for (const auto& f : {std::array<int, 4>{1, 3, 4, 2}, {5, 6, 8, 7}, {1, 2, 6, 5}, {3, 7, 8, 4}, {1, 5, 7, 3}, {2, 4, 8, 6}}) {
+      obj << "f " << f[0] + o << " " << f[1] + o << " " << f[2] + o << "\nf " << f[0] + o << " " << f[2] + o << " " << f[3] + o << "\n";
+    }
+  }
+  obj.close();
+  const std::string material = urdf_colour ? R"(<material name="green"><color rgba="0.05 0.9 0.05 1"/></material>)" : "";
+  std::ofstream(dir / "robot.urdf") << R"(<?xml version="1.0"?><robot name="r">
+    <link name="base"><visual><geometry><mesh filename="two.obj"/></geometry>)" << material << R"(</visual></link>
+    <link name="l1"><inertial><mass value="0.1"/><inertia ixx="1e-4" ixy="0" ixz="0" iyy="1e-4" iyz="0" izz="1e-4"/></inertial></link>
+    <link name="panda_hand_tcp"/>
+    <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><limit lower="-1" upper="1" effort="10" velocity="1"/></joint>
+    <joint name="t" type="fixed"><parent link="l1"/><child link="panda_hand_tcp"/></joint></robot>)";
+  WorldSpec scene;
+  scene.file = "inline-test-scene.json";
+  RobotSpec robot;
+  robot.name = "r";
+  robot.urdf_file = dir / "robot.urdf";
+  robot.q_home_rad = {0.0};
+  robot.motor_max_torque_nm = {5.0};
+  scene.robots.push_back(robot);
+  World world(scene);
+  Renderer renderer;
+  WorldView view(renderer, world);
+  perception::CameraModel camera;
+  camera.K = {500.0, 500.0, 320.0, 240.0, 640, 480};
+  camera.T_world_cam = perception::look_at(Eigen::Vector3d(0.0, 0.0, 2.5), Eigen::Vector3d(0.0, 0.0, 1.0), Eigen::Vector3d::UnitY());
+  return view.render_clean(camera, world).frame.rgb;
+}
+
+int count_pixels(const cv::Mat& bgr, int channel) {
+  int n = 0;
+  for (int r = 0; r < bgr.rows; ++r) {
+    for (int c = 0; c < bgr.cols; ++c) {
+      const cv::Vec3b p = bgr.at<cv::Vec3b>(r, c);
+      bool dominant = p[channel] > 120;
+      for (int k = 0; k < 3; ++k) dominant = dominant && (k == channel || p[k] < p[channel] / 2);
+      n += dominant;
+    }
+  }
+  return n;
+}
+
+TEST(WorldView, AVisualMeshWithoutAUrdfColourShowsItsOwnMaterials) {
+  // Each box covers about 0.2 x 0.2 m at 1.4 m, some 70 x 70 px: both colours show, in their own
+  // halves of the image; with a URDF colour the whole mesh takes it.
+  const cv::Mat own = render_two_material_robot(Paint::OwnMaterials);
+  const int red = count_pixels(own, 2), blue = count_pixels(own, 0);
+  EXPECT_GT(red, 2000);
+  EXPECT_GT(blue, 2000);
+  EXPECT_EQ(count_pixels(own.colRange(0, 320), 0), 0) << "blue is the box at +x, right in the image";
+  const cv::Mat painted = render_two_material_robot(Paint::UrdfColour);
+  EXPECT_EQ(count_pixels(painted, 2) + count_pixels(painted, 0), 0);
+  EXPECT_GT(count_pixels(painted, 1), red + blue - 500);
+  // The first material's diffuse texture: its box green instead of red, the blue box unchanged.
+  const cv::Mat textured = render_two_material_robot(Paint::Texture);
+  EXPECT_EQ(count_pixels(textured, 2), 0);
+  EXPECT_GT(count_pixels(textured.colRange(0, 320), 1), red - 500);
+  EXPECT_NEAR(count_pixels(textured, 0), blue, 50);
 }
 
 }  // namespace
