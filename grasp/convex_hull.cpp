@@ -204,15 +204,16 @@ int ConvexHull::support_index(const Eigen::Vector3d& dir, int start) const {
     current = axis_support[2 * axis + (dir[axis] >= 0.0 ? 0 : 1)];
   }
   double best = vertices[static_cast<std::size_t>(current)].dot(dir);
-  for (bool moved = true; moved;) {
-    moved = false;
-    for (int k = neighbour_offsets[static_cast<std::size_t>(current)]; k < neighbour_offsets[static_cast<std::size_t>(current) + 1]; ++k) {
-      const int next = neighbours[static_cast<std::size_t>(k)];
-      const double d = vertices[static_cast<std::size_t>(next)].dot(dir);
+  // Steepest ascent: each step to the best neighbour of the current vertex.
+  for (int from = -1; from != current;) {
+    from = current;
+    const int* n = neighbours.data() + neighbour_offsets[static_cast<std::size_t>(from)];
+    const int* end = neighbours.data() + neighbour_offsets[static_cast<std::size_t>(from) + 1];
+    for (; n != end; ++n) {
+      const double d = vertices[static_cast<std::size_t>(*n)].dot(dir);
       if (d > best) {
         best = d;
-        current = next;
-        moved = true;
+        current = *n;
       }
     }
   }

@@ -99,7 +99,7 @@ struct UrdfOptions {
   /// that is NAME itself, or holds NAME.
   std::vector<std::filesystem::path> package_paths;
   /// Vertex budget of a collision mesh part's hull (0: the exact hull).
-  int hull_max_vertices = 48;
+  int hull_max_vertices = 32;
 };
 
 /// Reads a URDF with urdfdom. Mesh file names may be relative to the URDF, absolute, file:// or
