@@ -261,6 +261,17 @@ RobotEntry read_robot(const Node& node) {
     urdf_dof = static_cast<std::size_t>(description.dof());
     for (const RobotLink& l : description.links) link_names.push_back(l.name);
     max_opening_m = grasp::load_urdf(robot.urdf_file, urdf_options(robot)).max_opening_m;
+    // Visual meshes that show their own materials: each must read, with its textures present.
+    for (const RobotLink& l : description.links) {
+      for (const LinkShape& visual : l.visuals) {
+        if (visual.shape.kind != ShapeSpec::Kind::Mesh || visual.urdf_color) continue;
+        for (const MeshMaterialPart& part : load_mesh_materials(visual.shape.mesh_file)) {
+          if (!part.texture_file.empty() && !std::filesystem::is_regular_file(part.texture_file)) {
+            throw std::runtime_error(visual.shape.mesh_file.string() + ": texture " + part.texture_file.string() + " not found");
+          }
+        }
+      }
+    }
   } catch (const std::runtime_error& e) {
     node.at("urdf").fail(std::string("expected a usable robot description: ") + e.what());
   }

@@ -762,6 +762,18 @@ TEST_F(SceneFiles, AnUnreadableCollisionMeshFailsAtTheUrdf) {
   EXPECT_NE(e.message().find("broken.obj"), std::string::npos) << e.message();
 }
 
+TEST_F(SceneFiles, AVisualMeshWhoseTextureIsMissingFailsAtTheUrdf) {
+  dir_.write("painted.mtl", "newmtl paint\nKd 1 1 1\nmap_Kd missing.png\n");
+  dir_.write("painted.obj", "mtllib painted.mtl\nusemtl paint\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n");
+  std::string urdf = kTinyUrdf;
+  urdf.replace(urdf.find(R"(<link name="panda_link0"/>)"), std::string(R"(<link name="panda_link0"/>)").size(),
+               R"(<link name="panda_link0"><visual><geometry><mesh filename="painted.obj" scale="0.01 0.01 0.01"/></geometry></visual></link>)");
+  dir_.write("robot.urdf", urdf);
+  const SceneError e = robot_error([&] { return parse(base()); });
+  EXPECT_EQ(e.pointer(), "/robots/0/urdf");
+  EXPECT_NE(e.message().find("missing.png not found"), std::string::npos) << e.message();
+}
+
 TEST_F(SceneFiles, PackagePathsMustBeFolders) {
   json document = base();
   document["robots"][0]["package_paths"] = {"."};
