@@ -1,6 +1,7 @@
 #include "grasp/convex_hull.hpp"
 
 #include <assimp/Importer.hpp>
+#include <assimp/config.h>
 #include <assimp/postprocess.h>
 #include <assimp/scene.h>
 
@@ -274,6 +275,9 @@ ConvexHull convex_hull(const std::vector<Eigen::Vector3d>& points, int max_verti
 
 std::vector<std::vector<Eigen::Vector3d>> mesh_part_vertices(const std::filesystem::path& file, const Eigen::Vector3d& scale) {
   Assimp::Importer importer;
+  // A DAE's coordinates as written: assimp would turn a Z_UP file into Y-up, but URDF meshes are in
+  // their link's frame (the meshes of franka_description are Z_UP Collada files).
+  importer.SetPropertyBool(AI_CONFIG_IMPORT_COLLADA_IGNORE_UP_DIRECTION, true);
   const aiScene* scene = importer.ReadFile(file.string(), aiProcess_JoinIdenticalVertices);
   if (scene == nullptr || scene->mRootNode == nullptr) {
     throw std::runtime_error("cannot read mesh " + file.string() + ": " + importer.GetErrorString());

@@ -1,5 +1,6 @@
 #include "physics/mesh.hpp"
 
+#include <assimp/config.h>
 #include <assimp/postprocess.h>
 #include <assimp/scene.h>
 
@@ -196,6 +197,9 @@ TriangleMesh load_mesh(const std::filesystem::path& file, double scale) {
 
   // Read and flatten the node hierarchy into mesh coordinates
   Assimp::Importer importer;
+  // A DAE's coordinates as written: assimp would turn a Z_UP file into Y-up, but URDF meshes are in
+  // their link's frame (the meshes of franka_description are Z_UP Collada files).
+  importer.SetPropertyBool(AI_CONFIG_IMPORT_COLLADA_IGNORE_UP_DIRECTION, true);
   const aiScene* scene = importer.ReadFile(file.string(), aiProcess_Triangulate | aiProcess_JoinIdenticalVertices |
                                                               aiProcess_GenSmoothNormals |
                                                               aiProcess_PreTransformVertices);
@@ -242,6 +246,9 @@ std::vector<MeshMaterialPart> load_mesh_materials(const std::filesystem::path& f
   // The whole mesh as load_mesh reads it, then its triangles grouped by the material of the
   // assimp mesh they came from (aiProcess_PreTransformVertices keeps one material per mesh).
   Assimp::Importer importer;
+  // A DAE's coordinates as written: assimp would turn a Z_UP file into Y-up, but URDF meshes are in
+  // their link's frame (the meshes of franka_description are Z_UP Collada files).
+  importer.SetPropertyBool(AI_CONFIG_IMPORT_COLLADA_IGNORE_UP_DIRECTION, true);
   const aiScene* scene = importer.ReadFile(file.string(), aiProcess_Triangulate | aiProcess_JoinIdenticalVertices |
                                                               aiProcess_GenSmoothNormals | aiProcess_PreTransformVertices);
   if (scene == nullptr) throw std::runtime_error("cannot read mesh " + file.string() + ": " + importer.GetErrorString());
@@ -286,6 +293,9 @@ std::vector<MeshMaterialPart> load_mesh_materials(const std::filesystem::path& f
 
 std::vector<std::vector<Eigen::Vector3d>> load_mesh_parts(const std::filesystem::path& file, const Eigen::Vector3d& scale) {
   Assimp::Importer importer;
+  // A DAE's coordinates as written: assimp would turn a Z_UP file into Y-up, but URDF meshes are in
+  // their link's frame (the meshes of franka_description are Z_UP Collada files).
+  importer.SetPropertyBool(AI_CONFIG_IMPORT_COLLADA_IGNORE_UP_DIRECTION, true);
   const aiScene* scene = importer.ReadFile(file.string(), aiProcess_JoinIdenticalVertices);
   if (scene == nullptr || scene->mRootNode == nullptr) {
     throw std::runtime_error("cannot read mesh " + file.string() + ": " + importer.GetErrorString());

@@ -105,5 +105,15 @@ TEST(ConvexHull, AMeshFilesObjectsAreItsParts) {
   EXPECT_THROW(mesh_part_vertices(dir / "broken.obj"), std::runtime_error);
 }
 
+TEST(ConvexHull, AColladaFileKeepsItsZUpCoordinates) {
+  // test/data/z_up_tetrahedron.dae: corners (0, 0, 0), (0.1, 0, 0), (0, 0.2, 0), (0, 0, 0.3) in a
+  // Z_UP file; a URDF mesh is in its link's frame, so they are read as written (not turned Y-up).
+  const auto parts = mesh_part_vertices(std::filesystem::path(THORGRASP_SOURCE_DIR) / "test/data/z_up_tetrahedron.dae");
+  ASSERT_EQ(parts.size(), 1u);
+  Vector3d hi = Vector3d::Constant(-1.0);
+  for (const Vector3d& v : parts[0]) hi = hi.cwiseMax(v);
+  EXPECT_LT((hi - Vector3d(0.1, 0.2, 0.3)).norm(), 1e-6);
+}
+
 }  // namespace
 }  // namespace thorgrasp::grasp

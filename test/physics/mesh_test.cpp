@@ -248,5 +248,19 @@ TEST(Mesh, LoadMeshNamesTheFileItCannotRead) {
   }
 }
 
+TEST(Mesh, AColladaFileKeepsItsZUpCoordinates) {
+  // Rendered and collided as written: the tetrahedron's top corner at z = 0.3 (assimp would turn the
+  // Z_UP file Y-up and put it at y = 0.3).
+  const std::filesystem::path file = std::filesystem::path(THORGRASP_SOURCE_DIR) / "test/data/z_up_tetrahedron.dae";
+  const auto [lo, hi] = bounds(load_mesh(file));
+  EXPECT_LT((hi - Eigen::Vector3d(0.1, 0.2, 0.3)).norm(), 1e-6);
+  EXPECT_LT(lo.norm(), 1e-6);
+  const auto parts = load_mesh_parts(file, Eigen::Vector3d::Ones());
+  ASSERT_EQ(parts.size(), 1u);
+  double top = 0.0;
+  for (const Eigen::Vector3d& v : parts[0]) top = std::max(top, v.z());
+  EXPECT_NEAR(top, 0.3, 1e-6);
+}
+
 }  // namespace
 }  // namespace thorgrasp::physics
