@@ -49,8 +49,8 @@ Scene read_scene(const Node& root, const std::filesystem::path& file) {
   if (const auto robots = root.find("robots")) {
     for (const Node& entry : robots->elements()) {
       RobotEntry robot = read_robot(entry);
-      robot_openings_m.push_back(robot.max_opening_m);
-      check_home_clear_of_table(entry, robot.spec, scene.table);
+      robot_openings_m.push_back(robot.model.max_opening_m);
+      check_home_clear_of_table(entry, robot.spec, robot.model, scene.table);
       scene.robots.push_back(std::move(robot.spec));
       robot_links.push_back(std::move(robot.link_names));
       scene.tasks.push_back({read_script(entry, scene.robots.back()), std::nullopt});

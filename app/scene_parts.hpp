@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "app/scene_json.hpp"
+#include "grasp/robot_model.hpp"
 
 namespace thorgrasp::app::scene_io {
 
@@ -36,15 +37,16 @@ void read_physics(const Node& node, PhysicsSpec& physics);
 void read_table(const Node& node, TableSpec& table);
 void read_light(const Node& node, Light& light);
 /// A robot's physical description; its "script" and "grasp" keys are read by read_script and the loader.
-/// A robot entry and the link names of its URDF (read once here, for the perturbations that name a link).
+/// A robot entry, the link names of its URDF (read once here, for the perturbations that name a
+/// link) and the controllers' model of it (its gripper's opening, its collision model).
 struct RobotEntry {
   RobotSpec spec;
   std::vector<std::string> link_names;
-  double max_opening_m = 0.0;  ///< the gripper's, from the URDF's finger joint limits
+  grasp::RobotModel model;
 };
 RobotEntry read_robot(const Node& node);
 /// The robot's home configuration must be clear of the table (by the controllers' collision model).
-void check_home_clear_of_table(const Node& node, const RobotSpec& robot, const TableSpec& table);
+void check_home_clear_of_table(const Node& node, const RobotSpec& robot, const grasp::RobotModel& model, const TableSpec& table);
 /// The robot's scripted keyframes (empty without a "script" key).
 std::vector<JointKeyframe> read_script(const Node& node, const RobotSpec& robot);
 CameraSpec read_camera(const Node& node);

@@ -255,12 +255,12 @@ RobotEntry read_robot(const Node& node) {
   std::size_t urdf_dof = 0;
   std::vector<std::string> link_names;
   RobotDescription description;
-  double max_opening_m = 0.0;
+  grasp::RobotModel model;
   try {
     description = read_robot_description(robot.urdf_file, robot.tcp_link, robot.package_paths);
     urdf_dof = static_cast<std::size_t>(description.dof());
     for (const RobotLink& l : description.links) link_names.push_back(l.name);
-    max_opening_m = grasp::load_urdf(robot.urdf_file, urdf_options(robot)).max_opening_m;
+    model = grasp::load_urdf(robot.urdf_file, urdf_options(robot));
     // Visual meshes that show their own materials: each must read, with its textures present.
     for (const RobotLink& l : description.links) {
       for (const LinkShape& visual : l.visuals) {
@@ -298,17 +298,11 @@ RobotEntry read_robot(const Node& node) {
     expect_joint_count(*torques, robot.motor_max_torque_nm.size(), dof);
   }
   node.read("grip_force_n", robot.grip_force_n, Range::positive());
-  return {std::move(robot), std::move(link_names), max_opening_m};
+  return {std::move(robot), std::move(link_names), std::move(model)};
 }
 
-void check_home_clear_of_table(const Node& node, const RobotSpec& robot, const TableSpec& table) {
+void check_home_clear_of_table(const Node& node, const RobotSpec& robot, const grasp::RobotModel& model, const TableSpec& table) {
   // The controllers' own model of the arm (grasp/), at home, against the table top.
-  grasp::RobotModel model;
-  try {
-    model = grasp::load_urdf(robot.urdf_file, urdf_options(robot));
-  } catch (const std::exception&) {
-    return;  // read_robot has reported a description the controllers cannot use
-  }
   grasp::Kinematics kin(model, robot.T_world_base);
   kin.update(Eigen::Map<const Eigen::VectorXd>(robot.q_home_rad.data(), static_cast<Eigen::Index>(robot.q_home_rad.size())));
   grasp::Cuboid top;

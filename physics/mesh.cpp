@@ -33,6 +33,10 @@ void push_vertex(TriangleMesh& mesh, const Eigen::Vector3d& position_m, const Ei
   mesh.uvs.push_back(uv.cast<float>());
 }
 
+/// A DAE's coordinates as written: assimp would turn a Z_UP file into Y-up, but meshes are in their
+/// link's or object's frame (the meshes of franka_description are Z_UP Collada files).
+void read_as_written(Assimp::Importer& importer) { importer.SetPropertyBool(AI_CONFIG_IMPORT_COLLADA_IGNORE_UP_DIRECTION, true); }
+
 /// Appends one triangle given by three vertex indices.
 void push_triangle(TriangleMesh& mesh, std::uint32_t a, std::uint32_t b, std::uint32_t c) {
   mesh.indices.insert(mesh.indices.end(), {a, b, c});
@@ -197,9 +201,7 @@ TriangleMesh load_mesh(const std::filesystem::path& file, double scale) {
 
   // Read and flatten the node hierarchy into mesh coordinates
   Assimp::Importer importer;
-  // A DAE's coordinates as written: assimp would turn a Z_UP file into Y-up, but URDF meshes are in
-  // their link's frame (the meshes of franka_description are Z_UP Collada files).
-  importer.SetPropertyBool(AI_CONFIG_IMPORT_COLLADA_IGNORE_UP_DIRECTION, true);
+  read_as_written(importer);
   const aiScene* scene = importer.ReadFile(file.string(), aiProcess_Triangulate | aiProcess_JoinIdenticalVertices |
                                                               aiProcess_GenSmoothNormals |
                                                               aiProcess_PreTransformVertices);
@@ -246,9 +248,7 @@ std::vector<MeshMaterialPart> load_mesh_materials(const std::filesystem::path& f
   // The whole mesh as load_mesh reads it, then its triangles grouped by the material of the
   // assimp mesh they came from (aiProcess_PreTransformVertices keeps one material per mesh).
   Assimp::Importer importer;
-  // A DAE's coordinates as written: assimp would turn a Z_UP file into Y-up, but URDF meshes are in
-  // their link's frame (the meshes of franka_description are Z_UP Collada files).
-  importer.SetPropertyBool(AI_CONFIG_IMPORT_COLLADA_IGNORE_UP_DIRECTION, true);
+  read_as_written(importer);
   const aiScene* scene = importer.ReadFile(file.string(), aiProcess_Triangulate | aiProcess_JoinIdenticalVertices |
                                                               aiProcess_GenSmoothNormals | aiProcess_PreTransformVertices);
   if (scene == nullptr) throw std::runtime_error("cannot read mesh " + file.string() + ": " + importer.GetErrorString());
@@ -293,9 +293,7 @@ std::vector<MeshMaterialPart> load_mesh_materials(const std::filesystem::path& f
 
 std::vector<std::vector<Eigen::Vector3d>> load_mesh_parts(const std::filesystem::path& file, const Eigen::Vector3d& scale) {
   Assimp::Importer importer;
-  // A DAE's coordinates as written: assimp would turn a Z_UP file into Y-up, but URDF meshes are in
-  // their link's frame (the meshes of franka_description are Z_UP Collada files).
-  importer.SetPropertyBool(AI_CONFIG_IMPORT_COLLADA_IGNORE_UP_DIRECTION, true);
+  read_as_written(importer);
   const aiScene* scene = importer.ReadFile(file.string(), aiProcess_JoinIdenticalVertices);
   if (scene == nullptr || scene->mRootNode == nullptr) {
     throw std::runtime_error("cannot read mesh " + file.string() + ": " + importer.GetErrorString());

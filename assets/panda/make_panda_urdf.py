@@ -97,12 +97,16 @@ def geometry_xml(g):
     return f'<origin xyz="{vec(xyz)}" rpy="0 0 0"/><geometry><box size="{vec(size)}"/></geometry>'
 
 
+def inertial_xml(name):
+    m, com, (ixx, iyy, izz) = INERTIA[name]
+    return (f'    <inertial><origin xyz="{vec(com)}" rpy="0 0 0"/><mass value="{f(m)}"/>'
+            f'<inertia ixx="{f(ixx)}" ixy="0" ixz="0" iyy="{f(iyy)}" iyz="0" izz="{f(izz)}"/></inertial>')
+
+
 def link_xml(name):
     out = [f'  <link name="{name}">']
     if name in INERTIA:
-        m, com, (ixx, iyy, izz) = INERTIA[name]
-        out.append(f'    <inertial><origin xyz="{vec(com)}" rpy="0 0 0"/><mass value="{f(m)}"/>'
-                   f'<inertia ixx="{f(ixx)}" ixy="0" ixz="0" iyy="{f(iyy)}" iyz="0" izz="{f(izz)}"/></inertial>')
+        out.append(inertial_xml(name))
     color = COLORS.get(name, "0.92 0.92 0.92 1")
     for g in GEOMETRY.get(name, []):
         out.append(f'    <visual>{geometry_xml(g)}<material name="{name}_material"><color rgba="{color}"/></material></visual>')
@@ -197,9 +201,7 @@ def write_obj(path, link, grow):
 def mesh_link_xml(name):
     out = [f'  <link name="{name}">']
     if name in INERTIA:
-        m, com, (ixx, iyy, izz) = INERTIA[name]
-        out.append(f'    <inertial><origin xyz="{vec(com)}" rpy="0 0 0"/><mass value="{f(m)}"/>'
-                   f'<inertia ixx="{f(ixx)}" ixy="0" ixz="0" iyy="{f(iyy)}" iyz="0" izz="{f(izz)}"/></inertial>')
+        out.append(inertial_xml(name))
     if name in GEOMETRY:
         color = COLORS.get(name, "0.92 0.92 0.92 1")
         for kind in ("visual", "collision"):

@@ -408,6 +408,41 @@ class PandaCollision : public ::testing::Test {
     return T_world_base * forward_kinematics(model, q, finger_m)[s.link] * s.T_link_shape;
   }
 
+  // Every robot shape's distance to `trials` random cuboids, at random configurations, equals
+  // Bullet's for the same shapes placed by forward_kinematics: separated to 1e-6 m, penetrating to
+  // 2e-4 m, with both regimes exercised.
+  void expect_cuboid_distances_equal_bullet(std::uint64_t seed, int trials) const {
+    std::mt19937_64 rng(seed);
+    const Isometry3d T_world_base = Isometry3d(Eigen::Translation3d(0.1, -0.2, 0.05) * Eigen::AngleAxisd(0.3, Vector3d::UnitZ()));
+    Kinematics kin(model, T_world_base);
+    int separated = 0, penetrating = 0;
+    for (int trial = 0; trial < trials; ++trial) {
+      const Eigen::VectorXd q = random_q(model, rng);
+      const double finger_m = std::uniform_real_distribution<double>(0.0, 0.04)(rng);
+      kin.update(q, finger_m);
+      Cuboid cuboid = random_cuboid(rng);
+      cuboid.T_world_box = T_world_base * cuboid.T_world_box;
+      const std::vector<Distance> distances = collision.distances(kin, cuboid);
+      ASSERT_EQ(distances.size(), collision.shapes().size());
+      for (const Distance& d : distances) {
+        const Shape& s = collision.shapes()[d.shape];
+        EXPECT_EQ(d.link, s.link);
+        EXPECT_EQ(d.other_shape, -1);
+        const double expected =
+            bullet_distance(s, fk_shape_pose(T_world_base, q, finger_m, d.shape), box_shape(cuboid.half_extents_m), cuboid.T_world_box);
+        if (expected > 1e-4) {
+          ++separated;
+          EXPECT_NEAR(d.distance_m, expected, 1e-6) << model.links[s.link].name;
+        } else if (expected < -1e-4) {
+          ++penetrating;
+          EXPECT_NEAR(d.distance_m, expected, 2e-4) << model.links[s.link].name;
+        }
+      }
+    }
+    EXPECT_GT(separated, 1000);
+    EXPECT_GT(penetrating, 20);
+  }
+
   // A cuboid somewhere in front of the robot.
   Cuboid random_cuboid(std::mt19937_64& rng) const {
     std::uniform_real_distribution<double> u(-1.0, 1.0), size(0.02, 0.15);
@@ -452,37 +487,7 @@ TEST_F(PandaCollision, ShapesFollowTheUrdfCollisionGeometry) {
 
 // Every robot shape's distance to a random cuboid equals Bullet's for the same shapes placed by
 // forward_kinematics.
-TEST_F(PandaCollision, DistancesToACuboidEqualBullet) {
-  std::mt19937_64 rng(4);
-  const Isometry3d T_world_base = Isometry3d(Eigen::Translation3d(0.1, -0.2, 0.05) * Eigen::AngleAxisd(0.3, Vector3d::UnitZ()));
-  Kinematics kin(model, T_world_base);
-  int separated = 0, penetrating = 0;
-  for (int trial = 0; trial < 100; ++trial) {
-    const Eigen::VectorXd q = random_q(model, rng);
-    const double finger_m = std::uniform_real_distribution<double>(0.0, 0.04)(rng);
-    kin.update(q, finger_m);
-    Cuboid cuboid = random_cuboid(rng);
-    cuboid.T_world_box = T_world_base * cuboid.T_world_box;
-    const std::vector<Distance> distances = collision.distances(kin, cuboid);
-    ASSERT_EQ(distances.size(), collision.shapes().size());
-    for (const Distance& d : distances) {
-      const Shape& s = collision.shapes()[d.shape];
-      EXPECT_EQ(d.link, s.link);
-      EXPECT_EQ(d.other_shape, -1);
-      const double expected =
-          bullet_distance(s, fk_shape_pose(T_world_base, q, finger_m, d.shape), box_shape(cuboid.half_extents_m), cuboid.T_world_box);
-      if (expected > 1e-4) {
-        ++separated;
-        EXPECT_NEAR(d.distance_m, expected, 1e-6) << model.links[s.link].name;
-      } else if (expected < -1e-4) {
-        ++penetrating;
-        EXPECT_NEAR(d.distance_m, expected, 2e-4) << model.links[s.link].name;
-      }
-    }
-  }
-  EXPECT_GT(separated, 1000);
-  EXPECT_GT(penetrating, 20);
-}
+TEST_F(PandaCollision, DistancesToACuboidEqualBullet) { expect_cuboid_distances_equal_bullet(4, 100); }
 
 // The mesh variant of the Panda (assets/panda_mesh_description): every collision mesh part is a
 // hull shape that holds the part's vertices, and the distances of the whole robot to cuboids equal
@@ -522,33 +527,7 @@ TEST_F(MeshPandaCollision, EveryMeshPartIsAHullThatHoldsItsVertices) {
   for (const Shape& s : collision.shapes()) EXPECT_EQ(s.kind, Shape::Kind::Hull);
 }
 
-TEST_F(MeshPandaCollision, DistancesToACuboidEqualBullet) {
-  std::mt19937_64 rng(5);
-  const Isometry3d T_world_base = Isometry3d(Eigen::Translation3d(0.1, -0.2, 0.05) * Eigen::AngleAxisd(0.3, Vector3d::UnitZ()));
-  Kinematics kin(model, T_world_base);
-  int separated = 0, penetrating = 0;
-  for (int trial = 0; trial < 300; ++trial) {
-    const Eigen::VectorXd q = random_q(model, rng);
-    const double finger_m = std::uniform_real_distribution<double>(0.0, 0.04)(rng);
-    kin.update(q, finger_m);
-    Cuboid cuboid = random_cuboid(rng);
-    cuboid.T_world_box = T_world_base * cuboid.T_world_box;
-    for (const Distance& d : collision.distances(kin, cuboid)) {
-      const Shape& s = collision.shapes()[d.shape];
-      const double expected =
-          bullet_distance(s, fk_shape_pose(T_world_base, q, finger_m, d.shape), box_shape(cuboid.half_extents_m), cuboid.T_world_box);
-      if (expected > 1e-4) {
-        ++separated;
-        EXPECT_NEAR(d.distance_m, expected, 1e-6) << model.links[s.link].name;
-      } else if (expected < -1e-4) {
-        ++penetrating;
-        EXPECT_NEAR(d.distance_m, expected, 2e-4) << model.links[s.link].name;
-      }
-    }
-  }
-  EXPECT_GT(separated, 1000);
-  EXPECT_GT(penetrating, 20);
-}
+TEST_F(MeshPandaCollision, DistancesToACuboidEqualBullet) { expect_cuboid_distances_equal_bullet(5, 300); }
 
 // Skipped links give no distances; the rest are unchanged.
 TEST_F(PandaCollision, SkippedLinksAreLeftOut) {
