@@ -23,6 +23,7 @@ add_library(thorgrasp_app
   bench_json.cpp
   bench_registration.cpp
   bench_siamese.cpp
+  collateral.cpp
   episode.cpp
   episode_log.cpp
   episode_model.cpp
@@ -36,6 +37,7 @@ add_library(thorgrasp_app
   stage_command.cpp
   stage_control.cpp
   stage_observe.cpp
+  stage_obstacles.cpp
   stage_physics.cpp
   stage_track.cpp
   stress.cpp

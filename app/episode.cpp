@@ -2,6 +2,10 @@
 
 namespace thorgrasp::app {
 
+namespace {
+const std::vector<grasp::Cuboid> kNoObstacles;
+}  // namespace
+
 Episode::Episode(const EpisodeModel& model)
     : model_(&model), renderer_(std::make_unique<physics::Renderer>()), renderer_description_(renderer_->description()) {
   reset();
@@ -44,6 +48,12 @@ void Episode::reset(std::uint64_t seed) {
     tracker_.redetect_rng.seed(seed * 0x9E3779B97F4A7C15ull + 31);
   }
 
+  // The obstacle map, from the same detection camera at its rate (its first frame at t = 0).
+  last_target_.reset();
+  if (tracker_.detection) last_target_ = perception::OrientedBox{tracker_.detection->object.T_world_box, tracker_.detection->object.size_m};
+  obstacles_.reset();
+  if (keeps_obstacles(m)) obstacles_ = make_obstacle_state(m, robots_in_view_, seed);
+
   step_ = frame_ = tick_index_ = 0;
   tick_ = {};
   for (EpisodeSubscriber* s : subscribers_) s->on_reset(*this);
@@ -58,6 +68,7 @@ void Episode::step() {
   // then the commands and the physics steps.
   for (int s = 0; s < m.steps_per_control && !done(); ++s) {
     const double t = world_->time_s();
+    if (obstacles_ && obstacles_due(*obstacles_, t)) perceive(t);
     if (camera_due(m, t, frame_)) sense(tick);
     if (s == 0 && !robots_.empty()) observe_and_control(tick, t);
     command_scripted(m, *world_, t);
@@ -82,10 +93,17 @@ void Episode::sense(TickOutput& tick) {
     frame.track = track(tracker_, frame.camera, guess);
     redetect(tracker_, *model_, *world_, *view_, frame.camera, *frame.track);
     tracked_ = frame.track->cuboid;
+    if (tracked_) last_target_ = perception::OrientedBox{tracked_->T_world_box, tracked_->size_m};
   }
   for (EpisodeSubscriber* s : subscribers_) s->on_frame(*this, frame);
   tick.frames.push_back(std::move(frame));
   ++frame_;
+}
+
+void Episode::perceive(double t_s) {
+  // The detection camera's frame with the robots where their joint sensors say they are.
+  update_robots_in_view(robots_in_view_, *world_);
+  perceive_obstacles(*obstacles_, *model_, *world_, *view_, robots_in_view_, last_target_, t_s);
 }
 
 void Episode::observe_and_control(TickOutput& tick, double t_s) {
@@ -93,7 +111,7 @@ void Episode::observe_and_control(TickOutput& tick, double t_s) {
   // hears what the giver published this tick and the giver what the taker published the last.
   update_robots_in_view(robots_in_view_, *world_);
   for (std::size_t i = 0; i < robots_.size(); ++i) {
-    const grasp::GraspInput input = control_input(*model_, i, *world_, tracked_, robots_in_view_, robots_, t_s);
+    const grasp::GraspInput input = control_input(*model_, i, *world_, tracked_, robots_in_view_, obstacles_ ? obstacles_->cuboids : kNoObstacles, robots_, t_s);
     observe(robots_[i], input, model_->control_dt_s);
     const grasp::GraspOutput& out = control(robots_[i], input, model_->control_dt_s);
     command_controlled(*model_, *world_, i, out);

@@ -100,6 +100,9 @@ class Episode {
   const TrackerState& tracker() const { return tracker_; }
   /// What the controllers see now: the tracked cuboid, nullopt while lost (or without a tracker).
   const std::optional<grasp::TrackedCuboid>& tracked() const { return tracked_; }
+  /// The obstacle map (the other objects on the table as the robots believe them); nullopt when
+  /// the scene keeps none (keeps_obstacles).
+  const std::optional<ObstacleState>& obstacles() const { return obstacles_; }
   const std::vector<ControlledRobotState>& robots() const { return robots_; }
   /// What the last step() produced.
   const TickOutput& last_tick() const { return tick_; }
@@ -108,6 +111,7 @@ class Episode {
 
  private:
   void sense(TickOutput& tick);
+  void perceive(double t_s);
   void observe_and_control(TickOutput& tick, double t_s);
 
   const EpisodeModel* model_;
@@ -120,6 +124,8 @@ class Episode {
   TrackerState tracker_;
   std::optional<grasp::TrackedCuboid> tracked_;
   RobotsInView robots_in_view_;
+  std::optional<ObstacleState> obstacles_;
+  std::optional<perception::OrientedBox> last_target_;   ///< the target's box as last tracked (or detected)
   std::vector<ControlledRobotState> robots_;
   std::uint64_t step_ = 0, frame_ = 0, tick_index_ = 0;
   TickOutput tick_;

@@ -39,6 +39,11 @@ void EpisodeMetrics::on_reset(const Episode& episode) {
   visibility_ = TargetVisibility(episode.model().target);
   z_at_close_ = episode.model().scene.objects.empty() ? 0.0
                                                       : episode.model().scene.objects[episode.model().target].T_world_object.translation().z();
+  collateral_.reset(episode.world(), episode.model().target);
+  if (episode.obstacles()) {
+    obstacle_frames_ = episode.obstacles()->frames;
+    if (obstacle_frames_ > 0) stages_.add("obstacles", episode.obstacles()->ms);
+  }
 }
 
 void EpisodeMetrics::on_frame(const Episode& episode, const SensedFrame& frame) {
@@ -75,9 +80,14 @@ void EpisodeMetrics::on_control(const Episode& episode, const TickOutput& tick) 
   }
 }
 
-void EpisodeMetrics::on_tick(const Episode&, const TickOutput& tick) {
+void EpisodeMetrics::on_tick(const Episode& episode, const TickOutput& tick) {
   physics_us_.insert(physics_us_.end(), tick.physics_us.begin(), tick.physics_us.end());
   for (const double us : tick.physics_us) stages_.add("physics_step", 1e-3 * us);
+  if (!episode.model().controlled.empty()) collateral_.update(episode.world());
+  if (episode.obstacles() && episode.obstacles()->frames > obstacle_frames_) {
+    obstacle_frames_ = episode.obstacles()->frames;
+    stages_.add("obstacles", episode.obstacles()->ms);
+  }
 }
 
 json EpisodeMetrics::summary(const Episode& episode, double wall_s) const {
@@ -163,12 +173,27 @@ json EpisodeMetrics::summary(const Episode& episode, double wall_s) const {
       failure = grasp::GraspFailure::Timeout;
     }
   }
-  summary["success"] = success;
-  summary["time_to_grasp_s"] = success ? optional_json(g.time_lifted_s()) : json(nullptr);
+  // Besides the grasp: what the robots moved or tipped over (ground truth). An object the robot
+  // knocked over fails the episode whatever became of the grasp.
+  const std::vector<std::string> knocked = collateral_.knocked_over_names(world);
+  const bool knocked_over = !knocked.empty();
+  summary["collateral"] = collateral_.collateral_json(world);
+  summary["knocked_over"] = knocked;
+  if (episode.obstacles()) {
+    summary["obstacles"] = json::array();
+    for (const perception::Obstacle& o : episode.obstacles()->map.obstacles()) {
+      summary["obstacles"].push_back({{"id", o.id},
+                                      {"centre_m", {o.box.T_world_box.translation().x(), o.box.T_world_box.translation().y(),
+                                                    o.box.T_world_box.translation().z()}},
+                                      {"size_m", {o.box.size_m.x(), o.box.size_m.y(), o.box.size_m.z()}}});
+    }
+  }
+  summary["success"] = success && !knocked_over;
+  summary["time_to_grasp_s"] = success && !knocked_over ? optional_json(g.time_lifted_s()) : json(nullptr);
   summary["retries"] = g.retries();
   summary["backsteps"] = g.backsteps();
   summary["detours"] = g.detours();
-  summary["failure"] = success ? json(nullptr) : json(grasp::failure_name(failure));
+  summary["failure"] = knocked_over ? json("knocked_over") : success ? json(nullptr) : json(grasp::failure_name(failure));
   summary["target_lift_m"] = lift_m;
   if (!goals.empty()) summary["goal_error_m"] = goal_error_m;
   summary["control_ms_per_tick"] = to_json(stats(control_ms_));

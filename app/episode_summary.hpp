@@ -6,6 +6,7 @@
 #include <nlohmann/json.hpp>
 #include <vector>
 
+#include "app/collateral.hpp"
 #include "app/episode.hpp"
 #include "app/metrics.hpp"
 
@@ -41,6 +42,8 @@ class EpisodeMetrics : public EpisodeSubscriber {
   std::vector<double> position_errors_, rotation_errors_;
   int lost_frames_ = 0;
   double z_at_close_ = 0.0;   // the target's height when the main robot's last grasp closed
+  Collateral collateral_;     // what the robots moved or tipped besides the target
+  std::uint64_t obstacle_frames_ = 0;   // detection frames of the obstacle map timed so far
 };
 
 }  // namespace thorgrasp::app

@@ -99,6 +99,14 @@ FrameOverlay gather_overlay(const Episode& episode, const SensedFrame& frame) {
     overlay.hud.lines.push_back(text);
   }
 
+  // The obstacles as the robots believe them.
+  if (const std::optional<ObstacleState>& obstacles = episode.obstacles()) {
+    for (const perception::Obstacle& o : obstacles->map.obstacles()) overlay.obstacles.push_back(o.box);
+    if (!obstacles->map.obstacles().empty()) {
+      overlay.hud.lines.push_back("obstacles: " + std::to_string(obstacles->map.obstacles().size()));
+    }
+  }
+
   // The tracker's box, mask and estimated axes over the true ones.
   if (frame.track) {
     const perception::TrackResult& tracked = frame.track->result;
@@ -114,6 +122,7 @@ FrameOverlay gather_overlay(const Episode& episode, const SensedFrame& frame) {
 }
 
 void draw_overlay(cv::Mat& bgr, const perception::CameraModel& camera, const FrameOverlay& overlay, bool tracking_camera) {
+  for (const perception::OrientedBox& box : overlay.obstacles) draw_wire_box(bgr, camera, box.T_world_box, box.size_m);
   for (const FrameOverlay::Candidates& c : overlay.candidates) {
     draw_path(bgr, camera, c.path_world);
     draw_candidates(bgr, camera, c.markers, c.chosen, 0.04);

@@ -40,6 +40,7 @@ struct FrameOverlay {
     Eigen::Isometry3d T_world_estimate, T_world_true;
   };
   std::optional<Track> track;
+  std::vector<perception::OrientedBox> obstacles;   ///< the obstacle map as the robots believe it
 };
 FrameOverlay gather_overlay(const Episode& episode, const SensedFrame& frame);
 

@@ -198,11 +198,7 @@ Scene parse_scene(const std::string& json_text, const std::filesystem::path& fil
     Scene scene = read_scene(root, file);
     scene.seed = effective_seed;
     if (randomize == Randomize::Yes) {
-      for (const SampledValue& value : sampled) {
-        const json& drawn = document.at(json::json_pointer(value.target));
-        scene.sampled.emplace_back(value.target, drawn.is_array() ? drawn.get<std::vector<double>>()
-                                                                  : std::vector<double>{drawn.get<double>()});
-      }
+      for (const SampledValue& value : sampled) scene.sampled.emplace_back(value.target, value.values);
     }
     return scene;
   } catch (const SceneError& error) {

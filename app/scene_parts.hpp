@@ -25,6 +25,7 @@ using namespace thorgrasp::physics;  // the world keys fill physics::WorldSpec
 struct SampledValue {
   std::string target;          ///< pointer into the scene
   std::string random_pointer;  ///< "/random/<escaped target>"
+  std::vector<double> values;  ///< what was drawn: the numbers, a choice's index, a count
 };
 /// Samples the document's `random` section into it with `seed`; returns what was drawn.
 std::vector<SampledValue> apply_random(json& document, const Context& context, std::uint64_t seed);

@@ -109,6 +109,7 @@ void read_grasp_settings(const Node& node, grasp::GraspConfig& config) {
                       {"margin_hand_m", &O::margin_hand_m, any},
                       {"margin_table_m", &O::margin_table_m, any},
                       {"margin_robot_m", &O::margin_robot_m, any},
+                      {"margin_obstacle_m", &O::margin_obstacle_m, any},
                       {"limit_margin_rad", &O::limit_margin_rad, non_negative},
                       {"max_step_rad", &O::max_step_rad, positive},
                       {"min_damping", &O::min_damping, positive},
@@ -134,6 +135,7 @@ void read_grasp_settings(const Node& node, grasp::GraspConfig& config) {
                       {"margin_finger_m", &M::margin_finger_m, any},
                       {"margin_table_m", &M::margin_table_m, any},
                       {"margin_robot_m", &M::margin_robot_m, any},
+                      {"margin_obstacle_m", &M::margin_obstacle_m, any},
                       {"arrived_rad", &M::arrived_rad, positive}},
                      {});
   }
@@ -376,6 +378,12 @@ void read_detection_settings(const Node& node, perception::DetectionConfig& conf
                                 Range::interval(0.0, true, std::numbers::pi, false)},
                                {"min_height_m", &C::min_height_m, Range::non_negative()},
                                {"cluster_distance_m", &C::cluster_distance_m, positive},
+                               {"split_cell_m", &C::split_cell_m, positive},
+                               {"split_height_step_m", &C::split_height_step_m, positive},
+                               {"split_hue_step_rad", &C::split_hue_step_rad,
+                                Range::interval(0.0, false, std::numbers::pi, false)},
+                               {"split_min_chroma", &C::split_min_chroma, Range::non_negative()},
+                               {"split_min_region_area_m2", &C::split_min_region_area_m2, Range::non_negative()},
                                {"max_object_size_m", &C::max_object_size_m, positive},
                                {"top_percentile", &C::top_percentile, Range::unit()},
                                {"redetect_interval_s", &C::redetect_interval_s, Range::non_negative()},
@@ -385,7 +393,7 @@ void read_detection_settings(const Node& node, perception::DetectionConfig& conf
                                 {"ransac_iterations", &C::ransac_iterations, 1, 100000},
                                 {"ransac_pixel_stride", &C::ransac_pixel_stride, 1, 64},
                                 {"min_cluster_points", &C::min_cluster_points, 1, 1000000}},
-                     .flags = {},
+                     .flags = {{"split_touching", &C::split_touching}},
                      .other_keys = {"plane_source", "table_z_m", "ransac_seed"}}
       .read(node, config);
   if (const auto source = node.find("plane_source")) {
@@ -400,9 +408,27 @@ void read_detection_settings(const Node& node, perception::DetectionConfig& conf
   }
 }
 
-/// The "tracker" section: {"thor_gicp": {...}, "particle": {...}, "detection": {...}}.
+void read_obstacle_settings(const Node& node, perception::ObstacleConfig& config) {
+  using C = perception::ObstacleConfig;
+  const Range non_negative = Range::non_negative();
+  TrackerSettings<C>{.reals = {{"self_padding_m", &C::self_padding_m, non_negative},
+                               {"target_margin_m", &C::target_margin_m, non_negative},
+                               {"match_distance_m", &C::match_distance_m, non_negative},
+                               {"match_size_tolerance", &C::match_size_tolerance, non_negative},
+                               {"match_size_floor_m", &C::match_size_floor_m, non_negative},
+                               {"free_depth_m", &C::free_depth_m, Range::positive()},
+                               {"free_fraction", &C::free_fraction, Range::unit()},
+                               {"part_margin_m", &C::part_margin_m, non_negative}},
+                     .wholes = {},
+                     .flags = {{"enabled", &C::enabled}},
+                     .other_keys = {}}
+      .read(node, config);
+}
+
+/// The "tracker" section: {"thor_gicp": {...}, "particle": {...}, "detection": {...}, "obstacles": {...}}.
 void read_tracker_settings(const Node& node, perception::TrackerConfig& config) {
-  node.expect_keys({"thor_gicp", "particle", "detection"});
+  node.expect_keys({"thor_gicp", "particle", "detection", "obstacles"});
+  if (const auto obstacles = node.find("obstacles")) read_obstacle_settings(*obstacles, config.obstacles);
   if (const auto thor_gicp = node.find("thor_gicp")) read_thor_gicp_settings(*thor_gicp, config.thor_gicp);
   if (const auto particle = node.find("particle")) read_particle_settings(*particle, config.particle);
   if (const auto detection = node.find("detection")) read_detection_settings(*detection, config.detection);

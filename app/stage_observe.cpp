@@ -39,6 +39,7 @@ void update_robots_in_view(RobotsInView& robots, const physics::World& world) {
 
 grasp::GraspInput control_input(const EpisodeModel& model, std::size_t controlled, const physics::World& world,
                                 const std::optional<grasp::TrackedCuboid>& cuboid, const RobotsInView& robots,
+                                const std::vector<grasp::Cuboid>& obstacles,
                                 const std::vector<ControlledRobotState>& states, double t_s) {
   const ControlledRobotModel& c = model.controlled[controlled];
   const physics::RobotState measured = world.robot_state(c.robot);
@@ -48,6 +49,7 @@ grasp::GraspInput control_input(const EpisodeModel& model, std::size_t controlle
   input.gripper_width_m = measured.gripper_width_m;
   input.object = cuboid;
   input.environment.table = model.table;
+  input.environment.obstacles = obstacles;
   for (std::size_t r = 0; r < robots.kinematics.size(); ++r) {
     if (r != c.robot) input.environment.robots.push_back({&robots.collision[r], &robots.kinematics[r]});
   }

@@ -3,6 +3,7 @@
 // the state it owns, with typed inputs and outputs (docs/design.md, "Anatomy of a tick"):
 //
 //   stage     file                   rate                     in -> out
+//   obstacles app/stage_obstacles.cpp detection camera (5 Hz) world, measured q -> the obstacle map (other objects)
 //   camera    app/stage_camera.cpp   tracking camera (30 Hz)  world -> CameraFrame (RGB-D + segmentation)
 //   track     app/stage_track.cpp    tracking camera          RgbdFrame, kinematic-map guess -> TrackOutput (cuboid)
 //   observe   app/stage_observe.cpp  control (120 Hz)         q_t, cuboid -> the robot's grasp candidates
@@ -27,9 +28,40 @@
 #include "physics/camera_noise.hpp"
 #include "physics/renderer.hpp"
 #include "physics/world.hpp"
+#include "perception/obstacle_map.hpp"
 #include "physics/world_view.hpp"
 
 namespace thorgrasp::app {
+
+struct RobotsInView;
+
+// ---- obstacles ----
+
+/// What the obstacles stage owns: the map of the other objects on the table and the robots'
+/// self-filters (which of the detection camera's points are the robots' own links).
+struct ObstacleState {
+  perception::ObstacleMap map;
+  std::vector<grasp::SelfFilter> self_filters;   ///< one per robot (RobotsInView order)
+  std::mt19937_64 rng;                           ///< the detection camera's noise for these frames
+  double next_s = 0.0;                           ///< the detection camera's next frame
+  std::vector<grasp::Cuboid> cuboids;            ///< the map as the controllers see it
+  std::uint64_t frames = 0;                      ///< detection frames read
+  double ms = 0.0;                               ///< wall time of the last frame's render, detection and update
+};
+
+/// Whether the scene keeps an obstacle map: a detection camera, obstacles enabled, a controlled robot.
+bool keeps_obstacles(const EpisodeModel& model);
+/// The obstacles stage at the start of an episode (the map empty, the first frame due at t = 0).
+/// `robots` must outlive the state (the self-filters refer to its collision models).
+ObstacleState make_obstacle_state(const EpisodeModel& model, const RobotsInView& robots, std::uint64_t seed);
+/// Whether the detection camera's next frame is due at time t_s.
+bool obstacles_due(const ObstacleState& state, double t_s);
+/// One detection frame: rendered with its noise, the robots' own points (at their measured
+/// configurations, `robots` updated) filtered out, the objects detected, the map updated with the
+/// target's box as the tracker last had it. No ground truth.
+void perceive_obstacles(ObstacleState& state, const EpisodeModel& model, const physics::World& world,
+                        physics::WorldView& view, const RobotsInView& robots,
+                        const std::optional<perception::OrientedBox>& target, double t_s);
 
 // ---- camera ----
 
@@ -123,9 +155,11 @@ RobotsInView make_robots_in_view(const EpisodeModel& model);
 void update_robots_in_view(RobotsInView& robots, const physics::World& world);
 
 /// The control tick's input of one controlled robot: what its sensors say (q_t, the gripper
-/// width), the tracked cuboid, the table and the other robots, and its partners' latest messages.
+/// width), the tracked cuboid, the table, the other robots and the obstacles, and its partners'
+/// latest messages.
 grasp::GraspInput control_input(const EpisodeModel& model, std::size_t controlled, const physics::World& world,
                                 const std::optional<grasp::TrackedCuboid>& cuboid, const RobotsInView& robots,
+                                const std::vector<grasp::Cuboid>& obstacles,
                                 const std::vector<ControlledRobotState>& states, double t_s);
 
 /// The observe stage: the controller reads its measurements and says what it needs observed; the

@@ -133,4 +133,28 @@ void draw_path(cv::Mat& bgr, const perception::CameraModel& camera, const std::v
   }
 }
 
+void draw_wire_box(cv::Mat& bgr, const perception::CameraModel& camera, const Eigen::Isometry3d& T_world_box,
+                   const Eigen::Vector3d& size_m) {
+  // Corner i has bit k set where it lies on the + side of axis k; an edge joins corners one bit apart.
+  constexpr double kNearM = 0.01;
+  const Eigen::Isometry3d T_cam_box = camera.T_world_cam.inverse() * T_world_box;
+  Eigen::Vector3d corners[8];
+  for (int i = 0; i < 8; ++i) {
+    const Eigen::Vector3d sign((i & 1) ? 0.5 : -0.5, (i & 2) ? 0.5 : -0.5, (i & 4) ? 0.5 : -0.5);
+    corners[i] = T_cam_box * size_m.cwiseProduct(sign);
+  }
+  for (int i = 0; i < 8; ++i) {
+    for (int axis = 0; axis < 3; ++axis) {
+      const int j = i | (1 << axis);
+      if (j == i) continue;
+      Eigen::Vector3d a = corners[i], b = corners[j];
+      if (a.z() < kNearM && b.z() < kNearM) continue;
+      if (a.z() < kNearM) a += (kNearM - a.z()) / (b.z() - a.z()) * (b - a);
+      if (b.z() < kNearM) b += (kNearM - b.z()) / (a.z() - b.z()) * (a - b);
+      const Eigen::Vector2d ua = camera.project(a), ub = camera.project(b);
+      cv::line(bgr, cv::Point2d(ua.x(), ua.y()), cv::Point2d(ub.x(), ub.y()), cv::Scalar(230, 60, 230), 1, cv::LINE_AA);
+    }
+  }
+}
+
 }  // namespace thorgrasp::app

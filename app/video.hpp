@@ -58,5 +58,9 @@ void draw_candidates(cv::Mat& bgr, const perception::CameraModel& camera, const 
                      int chosen, double axis_m);
 /// Draws a world polyline (the TCP along the backstepping path T) as a thin cyan line.
 void draw_path(cv::Mat& bgr, const perception::CameraModel& camera, const std::vector<Eigen::Vector3d>& points_world);
+/// Draws an oriented box's 12 edges (an obstacle as the robot believes it) as thin magenta lines;
+/// edges are clipped at the camera's near plane.
+void draw_wire_box(cv::Mat& bgr, const perception::CameraModel& camera, const Eigen::Isometry3d& T_world_box,
+                   const Eigen::Vector3d& size_m);
 
 }  // namespace thorgrasp::app

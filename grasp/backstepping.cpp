@@ -91,6 +91,12 @@ bool BacksteppingController::collides(const Eigen::VectorXd& q, const TrackedCub
       if (d.distance_m < config_.margin_robot_m) return block(d, "robot");
     }
   }
+  for (const Cuboid& obstacle : env.obstacles) {
+    collision_.distances(kin_, obstacle, {0}, scratch_);
+    for (const Distance& d : scratch_) {
+      if (d.distance_m < config_.margin_obstacle_m) return block(d, "obstacle");
+    }
+  }
   return false;
 }
 
@@ -111,6 +117,9 @@ Eigen::VectorXd BacksteppingController::clearance_gradient(const Eigen::VectorXd
   for (const OtherRobot& other : env.robots) {
     add(collision_.distances(kin_, *other.collision, *other.kinematics),
         [&](const Distance&) { return config_.margin_robot_m; });
+  }
+  for (const Cuboid& obstacle : env.obstacles) {
+    add(collision_.distances(kin_, obstacle, {0}), [&](const Distance&) { return config_.margin_obstacle_m; });
   }
   return g;
 }

@@ -19,7 +19,7 @@ struct MotionStep {
   bool backstep = false;       ///< stepped towards q0 because the forward step would collide
   double progress = 0.0;       ///< arc-length position of q_s on T, 0 at q0 .. 1 at q*
   bool arrived = false;        ///< q_t is at q*
-  std::string blocking;        ///< when backstepping: "<link> - object|table|robot", what the forward step hit
+  std::string blocking;        ///< when backstepping: "<link> - object|table|robot|obstacle", what the forward step hit
 };
 
 /// The controller for one robot. State between ticks: none besides the counters (T is rebuilt
@@ -34,7 +34,7 @@ class BacksteppingController {
   MotionStep step(const Eigen::VectorXd& q_t, const Eigen::VectorXd& q_star, const std::vector<Eigen::VectorXd>& via,
                   const TrackedCuboid* object, const Environment& environment, double dt_s);
 
-  /// Whether q collides: a robot shape nearer than its margin to the object, the table or a robot.
+  /// Whether q collides: a robot shape nearer than its margin to the object, the table, a robot or an obstacle.
   bool collides(const Eigen::VectorXd& q, const TrackedCuboid* object, const Environment& environment);
   /// Sum of the gradients (d distance / d q) of every distance below its margin: the way out.
   Eigen::VectorXd clearance_gradient(const Eigen::VectorXd& q, const TrackedCuboid* object, const Environment& environment);
@@ -55,6 +55,7 @@ class BacksteppingController {
   double object_margin(int link) const;
   int backsteps_ = 0;
   std::string blocking_;
+  std::vector<Distance> scratch_;  ///< the obstacle queries' storage, reused
 };
 
 /// The point of the polyline `points` nearest to q: its arc-length parameter (m of joint space,

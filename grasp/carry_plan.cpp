@@ -82,7 +82,7 @@ struct Planner {
 
 CarryPath plan_carry(CarryRequest request) {
   const auto start = std::chrono::steady_clock::now();
-  Planner planner{request, {request.table, {}}};
+  Planner planner{request, {request.table, {}, request.obstacles}};
   for (std::size_t i = 0; i < request.robot_collision.size(); ++i) {
     planner.environment.robots.push_back({&request.robot_collision[i], &request.robot_kinematics[i]});
   }

@@ -31,12 +31,13 @@ struct CarryPath {
 /// the other robots and the tracked object move on.
 struct CarryRequest {
   Kinematics kinematics;           ///< this robot (scratch)
-  BacksteppingController motion;   ///< its collision test against the table and the other robots
+  BacksteppingController motion;   ///< its collision test against the table, the other robots and the obstacles
   Eigen::VectorXd q_start, q_home;
   Eigen::Isometry3d T_tcp_object = Eigen::Isometry3d::Identity();   ///< the grasp
   Eigen::Vector3d held_size_m = Eigen::Vector3d::Zero();            ///< the held cuboid's size (its symmetries)
   Eigen::Isometry3d T_world_goal = Eigen::Isometry3d::Identity();   ///< where the object goes
   std::optional<Cuboid> table;
+  std::vector<Cuboid> obstacles;                 ///< the other objects on the table, as perceived
   std::vector<CollisionModel> robot_collision;   ///< the other robots, as they stood at the request
   std::vector<Kinematics> robot_kinematics;
   PoseIkConfig ik;

@@ -587,4 +587,68 @@ Eigen::RowVectorXd CollisionModel::gradient(const Kinematics& kin, const Distanc
   return g;
 }
 
+
+bool near_shape(const Shape& shape, const Eigen::Isometry3d& T_world_shape, const Eigen::Vector3d& p_world,
+                double padding_m) {
+  const Eigen::Vector3d p = T_world_shape.inverse() * p_world;
+  switch (shape.kind) {
+    case Shape::Kind::Sphere: return p.norm() <= shape.radius_m + padding_m;
+    case Shape::Kind::Capsule: {
+      const double z = std::clamp(p.z(), -shape.half_length_m, shape.half_length_m);
+      return (p - Eigen::Vector3d(0.0, 0.0, z)).norm() <= shape.radius_m + padding_m;
+    }
+    case Shape::Kind::Box: {
+      const Eigen::Vector3d outside = (p.cwiseAbs() - shape.half_extents_m).cwiseMax(0.0);
+      return outside.norm() <= padding_m;
+    }
+    case Shape::Kind::Hull: {
+      const ConvexHull& hull = *shape.hull;
+      const double reach_m = shape.radius_m + padding_m;
+      for (std::size_t f = 0; f < hull.face_normals.size(); ++f) {
+        if (hull.face_normals[f].dot(p) - hull.face_offsets[f] > reach_m) return false;
+      }
+      return true;
+    }
+  }
+  return false;
+}
+
+SelfFilter::SelfFilter(const CollisionModel& model, double padding_m) : model_(&model), padding_m_(padding_m) {
+  // A sphere about each shape's origin that holds the padded shape.
+  for (const Shape& s : model.shapes()) {
+    double r = 0.0;
+    switch (s.kind) {
+      case Shape::Kind::Sphere: r = s.radius_m; break;
+      case Shape::Kind::Capsule: r = s.half_length_m + s.radius_m; break;
+      case Shape::Kind::Box: r = s.half_extents_m.norm(); break;
+      case Shape::Kind::Hull:
+        for (const Eigen::Vector3d& v : s.hull->vertices) r = std::max(r, v.norm());
+        r += s.radius_m;
+        break;
+    }
+    bound_m_.push_back(r + padding_m);
+  }
+  poses_.resize(bound_m_.size());
+}
+
+void SelfFilter::update(const Kinematics& kin) {
+  box_.setEmpty();
+  for (std::size_t i = 0; i < poses_.size(); ++i) {
+    poses_[i] = model_->shape_pose(kin, static_cast<int>(i));
+    const Eigen::Vector3d c = poses_[i].translation();
+    box_.extend(c - Eigen::Vector3d::Constant(bound_m_[i]));
+    box_.extend(c + Eigen::Vector3d::Constant(bound_m_[i]));
+  }
+}
+
+bool SelfFilter::contains(const Eigen::Vector3d& p_world) const {
+  if (!box_.contains(p_world)) return false;
+  const std::vector<Shape>& shapes = model_->shapes();
+  for (std::size_t i = 0; i < shapes.size(); ++i) {
+    if ((p_world - poses_[i].translation()).squaredNorm() > bound_m_[i] * bound_m_[i]) continue;
+    if (near_shape(shapes[i], poses_[i], p_world, padding_m_)) return true;
+  }
+  return false;
+}
+
 }  // namespace thorgrasp::grasp

@@ -82,4 +82,29 @@ class CollisionModel {
 /// Shape of a cuboid as a Box Shape (link -1).
 Shape box_shape(const Eigen::Vector3d& half_extents_m);
 
+/// Whether a world point lies within `padding_m` of a shape at T_world_shape. Exact for spheres,
+/// capsules and boxes; a hull counts a point as near when it is within radius + padding of every
+/// face plane, which near the hull's edges and corners also takes points up to a little farther.
+bool near_shape(const Shape& shape, const Eigen::Isometry3d& T_world_shape, const Eigen::Vector3d& p_world,
+                double padding_m);
+
+/// The robot's own points in a depth image (a self-filter, as on a real robot): which world points
+/// lie on the robot as the measured joint angles place its collision shapes, within a padding that
+/// covers the calibration and the shapes' fit. update() once per image, then contains() per point;
+/// a bounding sphere per shape rejects most points with one distance.
+class SelfFilter {
+ public:
+  SelfFilter(const CollisionModel& model, double padding_m);
+  /// The shapes' poses at the kinematics' configuration.
+  void update(const Kinematics& kin);
+  bool contains(const Eigen::Vector3d& p_world) const;
+
+ private:
+  const CollisionModel* model_;
+  double padding_m_;
+  std::vector<double> bound_m_;               ///< per shape: radius of a sphere about its origin holding it, padded
+  std::vector<Eigen::Isometry3d> poses_;      ///< per shape, world
+  Eigen::AlignedBox3d box_;                   ///< of the padded bounding spheres: the quick reject
+};
+
 }  // namespace thorgrasp::grasp

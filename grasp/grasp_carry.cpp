@@ -22,7 +22,7 @@ void GraspController::request_carry_plan(const Environment& environment, double 
   // carry_plan_s later (blocking only if it is not done by then): the control tick stays short,
   // and the result does not depend on how fast the computation ran.
   CarryRequest request{kin_, motion_, q_cmd_, q_home_, *grip_.T_tcp_object, grip_.held_size_m, plan_.carry_to[carry_.index],
-                       environment.table, {}, {}, config_.ik, config_.carry_tolerance_m,
+                       environment.table, environment.obstacles, {}, {}, config_.ik, config_.carry_tolerance_m,
                        config_.carry_turn_tolerance_rad, config_.symmetry_tolerance_m};
   for (const OtherRobot& other : environment.robots) {
     request.robot_collision.push_back(*other.collision);

@@ -25,6 +25,7 @@ struct ObserverConfig {
                                        ///< a TCP inside the cuboid with a closing extent that fits puts them beside it
   double margin_table_m = 0.01;        ///< m of every link against the table
   double margin_robot_m = 0.05;        ///< m between robots
+  double margin_obstacle_m = 0.02;     ///< m of every link against an obstacle (another object on the table)
   double limit_margin_rad = 0.05;      ///< phi_limit starts this far inside the limits
   double max_step_rad = 0.2;           ///< cap of one Gauss-Newton step per joint
   double min_damping = 1e-4;           ///< Levenberg-Marquardt damping mu added to W: its range
@@ -55,6 +56,7 @@ struct BacksteppingConfig {
   double margin_finger_m = -0.006;  ///< fingers to the object: the box of a round object is wider than the object
   double margin_table_m = -0.002;   ///< any link to the table
   double margin_robot_m = 0.02;     ///< between robots
+  double margin_obstacle_m = 0.005; ///< any link to an obstacle (another object on the table)
   double arrived_rad = 0.01;        ///< |q_t - q*| below this: arrived
 };
 

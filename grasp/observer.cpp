@@ -234,6 +234,10 @@ double GraspObserver::objective(const Eigen::VectorXd& q, int age, const Eigen::
     hinges(collision_.distances(kin_, *other.collision, *other.kinematics),
            [&](const Distance&) { return config_.margin_robot_m; }, 1.0);
   }
+  for (const Cuboid& obstacle : env.obstacles) {
+    collision_.distances(kin_, obstacle, {0}, obstacle_distances_);
+    hinges(obstacle_distances_, [&](const Distance&) { return config_.margin_obstacle_m; }, 1.0);
+  }
 
   // Joint limits (hinge inside the limits) and homing.
   for (int j = 0; j < n; ++j) {

@@ -30,10 +30,12 @@ struct OtherRobot {
   const Kinematics* kinematics = nullptr;
 };
 
-/// What the robot must not touch besides the target: the table and other robots.
+/// What the robot must not touch besides the target: the table, other robots and the obstacles
+/// its perception found (the other objects on the table, each as its detected box).
 struct Environment {
   std::optional<Cuboid> table;
   std::vector<OtherRobot> robots;
+  std::vector<Cuboid> obstacles;
 };
 
 
@@ -125,6 +127,7 @@ class GraspObserver {
   std::vector<bool> hand_link_;
   std::vector<int> finger_links_;
   std::vector<GraspCandidate> candidates_;
+  std::vector<Distance> obstacle_distances_;  ///< scratch of the obstacle queries
   std::optional<int> best_;
   std::mt19937_64 rng_;
   int reseeds_ = 0;

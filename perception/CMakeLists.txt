@@ -6,6 +6,7 @@ add_library(thorgrasp_perception
   fast_gicp.cpp
   features.cpp
   fft_correlation.cpp
+  obstacle_map.cpp
   particle_tracker.cpp
   peak_refinement.cpp
   pcl_registration.cpp

@@ -6,6 +6,7 @@
 #include <array>
 #include <cmath>
 #include <cstdint>
+#include <functional>
 #include <limits>
 #include <opencv2/imgproc.hpp>
 #include <random>
@@ -150,12 +151,48 @@ struct TableFrame {
   }
 };
 
-/// A point above the table: world position, footprint on the table, height.
+/// A point above the table: world position, footprint on the table, height, depth along the
+/// camera's optical axis and its pixel's colour in the hue plane (see hue_plane).
 struct TablePoint {
   Eigen::Vector3d p_world;
   Eigen::Vector2d xy_m;
   double height_m = 0.0;
+  float depth_m = 0.0f;
+  Eigen::Vector2f colour_ab = Eigen::Vector2f::Zero();
 };
+
+/// Colour in the hue plane (8-bit units): a = R - (G + B) / 2, b = sqrt(3) / 2 (G - B). Its angle
+/// is the hue and its length the chroma; scaling the colour (matte shading) keeps the angle, adding
+/// white (a highlight) keeps the vector, so one object's faces share a hue however they are lit.
+Eigen::Vector2f hue_plane(const cv::Vec3b& bgr) {
+  const float b = bgr[0], g = bgr[1], r = bgr[2];
+  return {r - 0.5f * (g + b), 0.8660254f * (g - b)};
+}
+
+/// The points of every `stride`-th pixel more than config.min_height_m above the table, but for
+/// the `excluded` ones; colours from the frame's rgb where it matches the depth image.
+std::vector<TablePoint> points_above(const RgbdFrame& frame, const TablePlane& plane, const TableFrame& table,
+                                     const DetectionConfig& config,
+                                     const std::function<bool(const Eigen::Vector3d&)>& excluded) {
+  std::vector<TablePoint> above;
+  const cv::Mat& depth = frame.depth_m;
+  if (depth.empty() || depth.type() != CV_32FC1) return above;
+  const bool coloured = frame.rgb.type() == CV_8UC3 && frame.rgb.size() == depth.size();
+  const int step = std::max(1, config.pixel_stride);
+  for (int r = 0; r < depth.rows; r += step) {
+    const float* row = depth.ptr<float>(r);
+    for (int c = 0; c < depth.cols; c += step) {
+      if (!valid_depth(row[c])) continue;
+      const Eigen::Vector3d p = frame.camera.back_project_world(c, r, row[c]);
+      const double height_m = plane.height_m(p);
+      if (height_m <= config.min_height_m || (excluded && excluded(p))) continue;
+      TablePoint point{p, table.footprint(p), height_m, row[c], Eigen::Vector2f::Zero()};
+      if (coloured) point.colour_ab = hue_plane(frame.rgb.at<cv::Vec3b>(r, c));
+      above.push_back(point);
+    }
+  }
+  return above;
+}
 
 /// Integer cell of a footprint point in a grid of edge `cell_m`, offset by (dx, dy), packed into one key.
 std::int64_t cell_key(const Eigen::Vector2d& xy_m, double cell_m, int dx = 0, int dy = 0) {
@@ -210,6 +247,271 @@ std::vector<std::vector<int>> footprint_clusters(const std::vector<TablePoint>& 
     clusters.push_back(std::move(cluster));
   }
   return clusters;
+}
+
+/// One cell of a cluster's footprint height map.
+struct HeightCell {
+  float top_m = 0.0f;                                 ///< height of the cell's highest point
+  Eigen::Vector2f hue = Eigen::Vector2f::Zero();      ///< unit hue of its top-most points; zero: none
+  int region = -1;                                    ///< region of the growing, then its root
+  int next = -1;                                      ///< next cell of the same region (a linked list)
+  bool occupied = false;
+};
+
+/// A region of the height map while it is grown and folded.
+struct Region {
+  int parent = -1;      ///< -1 for a root, else the region it was folded into
+  int head = -1;        ///< first and last cell of its list
+  int tail = -1;
+  int cells = 0;
+  int interior = 0;     ///< cells whose 8 neighbours all lie in the region
+  Eigen::Vector2f hue_sum = Eigen::Vector2f::Zero();  ///< sum of its cells' unit hues
+  bool object = false;  ///< enough interior area to be an object of its own
+};
+
+/// Reused buffers of split_cluster (sized for the largest cluster so far).
+struct SplitWorkspace {
+  std::vector<HeightCell> cells;
+  std::vector<int> point_cell;  ///< cell of each point of the cluster
+  std::vector<int> queue;
+  std::vector<Region> regions;
+  std::vector<int> border;      ///< cell pairs shared with each region, while one region folds
+};
+
+/// The sample spacing at which a cell keeps at least one point: cells are this many spacings wide.
+constexpr double kCellPerSampleSpacing = 1.2;
+
+/// Unit hue of a hue-plane colour, zero when its chroma is below `min_chroma` (grey or dark).
+Eigen::Vector2f unit_hue(const Eigen::Vector2f& ab, float min_chroma) {
+  const float chroma = ab.norm();
+  return chroma >= min_chroma && chroma > 0.0f ? Eigen::Vector2f(ab / chroma) : Eigen::Vector2f::Zero();
+}
+
+/// Whether a unit hue (zero: none) and a region's summed hue agree within cos_step.
+bool hue_alike(const Eigen::Vector2f& hue, const Eigen::Vector2f& region_sum, float cos_step) {
+  const float norm = region_sum.norm();
+  if (hue.isZero() || norm < 1e-6f) return true;
+  return hue.dot(region_sum) >= cos_step * norm;
+}
+
+/// The objects of one footprint cluster, split on the height map of its footprint (see the header):
+/// region growing over 8-neighbour cells joined by small height steps and a like hue, folding of
+/// the regions with too little interior area into their neighbours, and the points of border cells
+/// given to the adjacent region they resemble most. One part, `cluster` as it is, when the cluster
+/// holds at most one object.
+std::vector<std::vector<int>> split_cluster(const std::vector<TablePoint>& points, const std::vector<int>& cluster,
+                                            double sample_spacing_per_depth, const DetectionConfig& config,
+                                            SplitWorkspace& ws) {
+  // Cell size: the setting, widened where the samples are sparser than it
+  float max_depth_m = 0.0f;
+  Eigen::Vector2d lo = points[cluster[0]].xy_m, hi = lo;
+  for (const int i : cluster) {
+    max_depth_m = std::max(max_depth_m, points[i].depth_m);
+    lo = lo.cwiseMin(points[i].xy_m);
+    hi = hi.cwiseMax(points[i].xy_m);
+  }
+  const double cell_m =
+      std::max(config.split_cell_m, kCellPerSampleSpacing * sample_spacing_per_depth * static_cast<double>(max_depth_m));
+  const int nx = static_cast<int>((hi.x() - lo.x()) / cell_m) + 1;
+  const int ny = static_cast<int>((hi.y() - lo.y()) / cell_m) + 1;
+  ws.cells.assign(static_cast<std::size_t>(nx) * ny, HeightCell{});
+  auto& cells = ws.cells;
+
+  // Top of each cell: its highest point
+  ws.point_cell.resize(cluster.size());
+  for (std::size_t k = 0; k < cluster.size(); ++k) {
+    const TablePoint& p = points[cluster[k]];
+    const int ix = std::min(nx - 1, static_cast<int>((p.xy_m.x() - lo.x()) / cell_m));
+    const int iy = std::min(ny - 1, static_cast<int>((p.xy_m.y() - lo.y()) / cell_m));
+    const int c = iy * nx + ix;
+    ws.point_cell[k] = c;
+    const auto h = static_cast<float>(p.height_m);
+    if (!cells[c].occupied || h > cells[c].top_m) cells[c].top_m = h;
+    cells[c].occupied = true;
+  }
+
+  // Hue of each cell: the mean colour of its top-most points (within a third of the height step
+  // of its top, so that a side face's colour under a rim does not mix in), when chromatic enough
+  const auto band_m = static_cast<float>(config.split_height_step_m / 3.0);
+  const auto min_chroma = static_cast<float>(config.split_min_chroma);
+  std::vector<int>& top_points = ws.queue;  // borrowed until the growing: top-most points per cell
+  top_points.assign(cells.size(), 0);
+  for (std::size_t k = 0; k < cluster.size(); ++k) {
+    const TablePoint& p = points[cluster[k]];
+    HeightCell& cell = cells[ws.point_cell[k]];
+    if (static_cast<float>(p.height_m) < cell.top_m - band_m) continue;
+    cell.hue += p.colour_ab;
+    ++top_points[ws.point_cell[k]];
+  }
+  for (std::size_t c = 0; c < cells.size(); ++c) {
+    if (!cells[c].occupied) continue;
+    cells[c].hue = unit_hue(cells[c].hue / static_cast<float>(top_points[c]), min_chroma);
+  }
+
+  // Region growing: 8-neighbours join when their tops differ less than the step and their hue
+  // agrees with the region's (compared with the region, not the neighbour, so that a chain of
+  // cells mixing two colours cannot carry one object's region into the other)
+  const auto step_m = static_cast<float>(config.split_height_step_m);
+  const auto cos_step = static_cast<float>(std::cos(config.split_hue_step_rad));
+  auto& regions = ws.regions;
+  regions.clear();
+  const auto neighbour = [&](int c, int dx, int dy) {
+    const int x = c % nx + dx, y = c / nx + dy;
+    return x < 0 || y < 0 || x >= nx || y >= ny || !cells[y * nx + x].occupied ? -1 : y * nx + x;
+  };
+  for (int seed = 0; seed < static_cast<int>(cells.size()); ++seed) {
+    if (!cells[seed].occupied || cells[seed].region >= 0) continue;
+    const int id = static_cast<int>(regions.size());
+    Region& region = regions.emplace_back();
+    ws.queue.assign(1, seed);
+    cells[seed].region = id;
+    for (std::size_t head = 0; head < ws.queue.size(); ++head) {
+      const int c = ws.queue[head];
+      region.hue_sum += cells[c].hue;
+      ++region.cells;
+      cells[c].next = region.head;  // prepend to the region's list
+      if (region.head < 0) region.tail = c;
+      region.head = c;
+      for (int dy = -1; dy <= 1; ++dy) {
+        for (int dx = -1; dx <= 1; ++dx) {
+          const int n = neighbour(c, dx, dy);
+          if (n < 0 || cells[n].region >= 0) continue;
+          if (std::abs(cells[n].top_m - cells[c].top_m) >= step_m) continue;
+          if (!hue_alike(cells[n].hue, region.hue_sum, cos_step)) continue;
+          cells[n].region = id;
+          ws.queue.push_back(n);
+        }
+      }
+    }
+  }
+  if (regions.size() < 2) return {cluster};
+
+  // Root of a region after folding (regions fold into roots only; folds are few)
+  const auto root = [&](int r) {
+    while (regions[r].parent >= 0) r = regions[r].parent;
+    return r;
+  };
+  // Interior area: cells whose 8 neighbours all lie in the same root region
+  const auto count_interior = [&](int r) {
+    int interior = 0;
+    for (int c = regions[r].head; c >= 0; c = cells[c].next) {
+      bool inside = true;
+      for (int dy = -1; dy <= 1 && inside; ++dy) {
+        for (int dx = -1; dx <= 1 && inside; ++dx) {
+          const int n = neighbour(c, dx, dy);
+          inside = n >= 0 && root(cells[n].region) == r;
+        }
+      }
+      interior += inside;
+    }
+    return interior;
+  };
+  const double cell_area_m2 = cell_m * cell_m;
+  int objects = 0;
+  for (int r = 0; r < static_cast<int>(regions.size()); ++r) {
+    regions[r].interior = count_interior(r);
+    regions[r].object = regions[r].interior * cell_area_m2 >= config.split_min_region_area_m2;
+    objects += regions[r].object;
+  }
+  if (objects < 2) return {cluster};
+
+  // Fold the smallest region that is no object into the root it shares the longest border with
+  // (or, isolated, the root of the nearest cell), until only objects remain
+  ws.border.assign(regions.size(), 0);
+  for (int roots = static_cast<int>(regions.size()); roots > 1;) {
+    int small = -1;
+    for (int r = 0; r < static_cast<int>(regions.size()); ++r) {
+      if (regions[r].parent < 0 && !regions[r].object && (small < 0 || regions[r].cells < regions[small].cells)) small = r;
+    }
+    if (small < 0) break;
+    int into = -1;
+    for (int c = regions[small].head; c >= 0; c = cells[c].next) {
+      for (int dy = -1; dy <= 1; ++dy) {
+        for (int dx = -1; dx <= 1; ++dx) {
+          const int n = neighbour(c, dx, dy);
+          if (n < 0) continue;
+          const int q = root(cells[n].region);
+          if (q == small) continue;
+          ++ws.border[q];
+          if (into < 0 || ws.border[q] > ws.border[into]) into = q;
+        }
+      }
+    }
+    std::fill(ws.border.begin(), ws.border.end(), 0);
+    if (into < 0) {
+      long best_sq = std::numeric_limits<long>::max();
+      for (int c = regions[small].head; c >= 0; c = cells[c].next) {
+        for (int n = 0; n < static_cast<int>(cells.size()); ++n) {
+          if (!cells[n].occupied || root(cells[n].region) == small) continue;
+          const long dx = n % nx - c % nx, dy = n / nx - c / nx;
+          if (dx * dx + dy * dy < best_sq) {
+            best_sq = dx * dx + dy * dy;
+            into = root(cells[n].region);
+          }
+        }
+      }
+    }
+    Region& target = regions[into];
+    Region& folded = regions[small];
+    folded.parent = into;
+    cells[target.tail].next = folded.head;  // splice the lists
+    target.tail = folded.tail;
+    target.cells += folded.cells;
+    target.hue_sum += folded.hue_sum;
+    --roots;
+    // Two fragments together may make an object
+    if (!target.object) {
+      target.interior = count_interior(into);
+      target.object = target.interior * cell_area_m2 >= config.split_min_region_area_m2;
+    }
+  }
+
+  // One part per remaining root, numbered in the order of the cluster's points
+  for (HeightCell& cell : cells) {
+    if (cell.occupied) cell.region = root(cell.region);
+  }
+  std::vector<int>& part_of_root = ws.border;  // reused: -1 until the root is met
+  std::fill(part_of_root.begin(), part_of_root.end(), -1);
+  std::vector<std::vector<int>> parts;
+  for (std::size_t k = 0; k < cluster.size(); ++k) {
+    const TablePoint& p = points[cluster[k]];
+    const int c = ws.point_cell[k];
+    int region = cells[c].region;
+
+    // A point of a border cell goes to the adjacent cell whose top is nearest its height, among
+    // those of a region of its hue when that is known
+    bool border = false;
+    for (int dy = -1; dy <= 1 && !border; ++dy) {
+      for (int dx = -1; dx <= 1 && !border; ++dx) {
+        const int n = neighbour(c, dx, dy);
+        border = n >= 0 && cells[n].region != region;
+      }
+    }
+    if (border) {
+      const Eigen::Vector2f hue = unit_hue(p.colour_ab, min_chroma);
+      float best_cost = std::numeric_limits<float>::infinity();
+      bool best_alike = false;
+      for (int dy = -1; dy <= 1; ++dy) {
+        for (int dx = -1; dx <= 1; ++dx) {
+          const int n = neighbour(c, dx, dy);
+          if (n < 0) continue;
+          const bool alike = hue_alike(hue, regions[cells[n].region].hue_sum, cos_step);
+          const float cost = std::abs(cells[n].top_m - static_cast<float>(p.height_m));
+          if ((alike && !best_alike) || (alike == best_alike && cost < best_cost)) {
+            best_cost = cost;
+            best_alike = alike;
+            region = cells[n].region;
+          }
+        }
+      }
+    }
+    if (part_of_root[region] < 0) {
+      part_of_root[region] = static_cast<int>(parts.size());
+      parts.emplace_back();
+    }
+    parts[part_of_root[region]].push_back(cluster[k]);
+  }
+  return parts;
 }
 
 /// Value at quantile `q` (0..1) of `values` (reordered).
@@ -289,23 +591,32 @@ std::optional<TablePlane> estimate_table_plane(const RgbdFrame& top_down, const 
 }
 
 std::vector<DetectedObject> detect_objects(const RgbdFrame& top_down, const DetectionConfig& config) {
+  return detect_objects(top_down, config, {});
+}
+
+std::vector<DetectedObject> detect_objects(const RgbdFrame& top_down, const DetectionConfig& config,
+                                           const std::function<bool(const Eigen::Vector3d& p_world)>& excluded) {
   // Table plane first: everything on or below it is background
   const auto plane = estimate_table_plane(top_down, config);
   if (!plane) return {};
 
-  // Points above the table by more than the minimum height, in table coordinates
+  // Points above the table by more than the minimum height, in table coordinates, but the excluded
   const TableFrame table(*plane);
-  std::vector<TablePoint> above;
-  for (const auto& p : back_project_all(top_down, config.pixel_stride)) {
-    const double height_m = plane->height_m(p);
-    if (height_m > config.min_height_m) above.push_back({p, table.footprint(p), height_m});
-  }
+  const std::vector<TablePoint> above = points_above(top_down, *plane, table, config, excluded);
 
-  // Cluster the footprints and fit one box per large enough cluster
+  // Cluster the footprints, split each into the objects that touch within it, and fit one box per
+  // large enough part
+  const double spacing_per_depth = std::max(1, config.pixel_stride) / top_down.camera.K.fx;
+  SplitWorkspace workspace;
   std::vector<DetectedObject> objects;
   for (const auto& cluster : footprint_clusters(above, config.cluster_distance_m)) {
     if (static_cast<int>(cluster.size()) < config.min_cluster_points) continue;
-    if (auto box = fit_box(above, cluster, table, config)) objects.push_back(std::move(*box));
+    const auto parts = config.split_touching ? split_cluster(above, cluster, spacing_per_depth, config, workspace)
+                                             : std::vector<std::vector<int>>{cluster};
+    for (const auto& part : parts) {
+      if (static_cast<int>(part.size()) < config.min_cluster_points) continue;
+      if (auto box = fit_box(above, part, table, config)) objects.push_back(std::move(*box));
+    }
   }
 
   // Largest first; ties keep the clustering order, which follows the image rows

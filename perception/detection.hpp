@@ -5,6 +5,16 @@
 // footprints (their projections onto the table), so that side faces seen at grazing angles stay
 // with their object; things stacked or hanging above one another form one cluster.
 //
+// Objects that touch, or stand closer than the cluster distance, share a footprint cluster; each
+// cluster is split on a height map of its footprint (cells of split_cell_m keeping the highest
+// point and the hue of the top-most points): neighbouring cells join while their tops differ less
+// than split_height_step_m and their hue stays within split_hue_step_rad of the region's, so a
+// lying cylinder's smoothly curved top stays whole while a step between two tops, or a change of
+// colour, parts them. Regions with too little interior area (a steep rim, the sparse side bands,
+// the cells along a border) fold into the neighbour they share the longest border with, and the
+// points of border cells go to the adjacent region they resemble most. Objects of the same height
+// (within the step) and of the same hue, or grey / dark ones (no hue), that touch stay one box.
+//
 // Box convention: z = table normal (up), x along the longer horizontal edge of the footprint,
 // y = z cross x (right-handed); the sign of x is chosen so that x points along +world x (yaw in
 // (-90, 90] degrees for a level table). T_world_box sits at the box centre; the box's bottom face
@@ -14,6 +24,7 @@
 
 #include <Eigen/Core>
 #include <cstdint>
+#include <functional>
 #include <optional>
 #include <opencv2/core/types.hpp>
 #include <vector>
@@ -43,6 +54,11 @@ std::optional<TablePlane> estimate_table_plane(const RgbdFrame& top_down, const 
 /// Objects standing on the table in the top-down frame, largest cluster first.
 /// Empty when no table plane is found.
 std::vector<DetectedObject> detect_objects(const RgbdFrame& top_down, const DetectionConfig& config = {});
+
+/// The same, without the points for which `excluded(p_world)` is true (the robots' own links, say):
+/// they are dropped before clustering and never join an object. An empty function excludes nothing.
+std::vector<DetectedObject> detect_objects(const RgbdFrame& top_down, const DetectionConfig& config,
+                                           const std::function<bool(const Eigen::Vector3d& p_world)>& excluded);
 
 /// Which detection is an object of edge lengths `size_m` last seen near `near_world`: its edge
 /// lengths, sorted (an object that fell over shows them in another order), each within

@@ -202,10 +202,31 @@ struct DetectionConfig {
   int min_cluster_points = 50;            ///< smaller clusters are noise
   double max_object_size_m = 0.4;         ///< clusters with a larger box edge are not objects
   double top_percentile = 0.98;           ///< box top = this height percentile of the cluster (robust to noise)
+  // Splitting a footprint cluster into the objects that touch within it (detection.cpp, split_cluster):
+  bool split_touching = true;             ///< false: one box per footprint cluster, touching objects merge
+  double split_cell_m = 0.004;            ///< height-map cell edge (m); never below 1.2 sample spacings
+  double split_height_step_m = 0.015;     ///< neighbouring cells whose tops differ more are different objects
+  double split_hue_step_rad = 0.5;        ///< a cell whose hue differs more from its region's is another object
+  double split_min_chroma = 20.0;         ///< colours of lower chroma (8-bit units) are grey or dark: no hue
+  double split_min_region_area_m2 = 2e-4;  ///< regions with less interior area fold into a neighbour
   // Re-detection while the tracker is lost (app/stage_track.cpp, match_detection):
   double redetect_interval_s = 0.5;       ///< the detection camera is read this often while lost; 0: never
   double match_size_tolerance = 0.25;     ///< a detection is the target when each sorted edge is this close (relative)
   double match_size_floor_m = 0.01;       ///< ... or this close (absolute), whichever is larger
+};
+
+/// The obstacle map (perception/obstacle_map.hpp): the other objects on the table, kept current
+/// from the detection camera's frames.
+struct ObstacleConfig {
+  bool enabled = true;                  ///< false: the controllers know only the target, the table and the robots
+  double self_padding_m = 0.02;         ///< depth points this near the robots' collision shapes are the robots' own
+  double target_margin_m = 0.01;        ///< a detection holding the target's centre, or centred in its box grown by this, is the target
+  double match_distance_m = 0.05;       ///< a detection this near (horizontally) a known obstacle, of a like size, updates it
+  double match_size_tolerance = 0.3;    ///< like size: each sorted edge within this share ...
+  double match_size_floor_m = 0.02;     ///< ... or this many metres
+  double free_depth_m = 0.02;           ///< a sample of an unseen obstacle's top seen this much (at most half its height) farther away: free there
+  double free_fraction = 0.5;           ///< more than this share of its samples free: the obstacle is gone
+  double part_margin_m = 0.01;          ///< a new detection centred in a known obstacle grown by this is a part of it
 };
 
 /// The settings of every tracker and of the detection, as a scene gives them.
@@ -213,6 +234,7 @@ struct TrackerConfig {
   ThorGicpConfig thor_gicp;     ///< "thor-gicp" (and "thor-gicp-pcl", which sets the PCL backend)
   ParticleFilterConfig particle;  ///< "particle"
   DetectionConfig detection;    ///< the top-down detection that starts every tracker
+  ObstacleConfig obstacles;     ///< the other objects, from the same camera
 };
 
 }  // namespace thorgrasp::perception

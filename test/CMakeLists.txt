@@ -8,7 +8,7 @@ set(THORGRASP_UNIT_TESTS
     robot_model_test kinematics_test observer_test ik_test backstepping_test carry_plan_test grasp_controller_test
     collision_model_test convex_hull_test world_test robot_description_test camera_model_test mesh_test renderer_test
     camera_noise_test scene_test scene_regressions_test features_test thor_memory_test siamese_tracker_test
-    registration_test target_mask_test detection_test particle_tracker_test thor_gicp_tracker_test)
+    registration_test target_mask_test detection_test obstacle_map_test particle_tracker_test thor_gicp_tracker_test)
 add_custom_target(unit_tests)
 
 # thorgrasp_add_test(<name> <source> <libraries...>): one GoogleTest executable registered with ctest.
@@ -56,6 +56,7 @@ thorgrasp_add_test(siamese_tracker_test perception/siamese_tracker_test.cpp thor
 thorgrasp_add_test(registration_test perception/registration_test.cpp thorgrasp_perception)
 thorgrasp_add_test(target_mask_test perception/target_mask_test.cpp thorgrasp_perception)
 thorgrasp_add_test(detection_test perception/detection_test.cpp thorgrasp_physics thorgrasp_perception opencv_imgproc)
+thorgrasp_add_test(obstacle_map_test perception/obstacle_map_test.cpp thorgrasp_physics thorgrasp_perception opencv_imgproc)
 thorgrasp_add_test(particle_tracker_test perception/particle_tracker_test.cpp thorgrasp_physics thorgrasp_perception)
 thorgrasp_add_test(thor_gicp_tracker_test perception/thor_gicp_tracker_test.cpp thorgrasp_scene thorgrasp_physics thorgrasp_perception)
 thorgrasp_add_test(bench_json_test app/bench_json_test.cpp nlohmann_json::nlohmann_json)

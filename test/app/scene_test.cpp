@@ -448,7 +448,7 @@ std::vector<BadScene> bad_scenes() {
       // Tracker settings: every key names a member of perception/tracker_config.hpp. Long key
       // lists: only their beginning is compared.
       {"UnknownTrackerKey", R"([{"op": "add", "path": "/tracker", "value": {"thor": {}}}])", "/tracker/thor",
-       "unknown key \"thor\"; allowed keys: thor_gicp, particle, detection"},
+       "unknown key \"thor\"; allowed keys: thor_gicp, particle, detection, obstacles"},
       {"TrackerNotAnObject", R"([{"op": "add", "path": "/tracker", "value": [1]}])", "/tracker",
        "expected an object, got an array"},
       {"UnknownThorKey", R"([{"op": "add", "path": "/tracker", "value": {"thor_gicp": {"thor": {"ltm_size": 5}}}}])",
@@ -533,7 +533,7 @@ std::vector<BadScene> bad_scenes() {
       {"RandomPointerToNothing",
        R"([{"op": "add", "path": "/random", "value": {"/objects/5/mass_kg": {"uniform": [0.1, 0.2]}}}])",
        "/random/~1objects~15~1mass_kg",
-       "expected a pointer to a number or an array of numbers in the scene, but nothing is at /objects/5/mass_kg"},
+       "expected a pointer to a value of the scene, but nothing is at /objects/5/mass_kg"},
       {"RandomPointerToString",
        R"([{"op": "add", "path": "/random", "value": {"/objects/0/name": {"uniform": [0.1, 0.2]}}}])",
        "/random/~1objects~10~1name",
@@ -555,7 +555,23 @@ std::vector<BadScene> bad_scenes() {
        "expected the lowest point's height above the table top (>= 0, \"on_table\": true), got -0.01"},
       {"RandomUnknownMode",
        R"([{"op": "add", "path": "/random", "value": {"/objects/0/mass_kg": {"normal": [0.3, 0.1]}}}])",
-       "/random/~1objects~10~1mass_kg/normal", "unknown key \"normal\"; allowed keys: uniform, add_uniform"},
+       "/random/~1objects~10~1mass_kg/normal", "unknown key \"normal\"; allowed keys: uniform, add_uniform, choice, count"},
+      {"RandomCountOfANumber",
+       R"([{"op": "add", "path": "/random", "value": {"/objects/0/mass_kg": {"count": [0, 1]}}}])",
+       "/random/~1objects~10~1mass_kg",
+       "expected a pointer to an array for \"count\", but /objects/0/mass_kg holds a number"},
+      {"RandomCountAboveTheArraysLength",
+       R"([{"op": "add", "path": "/random", "value": {"/objects": {"count": [1, 3]}}}])",
+       "/random/~1objects/count/1", "expected an integer in [0, 2], got 3"},
+      {"RandomCountLoAboveHi",
+       R"([{"op": "add", "path": "/random", "value": {"/objects": {"count": [2, 1]}}}])",
+       "/random/~1objects/count", "expected lo <= hi, got lo 2 > hi 1"},
+      {"RandomChoiceOfNothing",
+       R"([{"op": "add", "path": "/random", "value": {"/objects/1/shape": {"choice": []}}}])",
+       "/random/~1objects~11~1shape/choice", "expected a non-empty array of values to choose from"},
+      {"RandomCountOfNoObjects",
+       R"([{"op": "add", "path": "/random", "value": {"/objects": {"count": [0, 0]}}}])",
+       "/objects", "expected at least one object, got an empty array (value drawn by /random/~1objects with seed 1)"},
       {"RandomSampledValueInvalid",
        R"([{"op": "add", "path": "/random", "value": {"/objects/0/mass_kg": {"uniform": [-1.0, -0.5]}}}])",
        "/objects/0/mass_kg", "expected a number > 0, got -", true},
@@ -1179,6 +1195,44 @@ TEST_F(SceneFiles, WithoutRandomizeTheNominalValuesStayButTheSectionIsChecked) {
   } catch (const SceneError& error) {
     EXPECT_EQ(error.pointer(), "/random/~1objects~17~1mass_kg");
   }
+}
+
+// {"count": [lo, hi]} keeps the first n elements of an array, every n in [lo, hi] as likely;
+// ranges inside a dropped element draw nothing into the scene; {"choice": [...]} writes one of
+// its values (any JSON), each as likely, and the summary's record holds the count and the index.
+TEST_F(SceneFiles, RandomCountKeepsTheFirstElementsAndChoiceWritesOneOfItsValues) {
+  json document = base();
+  document["objects"].push_back(document["objects"][1]);
+  document["objects"][2]["name"] = "box2";
+  document["objects"][2]["pose"]["position"] = {0.3, -0.2, 0.05};
+  document["random"] = json::parse(R"({
+    "/objects": {"count": [1, 3]},
+    "/objects/2/mass_kg": {"uniform": [0.3, 0.4]},
+    "/objects/1/shape": {"choice": [{"box": {"size_m": [0.05, 0.06, 0.07]}}, {"sphere": {"radius_m": 0.03}}]}
+  })");
+  std::map<std::size_t, int> counts;
+  std::map<int, int> shapes;
+  for (std::uint64_t seed = 0; seed < 200; ++seed) {
+    const Scene scene = parse(document, seed);
+    ++counts[scene.objects.size()];
+    if (scene.objects.size() == 3) {
+      ASSERT_GE(scene.objects[2].mass_kg, 0.3);
+      ASSERT_LT(scene.objects[2].mass_kg, 0.4);
+    }
+    std::map<std::string, std::vector<double>> drawn(scene.sampled.begin(), scene.sampled.end());
+    ASSERT_EQ(drawn.at("/objects"), std::vector<double>{static_cast<double>(scene.objects.size())});
+    EXPECT_EQ(drawn.count("/objects/2/mass_kg"), scene.objects.size() == 3 ? 1u : 0u);
+    if (scene.objects.size() >= 2) {
+      const int index = static_cast<int>(drawn.at("/objects/1/shape").at(0));
+      ++shapes[index];
+      EXPECT_EQ(scene.objects[1].shape.kind, index == 0 ? physics::ShapeSpec::Kind::Box : physics::ShapeSpec::Kind::Sphere);
+    }
+  }
+  // Each count and each choice comes up (200 draws of 3 and of 2 equally likely outcomes).
+  EXPECT_EQ(counts.size(), 3u);
+  for (const auto& [n, times] : counts) EXPECT_GT(times, 40) << n;
+  EXPECT_EQ(shapes.size(), 2u);
+  for (const auto& [index, times] : shapes) EXPECT_GT(times, 40) << index;
 }
 
 TEST_F(SceneFiles, RandomUsesTheFileSeedUnlessOverridden) {

@@ -64,5 +64,35 @@ TEST(Backstepping, StepsBackFromAnObstacleOnTheStraightLineThenReachesTheGoal) {
   EXPECT_EQ(collisions, 0);
 }
 
+// The environment's obstacles block a step like the object does: a configuration whose hand is
+// inside an obstacle collides and names it, the same configuration without the obstacle does not.
+TEST(Backstepping, AnObstacleOfTheEnvironmentBlocksTheConfigurationsThatReachIt) {
+  const RobotModel model = load_urdf(kPandaUrdf);
+  BacksteppingController controller(model, Eigen::Isometry3d::Identity(), home());
+  Kinematics kin(model);
+  Eigen::VectorXd q(7);
+  q << 0.3, 0.3, 0.0, -2.0, 0.0, 2.3, 1.1;
+  kin.update(q);
+  Environment env;
+  Cuboid obstacle;
+  obstacle.T_world_box.translation() = kin.link_pose(model.link_index("panda_hand")).translation();
+  obstacle.half_extents_m = Eigen::Vector3d(0.03, 0.03, 0.03);
+  EXPECT_FALSE(controller.collides(q, nullptr, env));
+  env.obstacles.push_back(obstacle);
+  EXPECT_TRUE(controller.collides(q, nullptr, env));
+  // Home is far from it; the way out points away from it.
+  EXPECT_FALSE(controller.collides(home(), nullptr, env));
+  const Eigen::VectorXd away = controller.clearance_gradient(q, nullptr, env);
+  ASSERT_GT(away.norm(), 0.0);
+  const CollisionModel collision(model);
+  const auto nearest_m = [&](const Eigen::VectorXd& at) {
+    kin.update(at);
+    double d_min = 1e9;
+    for (const Distance& d : collision.distances(kin, obstacle, {0})) d_min = std::min(d_min, d.distance_m);
+    return d_min;
+  };
+  EXPECT_GT(nearest_m(q + 1e-3 * away.normalized()), nearest_m(q));
+}
+
 }  // namespace
 }  // namespace thorgrasp::grasp

@@ -28,6 +28,7 @@ CarryRequest carry_request(const RobotModel& model, const Eigen::Vector3d& move_
                  std::nullopt,
                  {},
                  {},
+                 {},
                  PoseIkConfig{},
                  0.01,
                  0.05,

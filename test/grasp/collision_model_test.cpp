@@ -674,5 +674,85 @@ TEST_F(PandaCollision, RobotRobotDistancesEqualBullet) {
   RecordProperty("penetrating_pairs", penetrating);
 }
 
+// ---- The self-filter ----
+
+// A point is near a shape exactly when its distance to the shape is within the padding (the exact
+// distance: shape_distance to a sphere of radius 0 at the point); a hull's face-plane test never
+// misses a near point and takes far ones only within its corners' reach.
+void expect_near_shape_is_the_distance(const Shape& shape, std::mt19937_64& rng, bool exact) {
+  std::uniform_real_distribution<double> u(-0.2, 0.2);
+  const double padding_m = 0.02;
+  Shape point;
+  point.kind = Shape::Kind::Sphere;
+  const Isometry3d T_world_shape = random_pose(rng, 0.05);
+  int near = 0, far = 0;
+  for (int i = 0; i < 3000; ++i) {
+    const Vector3d p(u(rng), u(rng), u(rng));
+    Isometry3d T_point = Isometry3d::Identity();
+    T_point.translation() = p;
+    const double distance_m = shape_distance(shape, T_world_shape, point, T_point).distance_m;
+    if (std::abs(distance_m - padding_m) < 1e-9) continue;
+    const bool is_near = near_shape(shape, T_world_shape, p, padding_m);
+    if (distance_m <= padding_m) {
+      EXPECT_TRUE(is_near) << "distance " << distance_m;
+      ++near;
+    } else if (exact) {
+      EXPECT_FALSE(is_near) << "distance " << distance_m;
+      ++far;
+    } else if (is_near) {
+      // A corner's reach: within padding * sqrt(3) of the grown hull's surface.
+      EXPECT_LT(distance_m, padding_m * std::sqrt(3.0) + shape.radius_m);
+    }
+  }
+  EXPECT_GT(near, 50);
+  if (exact) EXPECT_GT(far, 50);
+}
+
+TEST(SelfFilter, ANearPointIsOneWithinThePaddingOfTheShape) {
+  std::mt19937_64 rng(61);
+  for (const Shape::Kind kind : kKinds) {
+    SCOPED_TRACE(name(kind));
+    expect_near_shape_is_the_distance(random_shape(kind, rng), rng, true);
+  }
+  std::vector<Vector3d> vertices;
+  std::uniform_real_distribution<double> v(-0.06, 0.06);
+  for (int i = 0; i < 40; ++i) vertices.emplace_back(v(rng), v(rng), v(rng));
+  Shape hull;
+  hull.kind = Shape::Kind::Hull;
+  hull.hull = std::make_shared<const ConvexHull>(convex_hull(vertices));
+  hull.radius_m = 0.003;
+  SCOPED_TRACE("hull");
+  expect_near_shape_is_the_distance(hull, rng, false);
+}
+
+// The filter takes a point exactly when a shape of the robot at its configuration is near it, and
+// the points on the links' shapes (their origins) are the robot's at every configuration.
+TEST_F(PandaCollision, TheSelfFilterTakesThePointsNearTheRobotsShapes) {
+  std::mt19937_64 rng(62);
+  const double padding_m = 0.02;
+  SelfFilter filter(collision, padding_m);
+  Kinematics kin(model);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  int taken = 0, left = 0;
+  for (int trial = 0; trial < 5; ++trial) {
+    kin.update(random_q(model, rng));
+    filter.update(kin);
+    for (std::size_t i = 0; i < collision.shapes().size(); ++i) {
+      EXPECT_TRUE(filter.contains(collision.shape_pose(kin, static_cast<int>(i)).translation())) << i;
+    }
+    for (int k = 0; k < 4000; ++k) {
+      const Vector3d p(0.6 * u(rng), 0.6 * u(rng), 0.45 + 0.45 * u(rng));
+      bool expected = false;
+      for (std::size_t i = 0; i < collision.shapes().size() && !expected; ++i) {
+        expected = near_shape(collision.shapes()[i], collision.shape_pose(kin, static_cast<int>(i)), p, padding_m);
+      }
+      EXPECT_EQ(filter.contains(p), expected) << p.transpose();
+      (expected ? taken : left)++;
+    }
+  }
+  EXPECT_GT(taken, 100);
+  EXPECT_GT(left, 10000);
+}
+
 }  // namespace
 }  // namespace thorgrasp::grasp

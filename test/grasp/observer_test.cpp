@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <random>
 
 #include "grasp_test_support.hpp"
@@ -231,6 +232,35 @@ TEST(Observer, AWideObjectHasNoFeasibleGrasp) {
   for (int tick = 0; tick < 200; ++tick) observer.update(home(), box, table_environment());
   EXPECT_FALSE(observer.best().has_value());
   for (const GraspCandidate& c : observer.candidates()) EXPECT_FALSE(c.feasible);
+}
+
+// An obstacle standing beside the box on one side of its narrow axis: the candidates close across
+// the free axis and keep every link the observer's margin away from the obstacle.
+TEST(Observer, CandidatesKeepTheirMarginFromAnObstacleBesideTheBox) {
+  const RobotModel model = load_urdf(kPandaUrdf);
+  const ObserverConfig config;
+  const TrackedCuboid box = standing_box(0.5, 0.0, 0.0, {0.05, 0.05, 0.12});
+  Environment env = table_environment();
+  // A bottle-sized box 9 cm beside the target (towards +y), taller than it.
+  Cuboid obstacle;
+  obstacle.T_world_box.translation() = Eigen::Vector3d(0.5, 0.09, 0.09);
+  obstacle.half_extents_m = Eigen::Vector3d(0.03, 0.03, 0.09);
+  env.obstacles.push_back(obstacle);
+  GraspObserver observer(model, Eigen::Isometry3d::Identity(), home(), config);
+  for (int tick = 0; tick < 300; ++tick) observer.update(home(), box, env);
+
+  ASSERT_TRUE(observer.best().has_value());
+  const GraspCandidate& best = observer.candidates()[static_cast<std::size_t>(*observer.best())];
+  EXPECT_TRUE(best.usable());
+  // The best candidate's links against the obstacle: nearer than the margin only by the hinge's give.
+  Kinematics kin(model);
+  kin.update(best.q);
+  double nearest_m = std::numeric_limits<double>::infinity();
+  for (const Distance& d : observer.collision_model().distances(kin, obstacle, {0})) nearest_m = std::min(nearest_m, d.distance_m);
+  EXPECT_GT(nearest_m, 0.0) << "a link touches the obstacle";
+  EXPECT_GT(nearest_m, config.margin_obstacle_m - 0.005);
+  // The fingers do not close towards the obstacle: the closing axis is world x, the free one.
+  EXPECT_GT(std::abs(best.T_world_tcp.linear().col(1).x()), std::cos(15.0 * M_PI / 180.0));
 }
 
 }  // namespace

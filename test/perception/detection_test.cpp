@@ -7,6 +7,9 @@
 #include <cmath>
 #include <numbers>
 #include <random>
+#include <sstream>
+#include <string>
+#include <utility>
 #include <vector>
 
 #include "physics/camera_noise.hpp"
@@ -16,7 +19,9 @@ namespace thorgrasp::perception {
 namespace {
 
 using test_support::kTableZ;
+using test_support::kRed;
 using test_support::top_down_camera;
+using test_support::TrueObject;
 
 constexpr double kDeg = std::numbers::pi / 180.0;
 
@@ -36,21 +41,12 @@ CameraModel side_camera() {
   return camera;
 }
 
-// An object standing on the table: mesh, footprint yaw and position, true box
-struct TrueObject {
-  int mesh = -1;
-  Eigen::Vector3d size_m;  // bounding box edge lengths
-  double yaw_rad = 0.0;
-  Eigen::Vector2d xy_m;
-  std::int32_t id = 2;
+// Render colours of distinct hues (about 40 degrees and more apart)
+const Eigen::Vector3f kYellow{0.8f, 0.7f, 0.2f};
+const Eigen::Vector3f kGreen{0.2f, 0.7f, 0.3f};
+const Eigen::Vector3f kBlue{0.2f, 0.3f, 0.8f};
+const Eigen::Vector3f kMagenta{0.8f, 0.2f, 0.7f};
 
-  Pose T_world_object() const {
-    Pose T = Pose::Identity();
-    T.linear() = Eigen::AngleAxisd(yaw_rad, Eigen::Vector3d::UnitZ()).toRotationMatrix();
-    T.translation() = Eigen::Vector3d(xy_m.x(), xy_m.y(), kTableZ + 0.5 * size_m.z());
-    return T;
-  }
-};
 
 // The rendered table (test/perception/rendered_table.hpp) and the objects of one test
 class DetectionTest : public ::testing::Test {
@@ -59,14 +55,25 @@ class DetectionTest : public ::testing::Test {
     return {table_.add_mesh(physics::make_box(size_m)), size_m, yaw_rad, xy_m, id};
   }
   TrueObject add_cylinder(double radius_m, double height_m, const Eigen::Vector2d& xy_m, std::int32_t id = 2) {
-    return {table_.add_mesh(physics::make_cylinder(radius_m, height_m)),
-            {2.0 * radius_m, 2.0 * radius_m, height_m}, 0.0, xy_m, id};
+    TrueObject object{table_.add_mesh(physics::make_cylinder(radius_m, height_m)),
+                      {2.0 * radius_m, 2.0 * radius_m, height_m}, 0.0, xy_m, id};
+    object.standing_cylinder = true;
+    return object;
+  }
+  // A cylinder lying on its side, its axis along the box's y (horizontal, yawed by yaw_rad)
+  TrueObject add_lying_cylinder(double radius_m, double length_m, double yaw_rad, const Eigen::Vector2d& xy_m,
+                                std::int32_t id = 2) {
+    TrueObject object{table_.add_mesh(physics::make_cylinder(radius_m, length_m)),
+                      {2.0 * radius_m, length_m, 2.0 * radius_m}, yaw_rad, xy_m, id};
+    object.R_box_mesh = Eigen::AngleAxisd(0.5 * std::numbers::pi, Eigen::Vector3d::UnitX()).toRotationMatrix();
+    return object;
   }
 
+  // Renders the objects, each in its own colour
   physics::RenderOutput render(const CameraModel& camera, const std::vector<TrueObject>& objects) {
     std::vector<physics::DrawItem> items;
     for (const auto& object : objects) {
-      items.push_back(test_support::object_item(object.mesh, object.T_world_object(), {0.8f, 0.3f, 0.2f}, object.id));
+      items.push_back(test_support::object_item(object.mesh, object.T_world_object(), object.colour_rgb, object.id));
     }
     return table_.render(camera, items);
   }
@@ -272,6 +279,244 @@ TEST_F(DetectionTest, ProjectedBoxContainsTheObjectInASideCamera) {
   EXPECT_GE(rect.y, y0 - kTightPx);
   EXPECT_LE(rect.x + rect.width, x1 + kTightPx);
   EXPECT_LE(rect.y + rect.height, y1 + kTightPx);
+}
+
+// Describes the detections for failure messages
+std::string describe(const std::vector<DetectedObject>& detected) {
+  std::ostringstream out;
+  for (const auto& d : detected) {
+    out << "\n  centre " << d.T_world_box.translation().transpose() << " size " << d.size_m.transpose() << " ("
+        << d.points_world.size() << " points)";
+  }
+  return out.str();
+}
+
+// One detection per true object: as many detections as objects (none split), each object's
+// nearest detection its own (none merged), centres and sorted edges within the tolerances
+void expect_one_box_each(const std::vector<DetectedObject>& detected, const std::vector<TrueObject>& truths,
+                         double centre_tol_m, double size_tol_m) {
+  ASSERT_EQ(detected.size(), truths.size()) << describe(detected);
+  std::vector<int> claimed(detected.size(), 0);
+  for (std::size_t t = 0; t < truths.size(); ++t) {
+    SCOPED_TRACE("object " + std::to_string(t) + describe(detected));
+    const TrueObject& truth = truths[t];
+    const Eigen::Vector3d c = truth.T_world_box().translation();
+    std::size_t nearest = 0;
+    for (std::size_t i = 1; i < detected.size(); ++i) {
+      if ((detected[i].T_world_box.translation() - c).norm() < (detected[nearest].T_world_box.translation() - c).norm())
+        nearest = i;
+    }
+    ++claimed[nearest];
+    const DetectedObject& d = detected[nearest];
+    EXPECT_LT((d.T_world_box.translation() - c).norm(), centre_tol_m) << "true centre " << c.transpose();
+    EXPECT_NEAR(d.size_m.x(), std::max(truth.size_m.x(), truth.size_m.y()), size_tol_m);
+    EXPECT_NEAR(d.size_m.y(), std::min(truth.size_m.x(), truth.size_m.y()), size_tol_m);
+    EXPECT_NEAR(d.size_m.z(), truth.size_m.z(), size_tol_m);
+  }
+  for (std::size_t i = 0; i < detected.size(); ++i) EXPECT_EQ(claimed[i], 1) << "detection " << i << describe(detected);
+}
+
+// A point at `along_m` along a yawed footprint's x axis from `xy_m`
+Eigen::Vector2d along_yaw(const Eigen::Vector2d& xy_m, double yaw_rad, double along_x_m, double along_y_m) {
+  return xy_m + Eigen::Rotation2Dd(yaw_rad) * Eigen::Vector2d(along_x_m, along_y_m);
+}
+
+// The layouts of touching or near objects, with their true boxes (colours differ unless named)
+class TouchingObjectsTest : public DetectionTest {
+ protected:
+  // A Pringles-like can (r 3.7 cm, h 23 cm) standing `gap_m` in front of a cereal box (19 x 7 x 27 cm)
+  std::vector<TrueObject> can_before_cereal_box(double gap_m) {
+    TrueObject box = add_box({0.19, 0.07, 0.27}, 0.0, {0.02, 0.06}, 2);
+    box.colour_rgb = kBlue;
+    TrueObject can = add_cylinder(0.037, 0.23, {0.05, 0.06 - 0.035 - gap_m - 0.037}, 3);
+    can.colour_rgb = kRed;
+    return {box, can};
+  }
+  // Two 8 x 6 cm boxes end to end, 12 and 7 cm tall, of one colour
+  std::vector<TrueObject> boxes_of_two_heights() {
+    const double yaw = 20.0 * kDeg;
+    const Eigen::Vector2d xy(-0.03, 0.02);
+    TrueObject tall = add_box({0.08, 0.06, 0.12}, yaw, xy, 2);
+    TrueObject low = add_box({0.08, 0.06, 0.07}, yaw, along_yaw(xy, yaw, 0.08, 0.0), 3);
+    tall.colour_rgb = low.colour_rgb = kGreen;
+    return {tall, low};
+  }
+  // Two 8 x 6 x 10 cm boxes side by side, red and green
+  std::vector<TrueObject> boxes_of_two_colours() {
+    const double yaw = -15.0 * kDeg;
+    const Eigen::Vector2d xy(0.02, -0.03);
+    TrueObject red = add_box({0.08, 0.06, 0.10}, yaw, xy, 2);
+    TrueObject green = add_box({0.08, 0.06, 0.10}, yaw, along_yaw(xy, yaw, 0.0, 0.06), 3);
+    red.colour_rgb = kRed;
+    green.colour_rgb = kGreen;
+    return {red, green};
+  }
+  // A cylinder (r 3.7 cm, 15 cm long) lying on its side, a 6 x 6 x 10 cm box touching its flank
+  std::vector<TrueObject> lying_cylinder_beside_box() {
+    const double yaw = 30.0 * kDeg;
+    const Eigen::Vector2d xy(-0.02, -0.01);
+    TrueObject roll = add_lying_cylinder(0.037, 0.15, yaw, xy, 2);
+    roll.colour_rgb = kYellow;
+    TrueObject box = add_box({0.06, 0.06, 0.10}, yaw, along_yaw(xy, yaw, 0.037 + 0.03, 0.0), 3);
+    box.colour_rgb = kBlue;
+    return {roll, box};
+  }
+};
+
+// A can 2 cm, 3 mm and 0 mm in front of a cereal box: two boxes, each to 5 mm
+TEST_F(TouchingObjectsTest, CanInFrontOfACerealBoxIsAnObjectOfItsOwn) {
+  for (const double gap_m : {0.02, 0.003, 0.0}) {
+    SCOPED_TRACE(gap_m);
+    const auto layout = can_before_cereal_box(gap_m);
+    expect_one_box_each(detect_objects(render(top_down_camera(), layout).frame), layout, 0.005, 0.005);
+  }
+}
+
+// Touching boxes of one colour part at the 5 cm step between their tops
+TEST_F(TouchingObjectsTest, TouchingBoxesOfDifferentHeightsPart) {
+  const auto layout = boxes_of_two_heights();
+  expect_one_box_each(detect_objects(render(top_down_camera(), layout).frame), layout, 0.005, 0.005);
+}
+
+// Touching boxes of one height part at the change of colour
+TEST_F(TouchingObjectsTest, TouchingBoxesOfDifferentColoursPart) {
+  const auto layout = boxes_of_two_colours();
+  expect_one_box_each(detect_objects(render(top_down_camera(), layout).frame), layout, 0.005, 0.005);
+}
+
+// A lying cylinder (tops 0 to 7.4 cm across its width) stays one object beside the box it touches
+TEST_F(TouchingObjectsTest, LyingCylinderStaysWholeBesideATouchingBox) {
+  const auto layout = lying_cylinder_beside_box();
+  expect_one_box_each(detect_objects(render(top_down_camera(), layout).frame), layout, 0.005, 0.005);
+}
+
+// With the split turned off, touching objects are one footprint cluster: one box (the old behaviour)
+TEST_F(TouchingObjectsTest, WithoutTheSplitTouchingObjectsMerge) {
+  DetectionConfig config;
+  config.split_touching = false;
+  EXPECT_EQ(detect_objects(render(top_down_camera(), can_before_cereal_box(0.0)).frame, config).size(), 1u);
+}
+
+// Depth noise (sigma = 0.0015 z^2, edge dropout at depth steps) splits or merges nothing, and the
+// boxes keep the noise-free tolerances (the 98th-percentile top rises by 2 to 3 mm with the noise)
+TEST_F(TouchingObjectsTest, NoisyDepthSplitsAndMergesNothing) {
+  physics::NoiseModel noise;
+  noise.enabled = true;
+  noise.depth_sigma_k_per_m = 0.0015;
+  const std::vector<std::vector<TrueObject>> layouts = {can_before_cereal_box(0.02), can_before_cereal_box(0.003),
+                                                        can_before_cereal_box(0.0), boxes_of_two_heights(),
+                                                        boxes_of_two_colours(), lying_cylinder_beside_box()};
+  for (std::size_t l = 0; l < layouts.size(); ++l) {
+    for (const std::uint64_t seed : {1u, 2u, 3u}) {
+      SCOPED_TRACE("layout " + std::to_string(l) + " seed " + std::to_string(seed));
+      std::mt19937_64 rng(seed);
+      auto out = render(top_down_camera(), layouts[l]);
+      physics::apply_noise(noise, out.frame, rng);
+      expect_one_box_each(detect_objects(out.frame), layouts[l], 0.005, 0.005);
+    }
+  }
+}
+
+// Footprint of an object as a convex polygon (a cylinder standing: its mesh's 48-gon)
+std::vector<Eigen::Vector2d> footprint_polygon(const TrueObject& object) {
+  std::vector<Eigen::Vector2d> corners;
+  const Eigen::Rotation2Dd R(object.yaw_rad);
+  if (object.standing_cylinder) {
+    for (int k = 0; k < 48; ++k) {
+      const double a = 2.0 * std::numbers::pi * k / 48.0;
+      corners.push_back(object.xy_m + 0.5 * object.size_m.x() * Eigen::Vector2d(std::cos(a), std::sin(a)));
+    }
+    return corners;
+  }
+  for (const auto& [sx, sy] : {std::pair{-1, -1}, {1, -1}, {1, 1}, {-1, 1}}) {
+    corners.push_back(object.xy_m + R * Eigen::Vector2d(0.5 * sx * object.size_m.x(), 0.5 * sy * object.size_m.y()));
+  }
+  return corners;
+}
+
+// Whether two convex polygons overlap (no separating axis among their edge normals)
+bool overlap(const std::vector<Eigen::Vector2d>& a, const std::vector<Eigen::Vector2d>& b) {
+  for (const auto* poly : {&a, &b}) {
+    for (std::size_t i = 0; i < poly->size(); ++i) {
+      const Eigen::Vector2d edge = (*poly)[(i + 1) % poly->size()] - (*poly)[i];
+      const Eigen::Vector2d n(-edge.y(), edge.x());
+      double a0 = 1e9, a1 = -1e9, b0 = 1e9, b1 = -1e9;
+      for (const auto& p : a) a0 = std::min(a0, n.dot(p)), a1 = std::max(a1, n.dot(p));
+      for (const auto& p : b) b0 = std::min(b0, n.dot(p)), b1 = std::max(b1, n.dot(p));
+      if (a1 <= b0 || b1 <= a0) return false;
+    }
+  }
+  return true;
+}
+
+// Five objects of different shapes and colours at random yaws (fixed seed), each placed against
+// an earlier one: touching, but for one 4 mm apart. One box each, to 5 mm.
+TEST_F(TouchingObjectsTest, ClusterOfFiveObjectsAtRandomPoses) {
+  std::mt19937_64 rng(7);
+  std::uniform_real_distribution<double> turn(-std::numbers::pi, std::numbers::pi);
+  std::vector<TrueObject> objects = {add_box({0.19, 0.07, 0.27}, 0.0, {0.0, 0.0}, 2),
+                                     add_cylinder(0.037, 0.23, {0.0, 0.0}, 3),
+                                     add_box({0.05, 0.05, 0.05}, 0.0, {0.0, 0.0}, 4),
+                                     add_lying_cylinder(0.03, 0.12, 0.0, {0.0, 0.0}, 5),
+                                     add_box({0.12, 0.09, 0.04}, 0.0, {0.0, 0.0}, 6)};
+  const std::vector<Eigen::Vector3f> colours = {kRed, kYellow, kGreen, kBlue, kMagenta};
+  const std::vector<double> gaps_m = {0.0, 0.0, 0.0, 0.004, 0.0};
+  for (std::size_t k = 0; k < objects.size(); ++k) {
+    TrueObject& o = objects[k];
+    o.colour_rgb = colours[k];
+    o.yaw_rad = turn(rng);
+    if (k == 0) continue;
+    // Against a random earlier object, from a random direction: the contact distance by bisection
+    for (int attempt = 0;; ++attempt) {
+      ASSERT_LT(attempt, 1000) << "no placement found";
+      const std::size_t j = std::uniform_int_distribution<std::size_t>(0, k - 1)(rng);
+      const Eigen::Vector2d dir = Eigen::Rotation2Dd(turn(rng)) * Eigen::Vector2d::UnitX();
+      double lo = 0.0, hi = 0.5;
+      for (int it = 0; it < 40; ++it) {
+        o.xy_m = objects[j].xy_m + 0.5 * (lo + hi) * dir;
+        (overlap(footprint_polygon(o), footprint_polygon(objects[j])) ? lo : hi) = 0.5 * (lo + hi);
+      }
+      o.xy_m = objects[j].xy_m + (hi + gaps_m[k]) * dir;
+      bool free = o.xy_m.norm() < 0.17;
+      for (std::size_t i = 0; i < k && free; ++i) free = !overlap(footprint_polygon(o), footprint_polygon(objects[i]));
+      if (free) break;
+    }
+  }
+  const auto frame = render(top_down_camera(), objects).frame;
+  expect_one_box_each(detect_objects(frame), objects, 0.005, 0.005);
+
+  // They do touch: without the split the footprint clusters merge them
+  DetectionConfig unsplit;
+  unsplit.split_touching = false;
+  EXPECT_LT(detect_objects(frame, unsplit).size(), 3u);
+}
+
+// Excluded points never join an object: excluding one of two objects leaves the other alone, and
+// excluding nothing gives the two-argument result exactly
+TEST_F(DetectionTest, ExcludedPointsJoinNoObject) {
+  const TrueObject a = add_box({0.05, 0.05, 0.15}, 10.0 * kDeg, {0.10, 0.08}, 2);
+  const TrueObject b = add_box({0.06, 0.04, 0.08}, -40.0 * kDeg, {-0.08, -0.10}, 3);
+  const auto frame = render(top_down_camera(), {a, b}).frame;
+
+  // Everything inside b's box grown by 1 cm is the robot's own
+  const Pose T_box_world = b.T_world_box().inverse();
+  const auto in_b = [&](const Eigen::Vector3d& p_world) {
+    return ((T_box_world * p_world).cwiseAbs() - 0.5 * b.size_m).maxCoeff() < 0.01;
+  };
+  const auto objects = detect_objects(frame, DetectionConfig{}, in_b);
+  ASSERT_EQ(objects.size(), 1u);
+  expect_matches(objects[0], a, 0.003, 0.004, 2.0 * kDeg, 90.0 * kDeg);
+  for (const auto& p : objects[0].points_world) EXPECT_FALSE(in_b(p));
+
+  // An empty filter changes nothing
+  const auto plain = detect_objects(frame, DetectionConfig{});
+  const auto unfiltered = detect_objects(frame, DetectionConfig{}, {});
+  ASSERT_EQ(plain.size(), unfiltered.size());
+  for (std::size_t i = 0; i < plain.size(); ++i) {
+    EXPECT_EQ(plain[i].size_m, unfiltered[i].size_m);
+    EXPECT_TRUE(plain[i].T_world_box.isApprox(unfiltered[i].T_world_box, 0.0));
+    EXPECT_EQ(plain[i].points_world.size(), unfiltered[i].points_world.size());
+  }
 }
 
 // project_box: a box in front of the camera projects to its corners' bounds; one behind is empty;

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "perception/camera_model.hpp"
+#include "perception/obstacle_map.hpp"
 #include "physics/mesh.hpp"
 #include "physics/renderer.hpp"
 
@@ -15,6 +16,40 @@ namespace thorgrasp::perception::test_support {
 
 inline constexpr double kTableZ = 0.25;          ///< table top height (m), not 0 so that plane offsets matter
 inline constexpr std::int32_t kTableId = 1;      ///< the table's segment id
+
+inline const Eigen::Vector3f kRed{0.8f, 0.3f, 0.2f};  ///< the objects' colour unless a test gives another
+
+/// An object on the table: mesh, footprint yaw and position, true box. The mesh is first turned by
+/// R_box_mesh (a box or a cylinder laid on its side), and size_m is its box in the yawed frame (z up).
+struct TrueObject {
+  int mesh = -1;
+  Eigen::Vector3d size_m;  ///< bounding box edge lengths
+  double yaw_rad = 0.0;
+  Eigen::Vector2d xy_m;
+  std::int32_t id = 2;
+  Eigen::Vector3f colour_rgb = kRed;
+  Eigen::Matrix3d R_box_mesh = Eigen::Matrix3d::Identity();
+  bool standing_cylinder = false;  ///< its footprint is its mesh's 48-gon, not its box
+
+  Pose T_world_box() const {
+    Pose T = Pose::Identity();
+    T.linear() = Eigen::AngleAxisd(yaw_rad, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+    T.translation() = Eigen::Vector3d(xy_m.x(), xy_m.y(), kTableZ + 0.5 * size_m.z());
+    return T;
+  }
+  Pose T_world_object() const {
+    Pose T = T_world_box();
+    T.linear() = T.linear() * R_box_mesh;
+    return T;
+  }
+  OrientedBox box() const { return {T_world_box(), size_m}; }
+  /// The same object moved on the table by `delta_m`.
+  TrueObject moved(const Eigen::Vector2d& delta_m) const {
+    TrueObject object = *this;
+    object.xy_m += delta_m;
+    return object;
+  }
+};
 
 /// A camera 1 m above the table looking straight down, image right along world -y.
 inline CameraModel top_down_camera() {

@@ -1,0 +1,53 @@
+// The obstacles stage: the other objects on the table, from the detection camera at its rate.
+#include <chrono>
+
+#include "app/metrics.hpp"
+#include "app/stages.hpp"
+#include "perception/detection.hpp"
+
+namespace thorgrasp::app {
+
+bool keeps_obstacles(const EpisodeModel& model) {
+  return model.scene.tracker.obstacles.enabled && !model.controlled.empty() &&
+         model.scene.camera_with_role(physics::CameraSpec::Role::Detection) != nullptr;
+}
+
+ObstacleState make_obstacle_state(const EpisodeModel& model, const RobotsInView& robots, std::uint64_t seed) {
+  ObstacleState state;
+  state.map = perception::ObstacleMap(model.scene.tracker.obstacles);
+  for (const grasp::CollisionModel& collision : robots.collision)
+    state.self_filters.emplace_back(collision, model.scene.tracker.obstacles.self_padding_m);
+  state.rng.seed(seed * 0x9E3779B97F4A7C15ull + 37);
+  return state;
+}
+
+bool obstacles_due(const ObstacleState& state, double t_s) { return t_s >= state.next_s - 1e-9; }
+
+void perceive_obstacles(ObstacleState& state, const EpisodeModel& model, const physics::World& world,
+                        physics::WorldView& view, const RobotsInView& robots,
+                        const std::optional<perception::OrientedBox>& target, double t_s) {
+  const auto start = std::chrono::steady_clock::now();
+  const physics::CameraSpec& camera = *model.scene.camera_with_role(physics::CameraSpec::Role::Detection);
+  state.next_s += 1.0 / camera.rate_hz;
+  const physics::RenderOutput top = view.render(camera, world, state.rng);
+
+  // The robots' own links as their measured joint angles place them.
+  for (std::size_t r = 0; r < state.self_filters.size(); ++r) state.self_filters[r].update(robots.kinematics[r]);
+  const auto robots_own = [&](const Eigen::Vector3d& p_world) {
+    for (const grasp::SelfFilter& filter : state.self_filters) {
+      if (filter.contains(p_world)) return true;
+    }
+    return false;
+  };
+  const std::vector<perception::DetectedObject> detected =
+      perception::detect_objects(top.frame, model.scene.tracker.detection, robots_own);
+  state.map.update(top.frame, detected, target, t_s);
+
+  state.cuboids.clear();
+  for (const perception::Obstacle& o : state.map.obstacles())
+    state.cuboids.push_back({o.box.T_world_box, 0.5 * o.box.size_m});
+  ++state.frames;
+  state.ms = ms_since(start);
+}
+
+}  // namespace thorgrasp::app

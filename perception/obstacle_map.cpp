@@ -1,0 +1,131 @@
+#include "perception/obstacle_map.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <tuple>
+
+namespace thorgrasp::perception {
+
+namespace {
+
+/// Edge lengths in ascending order (an object that fell over shows them in another order).
+Eigen::Vector3d sorted(Eigen::Vector3d v) {
+  std::sort(v.data(), v.data() + 3);
+  return v;
+}
+
+/// Whether two boxes have like sizes: each sorted edge within the tolerance or the floor.
+bool like_size(const Eigen::Vector3d& a_m, const Eigen::Vector3d& b_m, const ObstacleConfig& config) {
+  const Eigen::Vector3d a = sorted(a_m), b = sorted(b_m);
+  for (int k = 0; k < 3; ++k) {
+    if (std::abs(a[k] - b[k]) > std::max(config.match_size_tolerance * std::max(a[k], b[k]), config.match_size_floor_m))
+      return false;
+  }
+  return true;
+}
+
+/// Horizontal distance of two box centres (m).
+double horizontal_distance(const OrientedBox& a, const OrientedBox& b) {
+  return (a.T_world_box.translation() - b.T_world_box.translation()).head<2>().norm();
+}
+
+/// Whether a detection is the target: it holds the target's centre, or its centre lies in the
+/// target's box grown by the margin.
+bool is_target(const OrientedBox& detection, const OrientedBox& target, double margin_m) {
+  return detection.contains(target.T_world_box.translation()) ||
+         target.contains(detection.T_world_box.translation(), margin_m);
+}
+
+}  // namespace
+
+bool OrientedBox::contains(const Eigen::Vector3d& p_world, double margin_m) const {
+  const Eigen::Vector3d p = T_world_box.inverse() * p_world;
+  return (p.cwiseAbs().array() <= (0.5 * size_m).array() + margin_m).all();
+}
+
+void ObstacleMap::reset() {
+  obstacles_.clear();
+  next_id_ = 0;
+}
+
+bool ObstacleMap::seen_free(const RgbdFrame& frame, const OrientedBox& box) const {
+  // A 3 x 3 grid on the top face, inset by a quarter of each edge from the rim.
+  const cv::Mat& depth = frame.depth_m;
+  const Pose T_cam_world = frame.camera.T_world_cam.inverse();
+  const double free_depth_m = std::min(config_.free_depth_m, 0.5 * box.size_m.z());
+  int free = 0, samples = 0;
+  for (const double fx : {-0.25, 0.0, 0.25}) {
+    for (const double fy : {-0.25, 0.0, 0.25}) {
+      const Eigen::Vector3d p_box(fx * box.size_m.x(), fy * box.size_m.y(), 0.5 * box.size_m.z());
+      const Eigen::Vector3d p_cam = T_cam_world * (box.T_world_box * p_box);
+      ++samples;
+      if (p_cam.z() <= 0.0) continue;
+      const Eigen::Vector2d uv = frame.camera.project(p_cam);
+      const int c = static_cast<int>(std::lround(uv.x())), r = static_cast<int>(std::lround(uv.y()));
+      if (c < 0 || r < 0 || c >= depth.cols || r >= depth.rows) continue;
+      const float z = depth.at<float>(r, c);
+      // No return or something nearer (the arm, a hand): nothing known there. A flat object is
+      // seen through where the camera sees half its height farther.
+      if (std::isfinite(z) && z > 0.0f && z > p_cam.z() + free_depth_m) ++free;
+    }
+  }
+  return free > config_.free_fraction * samples;
+}
+
+void ObstacleMap::update(const RgbdFrame& top_down, const std::vector<DetectedObject>& detected,
+                         const std::optional<OrientedBox>& target, double t_s) {
+  // 1. The detections that are not the target.
+  std::vector<OrientedBox> seen;
+  for (const DetectedObject& d : detected) {
+    const OrientedBox box{d.T_world_box, d.size_m};
+    if (!target || !is_target(box, *target, config_.target_margin_m)) seen.push_back(box);
+  }
+
+  // 2. Matches, nearest pair first: like sizes, near, or centred in the known box (a large
+  // object that moved by less than its size).
+  std::vector<std::tuple<double, std::size_t, std::size_t>> pairs;  // distance, obstacle, detection
+  for (std::size_t o = 0; o < obstacles_.size(); ++o) {
+    for (std::size_t d = 0; d < seen.size(); ++d) {
+      const double distance_m = horizontal_distance(obstacles_[o].box, seen[d]);
+      const bool near = distance_m <= config_.match_distance_m ||
+                        obstacles_[o].box.contains(seen[d].T_world_box.translation(), config_.part_margin_m);
+      if (near && like_size(obstacles_[o].box.size_m, seen[d].size_m, config_)) pairs.emplace_back(distance_m, o, d);
+    }
+  }
+  std::sort(pairs.begin(), pairs.end());
+  std::vector<char> obstacle_matched(obstacles_.size(), 0), detection_matched(seen.size(), 0);
+  for (const auto& [distance_m, o, d] : pairs) {
+    if (obstacle_matched[o] || detection_matched[d]) continue;
+    obstacle_matched[o] = detection_matched[d] = 1;
+    obstacles_[o].box = seen[d];
+    obstacles_[o].last_seen_s = t_s;
+  }
+
+  // 4. Known obstacles left over: kept unless their place is seen free, or the target is there now.
+  std::vector<Obstacle> kept;
+  for (std::size_t o = 0; o < obstacles_.size(); ++o) {
+    const Obstacle& obstacle = obstacles_[o];
+    if (target && target->contains(obstacle.box.T_world_box.translation(), config_.target_margin_m)) continue;
+    if (!obstacle_matched[o] && seen_free(top_down, obstacle.box)) continue;
+    kept.push_back(obstacle);
+  }
+
+  // 3. Detections left over, largest first: new obstacles, unless centred in one already known
+  // (a part of it seen apart, where the arm hides the rest).
+  std::vector<std::size_t> order;
+  for (std::size_t d = 0; d < seen.size(); ++d) {
+    if (!detection_matched[d]) order.push_back(d);
+  }
+  std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
+    return seen[a].size_m.prod() > seen[b].size_m.prod();
+  });
+  for (const std::size_t d : order) {
+    const bool part = std::any_of(kept.begin(), kept.end(), [&](const Obstacle& o) {
+      return o.box.contains(seen[d].T_world_box.translation(), config_.part_margin_m);
+    });
+    if (!part) kept.push_back({next_id_++, seen[d], t_s, t_s});
+  }
+  obstacles_ = std::move(kept);
+}
+
+}  // namespace thorgrasp::perception
