@@ -1,6 +1,10 @@
 // Benchmarks of the grasp side: one observer tick and one whole control tick (observer + choice +
-// pre-grasp IK + backstepping step) on a standing cuboid with the table, as in the paper scenes.
+// pre-grasp IK + backstepping step) on a standing cuboid with the table, as in the paper scenes,
+// and with 5 and 10 obstacles around it, as in the clutter scenes.
 #include <benchmark/benchmark.h>
+
+#include <algorithm>
+#include <cmath>
 
 #include "app/bench.hpp"
 #include "grasp/collision_model.hpp"
@@ -21,13 +25,24 @@ grasp::TrackedCuboid standing_cuboid() {
   return box;
 }
 
-grasp::Environment table_environment(const physics::TableSpec& spec) {
+// The table and `obstacles` boxes (6 x 6 x 10 cm, as the clutter scenes' small neighbours) on a
+// ring 15 cm around the cuboid, the first beside it towards +y.
+grasp::Environment table_environment(const physics::TableSpec& spec, int obstacles = 0) {
   grasp::Environment env;
   grasp::Cuboid table;
   table.T_world_box.translation() =
       Eigen::Vector3d(spec.center_xy_m.x(), spec.center_xy_m.y(), spec.top_z_m - 0.5 * spec.size_m.z());
   table.half_extents_m = 0.5 * spec.size_m;
   env.table = table;
+  const Eigen::Vector3d centre = standing_cuboid().T_world_box.translation();
+  for (int i = 0; i < obstacles; ++i) {
+    const double angle = M_PI / 2.0 + 2.0 * M_PI * i / std::max(obstacles, 1);
+    grasp::Cuboid box;
+    box.T_world_box.translation() = Eigen::Vector3d(centre.x() + 0.15 * std::cos(angle), centre.y() + 0.15 * std::sin(angle),
+                                                    spec.top_z_m + 0.05);
+    box.half_extents_m = Eigen::Vector3d(0.03, 0.03, 0.05);
+    env.obstacles.push_back(box);
+  }
   return env;
 }
 
@@ -48,9 +63,9 @@ void register_grasp_benchmarks(const Scene& scene) {
     observer_config.candidates = static_cast<int>(state.range(0));
     grasp::GraspObserver observer(model, robot.T_world_base, q_home, observer_config);
     const grasp::TrackedCuboid box = standing_cuboid();
-    const grasp::Environment env = table_environment(table);
+    const grasp::Environment env = table_environment(table, static_cast<int>(state.range(1)));
     for (auto _ : state) observer.update(q_home, box, env);
-  })->Arg(10)->Arg(20)->Unit(benchmark::kMicrosecond);
+  })->Args({10, 0})->Args({20, 0})->Args({10, 5})->Args({10, 10})->ArgNames({"candidates", "obstacles"})->Unit(benchmark::kMicrosecond);
 
   // One collision query: every shape of the robot's collision model against a cuboid beside the
   // hand, at home (the observer and the controller make several per candidate and tick).
@@ -87,7 +102,7 @@ void register_grasp_benchmarks(const Scene& scene) {
     input.q = q_home;
     input.gripper_width_m = 0.08;
     input.object = standing_cuboid();
-    input.environment = table_environment(table);
+    input.environment = table_environment(table, static_cast<int>(state.range(0)));
     int ticks = 0;
     for (auto _ : state) {
       const grasp::GraspOutput out = grasp::grasp_tick(*controller, *observer, input, dt);
@@ -102,7 +117,7 @@ void register_grasp_benchmarks(const Scene& scene) {
         state.ResumeTiming();
       }
     }
-  })->Unit(benchmark::kMicrosecond);
+  })->Arg(0)->Arg(5)->Arg(10)->ArgName("obstacles")->Unit(benchmark::kMicrosecond);
 }
 
 }  // namespace thorgrasp::app

@@ -27,6 +27,12 @@ class Collateral {
 
   /// The non-target objects the robot moved by more than kMovedM: [{name, displacement_m, at_s}].
   nlohmann::json collateral_json(const physics::World& world) const;
+  /// The objects' poses at t = 0.
+  std::vector<Eigen::Isometry3d> start_poses() const {
+    std::vector<Eigen::Isometry3d> poses;
+    for (const Body& b : bodies_) poses.push_back(b.T_start);
+    return poses;
+  }
   /// Whether the robot tipped an object over (the target included) that now lies tipped and not
   /// in a hand: the failure knocked_over.
   bool knocked_over(const physics::World& world) const;

@@ -26,6 +26,34 @@ json failure_json(grasp::GraspFailure failure) {
 
 json optional_json(const std::optional<double>& value) { return value ? json(*value) : json(nullptr); }
 
+// The obstacle camera's first frame against the truth: an object is found once when exactly one
+// detection holds its centre and that detection holds no other object's; a detection holding none
+// is extra (a part split off, or something that is no object).
+json score_first_detections(const std::vector<perception::OrientedBox>& detections,
+                            const std::vector<Eigen::Isometry3d>& T_objects, const Scene& scene) {
+  int once = 0, merged = 0, missed = 0, extra = 0;
+  std::vector<int> held(detections.size(), 0);
+  for (std::size_t d = 0; d < detections.size(); ++d) {
+    for (const Eigen::Isometry3d& T : T_objects) held[d] += detections[d].contains(T.translation()) ? 1 : 0;
+    extra += held[d] == 0 ? 1 : 0;
+  }
+  for (const Eigen::Isometry3d& T : T_objects) {
+    int holding = 0;
+    bool alone = false;
+    for (std::size_t d = 0; d < detections.size(); ++d) {
+      if (!detections[d].contains(T.translation())) continue;
+      ++holding;
+      alone = held[d] == 1;
+    }
+    if (holding == 0) ++missed;
+    else if (holding == 1 && alone) ++once;
+    else ++merged;
+  }
+  return {{"objects", scene.objects.size()}, {"detections", detections.size()}, {"found_once", once},
+          {"merged", merged}, {"missed", missed}, {"extra", extra},
+          {"all_found_once", once == static_cast<int>(scene.objects.size()) && extra == 0}};
+}
+
 }  // namespace
 
 double TargetVisibility::fraction(const CameraFrame& frame) {
@@ -83,7 +111,7 @@ void EpisodeMetrics::on_control(const Episode& episode, const TickOutput& tick) 
 void EpisodeMetrics::on_tick(const Episode& episode, const TickOutput& tick) {
   physics_us_.insert(physics_us_.end(), tick.physics_us.begin(), tick.physics_us.end());
   for (const double us : tick.physics_us) stages_.add("physics_step", 1e-3 * us);
-  if (!episode.model().controlled.empty()) collateral_.update(episode.world());
+  if (!episode.model().scene.robots.empty()) collateral_.update(episode.world());
   if (episode.obstacles() && episode.obstacles()->frames > obstacle_frames_) {
     obstacle_frames_ = episode.obstacles()->frames;
     stages_.add("obstacles", episode.obstacles()->ms);
@@ -141,6 +169,23 @@ json EpisodeMetrics::summary(const Episode& episode, double wall_s) const {
                            {"min_visible_fraction", min_visible_fraction_},
                            {"ms_per_frame", {{"median", ms.median}, {"p95", ms.p95}}}};
   }
+  // What the robots moved or tipped over besides the target (ground truth), and the obstacle map
+  // as it stood at the end.
+  const std::vector<std::string> knocked = collateral_.knocked_over_names(world);
+  if (!scene.robots.empty()) {
+    summary["collateral"] = collateral_.collateral_json(world);
+    summary["knocked_over"] = knocked;
+  }
+  if (episode.obstacles()) {
+    summary["detection"] = score_first_detections(episode.obstacles()->first_detections, collateral_.start_poses(), scene);
+    summary["obstacles"] = json::array();
+    for (const perception::Obstacle& o : episode.obstacles()->map.obstacles()) {
+      const Eigen::Vector3d c = o.box.T_world_box.translation();
+      summary["obstacles"].push_back({{"id", o.id},
+                                      {"centre_m", {c.x(), c.y(), c.z()}},
+                                      {"size_m", {o.box.size_m.x(), o.box.size_m.y(), o.box.size_m.z()}}});
+    }
+  }
   if (m.controlled.empty()) return summary;
 
   // The grasp: success from ground truth (the target held and lifted, or carried to its goal),
@@ -173,21 +218,8 @@ json EpisodeMetrics::summary(const Episode& episode, double wall_s) const {
       failure = grasp::GraspFailure::Timeout;
     }
   }
-  // Besides the grasp: what the robots moved or tipped over (ground truth). An object the robot
-  // knocked over fails the episode whatever became of the grasp.
-  const std::vector<std::string> knocked = collateral_.knocked_over_names(world);
+  // An object the robot knocked over fails the episode whatever became of the grasp.
   const bool knocked_over = !knocked.empty();
-  summary["collateral"] = collateral_.collateral_json(world);
-  summary["knocked_over"] = knocked;
-  if (episode.obstacles()) {
-    summary["obstacles"] = json::array();
-    for (const perception::Obstacle& o : episode.obstacles()->map.obstacles()) {
-      summary["obstacles"].push_back({{"id", o.id},
-                                      {"centre_m", {o.box.T_world_box.translation().x(), o.box.T_world_box.translation().y(),
-                                                    o.box.T_world_box.translation().z()}},
-                                      {"size_m", {o.box.size_m.x(), o.box.size_m.y(), o.box.size_m.z()}}});
-    }
-  }
   summary["success"] = success && !knocked_over;
   summary["time_to_grasp_s"] = success && !knocked_over ? optional_json(g.time_lifted_s()) : json(nullptr);
   summary["retries"] = g.retries();

@@ -42,6 +42,9 @@ void perceive_obstacles(ObstacleState& state, const EpisodeModel& model, const p
   const std::vector<perception::DetectedObject> detected =
       perception::detect_objects(top.frame, model.scene.tracker.detection, robots_own);
   state.map.update(top.frame, detected, target, t_s);
+  if (state.frames == 0) {
+    for (const perception::DetectedObject& d : detected) state.first_detections.push_back({d.T_world_box, d.size_m});
+  }
 
   state.cuboids.clear();
   for (const perception::Obstacle& o : state.map.obstacles())

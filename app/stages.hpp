@@ -46,6 +46,7 @@ struct ObstacleState {
   double next_s = 0.0;                           ///< the detection camera's next frame
   std::vector<grasp::Cuboid> cuboids;            ///< the map as the controllers see it
   std::uint64_t frames = 0;                      ///< detection frames read
+  std::vector<perception::OrientedBox> first_detections;   ///< the first frame's detections (the target's too), for scoring
   double ms = 0.0;                               ///< wall time of the last frame's render, detection and update
 };
 

@@ -260,6 +260,9 @@ json aggregate_stress(const StressRunInfo& info, const std::vector<EpisodeRecord
   std::stable_sort(ordered.begin(), ordered.end(), [](const auto* a, const auto* b) { return a->seed < b->seed; });
 
   int successes = 0;
+  int with_collateral = 0, with_obstacle_record = 0;   // episodes that moved another object; that say
+  int detection_once = 0, detection_scored = 0;          // first frames with every object found as one box; scored
+  std::vector<std::uint64_t> collateral_seeds;
   std::map<std::string, int> failures;
   std::map<std::string, std::vector<std::uint64_t>> failure_seeds;
   std::vector<double> times_s, retries, backsteps, tracking_median_m, control_p95_ms, wall_s;
@@ -279,6 +282,7 @@ json aggregate_stress(const StressRunInfo& info, const std::vector<EpisodeRecord
                   {"retries", nullptr},
                   {"backsteps", nullptr},
                   {"target_lift_m", nullptr},
+                  {"collateral", nullptr},
                   {"tracking_position_error_m_median", nullptr},
                   {"control_ms_per_tick_p95", nullptr},
                   {"wall_time_s", nullptr}});
@@ -305,6 +309,16 @@ json aggregate_stress(const StressRunInfo& info, const std::vector<EpisodeRecord
     const auto control_ms = number_at(s, "/control_ms_per_tick/p95");
     const auto episode_wall_s = number_at(s, "/wall_time_s");
     if (success) ++successes;
+    const bool collateral = s.contains("collateral") && s.at("collateral").is_array() && !s.at("collateral").empty();
+    if (s.contains("collateral")) ++with_obstacle_record;
+    if (collateral) {
+      ++with_collateral;
+      collateral_seeds.push_back(e->seed);
+    }
+    if (const auto once = s.find("detection"); once != s.end() && once->contains("all_found_once")) {
+      ++detection_scored;
+      detection_once += once->at("all_found_once").get<bool>() ? 1 : 0;
+    }
     if (time_s) times_s.push_back(*time_s);
     if (n_retries) retries.push_back(*n_retries);
     if (n_backsteps) backsteps.push_back(*n_backsteps);
@@ -317,6 +331,7 @@ json aggregate_stress(const StressRunInfo& info, const std::vector<EpisodeRecord
                 {"retries", n_retries ? json(std::lround(*n_retries)) : json(nullptr)},
                 {"backsteps", n_backsteps ? json(std::lround(*n_backsteps)) : json(nullptr)},
                 {"target_lift_m", optional_json(number_at(s, "/target_lift_m"))},
+                {"collateral", s.contains("collateral") ? json(s.at("collateral").size()) : json(nullptr)},
                 {"tracking_position_error_m_median", optional_json(tracking_m)},
                 {"control_ms_per_tick_p95", optional_json(control_ms)},
                 {"wall_time_s", optional_json(episode_wall_s)}});
@@ -330,6 +345,8 @@ json aggregate_stress(const StressRunInfo& info, const std::vector<EpisodeRecord
   for (const auto& [reason, count] : failures) failure_counts[reason] = count;
   for (const auto& [reason, seeds] : failure_seeds) seeds_of[reason] = seeds;
   const auto [low, high] = wilson95(successes, n);
+  const auto [collateral_low, collateral_high] = wilson95(with_collateral, with_obstacle_record);
+  const auto [detection_low, detection_high] = wilson95(detection_once, detection_scored);
   const json tracking = distribution(tracking_median_m);
   const json control = distribution(control_p95_ms);
   const json episode_wall = distribution(wall_s);
@@ -342,6 +359,13 @@ json aggregate_stress(const StressRunInfo& info, const std::vector<EpisodeRecord
           {"wilson95", {low, high}},
           {"failures", failure_counts},
           {"failure_seeds", seeds_of},
+          {"collateral", {{"episodes", with_collateral},
+                          {"rate", with_obstacle_record > 0 ? static_cast<double>(with_collateral) / with_obstacle_record : 0.0},
+                          {"wilson95", {collateral_low, collateral_high}},
+                          {"seeds", collateral_seeds}}},
+          {"detection_all_found_once", {{"episodes", detection_once},
+                                        {"rate", detection_scored > 0 ? static_cast<double>(detection_once) / detection_scored : 0.0},
+                                        {"wilson95", {detection_low, detection_high}}}},
           {"time_to_grasp_s", distribution(times_s)},
           {"retries", mean_max(retries)},
           {"backsteps", mean_max(backsteps)},
@@ -362,6 +386,7 @@ std::string stress_csv(const json& aggregate) {
                                          "retries",
                                          "backsteps",
                                          "target_lift_m",
+                                         "collateral",
                                          "tracking_position_error_m_median",
                                          "control_ms_per_tick_p95",
                                          "wall_time_s",
@@ -630,7 +655,7 @@ json merge_campaigns(const std::vector<fs::path>& shards, const fs::path& out) {
                                   " has no record (run the shard again with --resume)");
     }
     const std::string stem = "seed_" + std::to_string(seed);
-    for (const fs::path relative : {fs::path("episodes") / (stem + ".json"), fs::path("episodes") / (stem + ".crash.json"),
+    for (const fs::path& relative : {fs::path("episodes") / (stem + ".json"), fs::path("episodes") / (stem + ".crash.json"),
                                      fs::path("episodes") / (stem + ".log"), fs::path("videos") / (stem + ".mp4"),
                                      fs::path("videos") / (stem + ".json"), fs::path("videos") / (stem + ".jsonl")}) {
       if (!fs::exists(dir / relative)) continue;

@@ -189,6 +189,17 @@ void write_stress_report(const fs::path& dir, const json& aggregate, const json&
      << format("%.1f", 100.0 * wilson[1].get<double>()) << " %]. "
      << format("%.1f", aggregate.value("episodes_per_minute", 0.0)) << " episodes per minute.\n\n";
 
+  // Other objects the robot moved (scenes with more than the target: summary "collateral").
+  if (aggregate.contains("collateral") && aggregate.at("collateral").value("episodes", 0) > 0) {
+    const json& c = aggregate.at("collateral");
+    std::string seeds;
+    for (const json& s : c.at("seeds")) seeds += (seeds.empty() ? "" : ", ") + s.dump();
+    md << "**Collateral** (the robot moved another object by more than 2 cm): " << c.at("episodes").get<int>() << " / "
+       << episodes << " episodes = " << format("%.1f", 100.0 * c.value("rate", 0.0)) << " %, Wilson 95 % interval ["
+       << format("%.1f", 100.0 * c.at("wilson95")[0].get<double>()) << " %, "
+       << format("%.1f", 100.0 * c.at("wilson95")[1].get<double>()) << " %]; seeds " << seeds << ".\n\n";
+  }
+
   md << "## Failures\n\n";
   if (aggregate.at("failures").empty()) md << "None.\n\n";
   md << "| reason | count | seeds |\n|---|---|---|\n";

@@ -168,6 +168,7 @@ void GraspController::approach(const GraspInput& in, const GraspObserver& observ
     approach_.blocked_approaches = 0;
     approach_.detour.clear();
     approach_.stall_gap_rad = std::numeric_limits<double>::infinity();
+    approach_.stall_gap_m = std::numeric_limits<double>::infinity();
     approach_.stall_since_s = t;
   }
   approach_.last_chosen = approach_.chosen;
@@ -210,9 +211,14 @@ void GraspController::approach(const GraspInput& in, const GraspObserver& observ
   out.blocking = m.blocking;
   // Stalled: backstepping at the same place, T blocked and q* not moving (the backstep limit
   // cycle). First send T over the object; stalled again, give the candidate up.
+  // Nearer means both in joint space and for the TCP: a candidate drifting in its null space
+  // brings q* nearer a command that does not move.
   const double gap_rad = (q_cmd_ - approach_.q_star).norm();
-  if (gap_rad < approach_.stall_gap_rad - config_.stall_progress_rad) {
+  kin_.update(q_cmd_);
+  const double gap_m = (kin_.tcp_pose().translation() - approach_.T_world_tcp_target.translation()).norm();
+  if (gap_rad < approach_.stall_gap_rad - config_.stall_progress_rad && gap_m < approach_.stall_gap_m - config_.stall_progress_m) {
     approach_.stall_gap_rad = gap_rad;
+    approach_.stall_gap_m = gap_m;
     approach_.stall_since_s = t;
   } else if (m.backstep && t - approach_.stall_since_s > config_.stall_s) {
     if (approach_.detour.empty()) {
@@ -223,6 +229,7 @@ void GraspController::approach(const GraspInput& in, const GraspObserver& observ
       give_up_candidate(out, t);
     }
     approach_.stall_gap_rad = gap_rad;
+    approach_.stall_gap_m = gap_m;
     approach_.stall_since_s = t;
   }
   const GraspPhase now =

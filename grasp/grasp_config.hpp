@@ -25,7 +25,9 @@ struct ObserverConfig {
                                        ///< a TCP inside the cuboid with a closing extent that fits puts them beside it
   double margin_table_m = 0.01;        ///< m of every link against the table
   double margin_robot_m = 0.05;        ///< m between robots
-  double margin_obstacle_m = 0.02;     ///< m of every link against an obstacle (another object on the table)
+  double margin_obstacle_m = 0.02;     ///< m of the arm links against an obstacle (another object on the table)
+  double margin_obstacle_hand_m = 0.005;  ///< m of the hand and the fingers against an obstacle: the open fingers
+                                          ///< pass a neighbour standing a few cm beside the object
   double limit_margin_rad = 0.05;      ///< phi_limit starts this far inside the limits
   double max_step_rad = 0.2;           ///< cap of one Gauss-Newton step per joint
   double min_damping = 1e-4;           ///< Levenberg-Marquardt damping mu added to W: its range
@@ -82,6 +84,7 @@ struct GraspConfig {
   int max_blocked_candidates = 6;          ///< candidates given up because the way to them collides; more: failure collision
   double stall_s = 2.0;                    ///< backstepping without getting nearer q* for this long: stalled
   double stall_progress_rad = 0.05;        ///< ... nearer meaning by at least this (joint-space norm)
+  double stall_progress_m = 0.01;          ///< ... and the TCP nearer its target by at least this
   double detour_clearance_m = 0.1;         ///< stalled: T goes through the stand-off raised to this far above the object's top
   double retarget_m = 0.01;                ///< during pre-grasp the target is held unless the grasp pose moves farther
   double retarget_rad = 0.1;               ///< ... or turns more

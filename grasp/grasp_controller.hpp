@@ -194,6 +194,7 @@ class GraspController {
     int blocked_approaches = 0;            // final approaches of the followed candidate that ended in a backstep
     // Stall detection: the nearest the command came to q* since stall_since_s; a stall turns on the detour.
     double stall_gap_rad = 0.0;
+    double stall_gap_m = 0.0;   ///< the same for the TCP and its target
     double stall_since_s = 0.0;
     std::vector<Eigen::VectorXd> detour;   // T's extra configurations above the object, while stalled (else empty)
     Eigen::VectorXd q_detour_start;        // where the detour started: the hand rises from there first

@@ -236,7 +236,9 @@ double GraspObserver::objective(const Eigen::VectorXd& q, int age, const Eigen::
   }
   for (const Cuboid& obstacle : env.obstacles) {
     collision_.distances(kin_, obstacle, {0}, obstacle_distances_);
-    hinges(obstacle_distances_, [&](const Distance&) { return config_.margin_obstacle_m; }, 1.0);
+    hinges(obstacle_distances_, [&](const Distance& d) {
+      return is_hand_link(d.link) ? config_.margin_obstacle_hand_m : config_.margin_obstacle_m;
+    }, 1.0);
   }
 
   // Joint limits (hinge inside the limits) and homing.

@@ -1,12 +1,13 @@
 #!/usr/bin/env python3
-"""Writes scenes/clutter_pick.json and scenes/clutter_push.json: a can to grasp among four to six
+"""Writes scenes/clutter_pick.json and scenes/clutter_push.json: a box to grasp among four to six
 other objects of different shapes, from the cameras and robot of the Pringles scene.
 
     tools/make_clutter_scenes.py            # writes both into scenes/
 
-Each neighbour stands in a slot around the can; its shape is one of the slot's choices, its
+The target is a box (a cuboid's axes say how to close on it; a can's detected box turns with
+nothing to hold it). Each neighbour stands in a slot around it; its shape is one of the slot's choices, its
 position, yaw, colour and mass vary within ranges that keep the slots apart (no two objects start
-in contact). The slots beside the can (11 cm from its axis) leave too little room for the open
+in contact). The slots beside the target (11 cm from its axis) leave too little room for the open
 hand on that side: the robot must close across the free one.
 """
 import copy
@@ -15,7 +16,7 @@ import pathlib
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 
-CAN = {"cylinder": {"radius_m": 0.033, "height_m": 0.12}}
+TARGET = {"box": {"size_m": [0.055, 0.06, 0.14]}}
 SMALL = [
     {"box": {"size_m": [0.06, 0.06, 0.10]}},            # a small box
     {"cylinder": {"radius_m": 0.03, "height_m": 0.16}},  # a bottle
@@ -23,16 +24,16 @@ SMALL = [
     {"cylinder": {"radius_m": 0.04, "height_m": 0.09}},  # a mug
 ]
 TALL = [
-    {"box": {"size_m": [0.07, 0.19, 0.27]}},            # a cereal box, its broad side to the can
+    {"box": {"size_m": [0.07, 0.19, 0.27]}},            # a cereal box, its broad side to the target
     {"cylinder": {"radius_m": 0.035, "height_m": 0.22}},  # a tall bottle
     {"box": {"size_m": [0.08, 0.08, 0.12]}},            # a tea box
 ]
-# Slots relative to the can (x away from the robot, y to its left), the shapes they may hold, and
+# Slots relative to the target (x away from the robot, y to its left), the shapes they may hold, and
 # how far each may move and turn (degrees).
 SLOTS = [
-    ((0.0, 0.11), SMALL, 0.01, 180.0),     # beside the can, left
-    ((0.0, -0.11), SMALL, 0.01, 180.0),    # beside the can, right (between it and the tracking camera: low ones only)
-    ((0.125, 0.0), TALL, 0.01, 10.0),      # behind the can
+    ((0.0, 0.11), SMALL, 0.01, 180.0),     # beside the target, left
+    ((0.0, -0.11), SMALL, 0.01, 180.0),    # beside the target, right (between it and the tracking camera: low ones only)
+    ((0.125, 0.0), TALL, 0.01, 10.0),      # behind the target
     ((0.12, 0.20), SMALL + TALL[1:], 0.015, 180.0),
     ((-0.06, 0.22), SMALL, 0.015, 180.0),  # beside the arm's way in
     ((0.13, -0.19), SMALL + TALL[1:], 0.015, 180.0),
@@ -45,7 +46,7 @@ def base_scene():
     pringles = json.loads((ROOT / "scenes" / "pringles_push.json").read_text())
     scene = {k: copy.deepcopy(pringles[k]) for k in ("cameras",)}
     scene["robots"] = copy.deepcopy(pringles["robots"])
-    scene["robots"][0]["grasp"] = {"object": "can"}
+    scene["robots"][0]["grasp"] = {"object": "box"}
     # The tracking camera higher than in the Pringles scene, looking down over the neighbours.
     tracking = scene["cameras"][0]
     tracking["look_at"] = {"eye": [0.5, -0.6, 0.6], "target": [0.5, 0.0, 0.06]}
@@ -55,7 +56,7 @@ def base_scene():
 
 
 def objects():
-    out = [{"name": "can", "shape": CAN, "mass_kg": 0.2, "friction": 1.0, "color_rgb": [0.8, 0.1, 0.1],
+    out = [{"name": "box", "shape": TARGET, "mass_kg": 0.2, "friction": 1.0, "color_rgb": [0.8, 0.1, 0.1],
             "pose": {"position": [CAN_XY[0], CAN_XY[1], 0.0], "rpy_deg": [0.0, 0.0, 0.0], "on_table": True}}]
     for i, ((dx, dy), shapes, _, _) in enumerate(SLOTS):
         out.append({"name": f"neighbour{i + 1}", "shape": shapes[0], "mass_kg": 0.3, "friction": 0.8,
@@ -65,10 +66,11 @@ def objects():
     return out
 
 
-def random_ranges(can_jitter_m):
+def random_ranges(target_jitter_m):
     r = {"/objects": {"count": [5, 7]},
-         "/objects/0/pose/position": {"add_uniform": [[-can_jitter_m, -can_jitter_m, 0.0], [can_jitter_m, can_jitter_m, 0.0]]},
+         "/objects/0/pose/position": {"add_uniform": [[-target_jitter_m, -target_jitter_m, 0.0], [target_jitter_m, target_jitter_m, 0.0]]},
          "/objects/0/mass_kg": {"uniform": [0.1, 0.4]},
+         "/objects/0/pose/rpy_deg": {"uniform": [[0.0, 0.0, -90.0], [0.0, 0.0, 90.0]]},
          "/cameras/0/noise/depth_sigma_k_per_m": {"uniform": [0.0005, 0.003]},
          "/cameras/1/noise/depth_sigma_k_per_m": {"uniform": [0.0005, 0.003]},
          "/light/direction_world": {"add_uniform": [[-0.4, -0.4, 0.0], [0.4, 0.4, 0.3]]}}
@@ -84,11 +86,11 @@ def random_ranges(can_jitter_m):
 
 def pick():
     scene = {"name": "clutter_pick",
-             "description": "A can among four to six other objects of different shapes (boxes, bottles, a mug, a "
+             "description": "A box (5.5 x 6 x 14 cm) among four to six other objects of different shapes (boxes, bottles, a mug, a "
                             "cereal box) on the table; the ones beside it stand too close for the open hand on that "
                             "side. The robot knows the other objects only from its detection camera: it must grasp the "
-                            "can without moving them (summary: collateral, knocked_over). Run it with stress --randomize.",
-             "duration_s": 15.0, "seed": 1, "light": {"direction_world": [-0.3, 0.2, -1.0]}}
+                            "box without moving them (summary: collateral, knocked_over). Run it with stress --randomize.",
+             "duration_s": 20.0, "seed": 1, "light": {"direction_world": [-0.3, 0.2, -1.0]}}
     scene.update(base_scene())
     scene["objects"] = objects()
     scene["perturbations"] = []
@@ -99,12 +101,12 @@ def pick():
 def push():
     scene = pick()
     scene["name"] = "clutter_push"
-    scene["description"] = ("The clutter of clutter_pick, and a person who pushes the can away from the robot "
-                            "between the neighbours beside it while the arm approaches; the robot follows the can and "
+    scene["description"] = ("The clutter of clutter_pick, and a person who pushes the box away from the robot "
+                            "between the neighbours beside it while the arm approaches; the robot follows it and "
                             "grasps it without moving the others. Run it with stress --randomize.")
-    # The object behind the can stands farther back, to leave the push its room.
+    # The object behind the target stands farther back, to leave the push its room.
     scene["objects"][3]["pose"]["position"][0] += 0.05
-    scene["perturbations"] = [{"type": "push_object", "name": "push", "at_s": 2.0, "object": "can",
+    scene["perturbations"] = [{"type": "push_object", "name": "push", "at_s": 2.0, "object": "box",
                                "direction": [1.0, 0.0, 0.0], "distance_m": 0.06, "speed_mps": 0.15,
                                "height_m": -0.03, "clearance_m": 0.02}]
     r = scene["random"]

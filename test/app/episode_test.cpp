@@ -14,6 +14,8 @@
 
 #include "app/episode_summary.hpp"
 #include "app/run.hpp"
+#include "grasp/kinematics.hpp"
+#include "grasp/robot_model.hpp"
 #include "physics/world.hpp"
 #include "physics/world_view.hpp"
 #include "physics/camera_noise.hpp"
@@ -236,6 +238,89 @@ TEST(Episode, TheMeshPandaGraspsTheCanAsThePrimitiveOneDoes) {
   physics::World mesh_world(mesh_scene), primitive_world(primitive_scene);
   const Eigen::Isometry3d a = mesh_world.robot_state(0).T_world_tcp, b = primitive_world.robot_state(0).T_world_tcp;
   EXPECT_LT((a.matrix() - b.matrix()).norm(), 1e-9);
+}
+
+// ---- Clutter: obstacles from perception, collateral from ground truth ----
+
+// The clutter scene as written (its random ranges not drawn).
+json clutter_document() {
+  std::ifstream in(kScenes / "clutter_pick.json");
+  return json::parse(in);
+}
+
+TEST(Episode, TheObstacleMapHoldsEveryOtherObjectOnceAndTheRobotGraspsWithoutMovingThem) {
+  // clutter_pick as written: the target box between two neighbours 11 cm away, a cereal box behind
+  // it and three more around. From the first detection frame on, the map holds one box per
+  // neighbour (its centre within 1.5 cm of the true one, horizontally) and none at the target; the
+  // robot grasps and lifts the target, moving no neighbour and tipping nothing.
+  const Scene scene = load_scene(kScenes / "clutter_pick.json");
+  const EpisodeModel model = make_episode_model(scene, {scene.duration_s, TrackerKind::ThorGicp, {}, false});
+  Episode episode(model);
+  EpisodeMetrics metrics;
+  episode.subscribe(metrics);
+  episode.step();
+  ASSERT_TRUE(episode.obstacles().has_value());
+  const std::vector<perception::Obstacle>& obstacles = episode.obstacles()->map.obstacles();
+  ASSERT_EQ(obstacles.size(), scene.objects.size() - 1);
+  for (std::size_t o = 0; o < scene.objects.size(); ++o) {
+    const Eigen::Vector3d p = episode.world().object_pose(o).translation();
+    int near = 0;
+    for (const perception::Obstacle& obstacle : obstacles) {
+      near += (obstacle.box.T_world_box.translation() - p).head<2>().norm() < 0.015 ? 1 : 0;
+      if (o == model.target) EXPECT_FALSE(obstacle.box.contains(p)) << "an obstacle holds the target";
+    }
+    EXPECT_EQ(near, o == model.target ? 0 : 1) << scene.objects[o].name;
+  }
+  while (!episode.done()) episode.step();
+  const json summary = metrics.summary(episode, 1.0);
+  EXPECT_TRUE(summary.at("success").get<bool>()) << summary.dump(2);
+  EXPECT_TRUE(summary.at("collateral").empty()) << summary.at("collateral").dump();
+  EXPECT_TRUE(summary.at("knocked_over").empty());
+  for (std::size_t o = 0; o < scene.objects.size(); ++o) {
+    if (o == model.target) continue;
+    EXPECT_LT(summary.at("objects")[o].at("displacement_m").get<double>(), 0.02) << scene.objects[o].name;
+  }
+}
+
+TEST(Episode, CollateralIsWhatTheRobotMovedNotWhatThePersonMoved) {
+  // A scripted Panda lowers its hand onto a neighbour (the robot's doing: collateral, and tipped
+  // over it is knocked_over), while a person's hand pushes another neighbour 10 cm (not the
+  // robot's doing: moved, but not collateral).
+  json document = clutter_document();
+  document.erase("random");
+  json& robot = document["robots"][0];
+  robot.erase("grasp");
+  const std::vector<double> q_low = {0.0, 0.70, 0.0, -1.75, 0.0, 2.0, 0.785};
+  robot["script"] = {{{"t_s", 0.0}, {"q_rad", robot["q_home_rad"]}}, {{"t_s", 3.0}, {"q_rad", q_low}}};
+  const Scene probe = parse_scene(document.dump(), kScenes / "clutter_pick.json");
+  const grasp::RobotModel panda = grasp::load_urdf(probe.robots[0].urdf_file);
+  grasp::Kinematics kin(panda);
+  kin.update(Eigen::Map<const Eigen::VectorXd>(q_low.data(), 7));
+  const Eigen::Vector3d tcp = kin.tcp_pose().translation();
+  ASSERT_LT(tcp.z(), 0.08) << "the hand must end low";
+  // The robot's victim: neighbour 1 stands where the hand comes down; neighbour 2, out of the
+  // arm's way, is pushed by the person; the target stands aside.
+  document["objects"] = {document["objects"][0], document["objects"][1], document["objects"][2]};
+  document["objects"][1]["pose"]["position"] = {tcp.x(), tcp.y(), 0.0};
+  document["objects"][1]["mass_kg"] = 0.1;
+  document["objects"][2]["pose"]["position"] = {0.45, -0.25, 0.0};
+  document["objects"][0]["pose"]["position"] = {0.3, 0.3, 0.0};
+  document["perturbations"] = {{{"type", "push_object"}, {"name", "person"}, {"at_s", 0.5}, {"object", "neighbour2"},
+                                {"direction", {0.0, -1.0, 0.0}}, {"distance_m", 0.1}, {"speed_mps", 0.15}}};
+  const Scene scene = parse_scene(document.dump(), kScenes / "clutter_pick.json");
+  RunOptions options;
+  options.progress = false;
+  options.duration_s = 5.0;
+  options.tracker = TrackerKind::None;
+  const json summary = run_episode(scene, options);
+  ASSERT_TRUE(summary.contains("collateral")) << summary.dump(2);
+  EXPECT_GT(summary.at("objects")[2].at("displacement_m").get<double>(), 0.05) << "the person's push moved it";
+  std::vector<std::string> moved;
+  for (const json& c : summary.at("collateral")) {
+    moved.push_back(c.at("name").get<std::string>());
+    EXPECT_GT(c.at("displacement_m").get<double>(), 0.02);
+  }
+  EXPECT_EQ(moved, std::vector<std::string>{"neighbour1"}) << summary.at("collateral").dump();
 }
 
 TEST(CameraNoise, DrawnAheadItIsTheNoiseDrawnInPlace) {
