@@ -420,8 +420,9 @@ void read_obstacle_settings(const Node& node, perception::ObstacleConfig& config
                                {"match_size_floor_m", &C::match_size_floor_m, non_negative},
                                {"free_depth_m", &C::free_depth_m, Range::positive()},
                                {"free_fraction", &C::free_fraction, Range::unit()},
-                               {"part_margin_m", &C::part_margin_m, non_negative}},
-                     .wholes = {},
+                               {"part_margin_m", &C::part_margin_m, non_negative},
+                               {"confirm_distance_m", &C::confirm_distance_m, non_negative}},
+                     .wholes = {{"confirm_frames", &C::confirm_frames, 1, 1000}},
                      .flags = {{"enabled", &C::enabled}},
                      .other_keys = {}}
       .read(node, config);

@@ -47,7 +47,7 @@ const char* const kHelp[] = {
     "[ ]    slower / faster (1/8x .. 4x, then as fast as it goes)",
     "O      board in front of the tracking camera / away again",
     "1-9    view from scene camera k  0  back to the orbit camera",
-    "T      tracker overlay   C  grasp candidates   I  inset panels",
+    "T      tracker overlay   C  candidates, obstacles   I  insets",
     "K      save the session as a scene (its interactions scripted)",
     "P      screenshot (PNG)   V  start / stop recording the window (MP4)",
     "H      this help          Esc / Q  quit",

@@ -45,6 +45,7 @@ bool OrientedBox::contains(const Eigen::Vector3d& p_world, double margin_m) cons
 
 void ObstacleMap::reset() {
   obstacles_.clear();
+  sightings_.clear();
   next_id_ = 0;
 }
 
@@ -119,12 +120,25 @@ void ObstacleMap::update(const RgbdFrame& top_down, const std::vector<DetectedOb
   std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
     return seen[a].size_m.prod() > seen[b].size_m.prod();
   });
+  std::vector<Sighting> sightings;
   for (const std::size_t d : order) {
     const bool part = std::any_of(kept.begin(), kept.end(), [&](const Obstacle& o) {
       return o.box.contains(seen[d].T_world_box.translation(), config_.part_margin_m);
     });
-    if (!part) kept.push_back({next_id_++, seen[d], t_s, t_s});
+    if (part) continue;
+    // Seen at rest since the frame before: one more frame towards its confirmation.
+    int frames = 1;
+    for (const Sighting& s : sightings_) {
+      if (horizontal_distance(s.box, seen[d]) < config_.confirm_distance_m && like_size(s.box.size_m, seen[d].size_m, config_))
+        frames = std::max(frames, s.frames + 1);
+    }
+    if (frames >= config_.confirm_frames) {
+      kept.push_back({next_id_++, seen[d], t_s, t_s});
+    } else {
+      sightings.push_back({seen[d], frames});
+    }
   }
+  sightings_ = std::move(sightings);
   obstacles_ = std::move(kept);
 }
 

@@ -10,8 +10,9 @@
 //      match_distance_m, or centred in the known box: a large object moved by less than its size):
 //      a match replaces the obstacle's box (it moved, settled or fell over in place);
 //   3. a detection left over is a new obstacle (one that arrived, or one that moved or fell too far
-//      to match), unless its centre lies in a known obstacle's box (a part of it seen apart, where
-//      the arm hides the rest);
+//      to match) once it has been seen at rest in confirm_frames frames in a row (a person's hand
+//      passing by, an object still rolling, are not obstacles), unless its centre lies in a known
+//      obstacle's box (a part of it seen apart, where the arm hides the rest);
 //   4. a known obstacle left over is looked for where it was: samples of its top face are projected
 //      into the depth image; where the camera sees farther than its top (by free_depth_m, or half
 //      its height for a flat object), that sample is free.
@@ -67,6 +68,11 @@ class ObstacleMap {
 
   ObstacleConfig config_;
   std::vector<Obstacle> obstacles_;
+  struct Sighting {
+    OrientedBox box;
+    int frames = 1;   ///< frames in a row it was seen at rest
+  };
+  std::vector<Sighting> sightings_;   ///< new objects not yet confirmed
   int next_id_ = 0;
 };
 

@@ -227,6 +227,8 @@ struct ObstacleConfig {
   double free_depth_m = 0.02;           ///< a sample of an unseen obstacle's top seen this much (at most half its height) farther away: free there
   double free_fraction = 0.5;           ///< more than this share of its samples free: the obstacle is gone
   double part_margin_m = 0.01;          ///< a new detection centred in a known obstacle grown by this is a part of it
+  int confirm_frames = 2;               ///< a new object becomes an obstacle once seen at rest in this many frames in a row
+  double confirm_distance_m = 0.01;     ///< ... at rest: its centre moved less than this from the frame before (horizontally)
 };
 
 /// The settings of every tracker and of the detection, as a scene gives them.

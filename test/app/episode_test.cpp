@@ -250,16 +250,17 @@ json clutter_document() {
 
 TEST(Episode, TheObstacleMapHoldsEveryOtherObjectOnceAndTheRobotGraspsWithoutMovingThem) {
   // clutter_pick as written: the target box between two neighbours 11 cm away, a cereal box behind
-  // it and three more around. From the first detection frame on, the map holds one box per
-  // neighbour (its centre within 1.5 cm of the true one, horizontally) and none at the target; the
-  // robot grasps and lifts the target, moving no neighbour and tipping nothing.
+  // it and three more around. From the second detection frame on (a new object is an obstacle once
+  // seen at rest twice), the map holds one box per neighbour (its centre within 1.5 cm of the true
+  // one, horizontally) and none at the target; the robot grasps and lifts the target, moving no
+  // neighbour and tipping nothing.
   const Scene scene = load_scene(kScenes / "clutter_pick.json");
   const EpisodeModel model = make_episode_model(scene, {scene.duration_s, TrackerKind::ThorGicp, {}, false});
   Episode episode(model);
   EpisodeMetrics metrics;
   episode.subscribe(metrics);
-  episode.step();
   ASSERT_TRUE(episode.obstacles().has_value());
+  while (episode.obstacles()->frames < 2) episode.step();
   const std::vector<perception::Obstacle>& obstacles = episode.obstacles()->map.obstacles();
   ASSERT_EQ(obstacles.size(), scene.objects.size() - 1);
   for (std::size_t o = 0; o < scene.objects.size(); ++o) {

@@ -106,9 +106,16 @@ class ObstacleMapTest : public ::testing::Test {
     c_ = add_box({0.08, 0.05, 0.05}, -35.0 * kDeg, {0.05, -0.15}, 5, kYellow);
   }
 
+  // The rules other than the confirmation are tested on a map that takes a new object at once.
+  static ObstacleConfig confirm_at_once() {
+    ObstacleConfig config;
+    config.confirm_frames = 1;
+    return config;
+  }
+
   test_support::RenderedTable table_;
   DetectionConfig detection_;
-  ObstacleMap map_;
+  ObstacleMap map_{confirm_at_once()};
   TrueObject target_, a_, b_, c_;
 };
 
@@ -474,6 +481,36 @@ TEST_F(ObstacleMapTest, LargeBoxMovedFartherThanTheMatchDistanceIsFollowed) {
     ASSERT_EQ(map_.obstacles().size(), 1u);
     expect_box_near(map_.obstacles()[0].box, pushed, 0.005);
   }
+}
+
+// With the default confirmation (2 frames), a new object is an obstacle from the second frame it
+// is seen at rest in, with the first frame's id sequence; one that moves 2 cm between frames (a
+// hand passing by, 0.1 m/s at 5 Hz) never is, until it stops.
+TEST_F(ObstacleMapTest, ANewObjectIsAnObstacleOnceSeenAtRestInTwoFrames) {
+  add_scene();
+  ObstacleMap map;  // the defaults
+  ASSERT_EQ(map.config().confirm_frames, 2);
+  const auto update_map = [&](const std::vector<TrueObject>& objects, double t_s) {
+    const RgbdFrame frame = render(objects);
+    map.update(frame, detect(frame), target_.box(), t_s);
+  };
+  update_map({target_, a_, b_}, 0.0);
+  EXPECT_TRUE(map.obstacles().empty());
+  update_map({target_, a_, b_}, 0.2);
+  ASSERT_EQ(map.obstacles().size(), 2u);
+  EXPECT_NE(obstacle_near(map, a_.xy_m, 0.01), nullptr);
+  EXPECT_NE(obstacle_near(map, b_.xy_m, 0.01), nullptr);
+
+  // c passes by, 2 cm a frame: not an obstacle while it moves; at rest for two frames it is.
+  double t_s = 0.4;
+  for (int k = 0; k < 4; ++k, t_s += 0.2) {
+    update_map({target_, a_, b_, c_.moved({0.02 * k, 0.0})}, t_s);
+    EXPECT_EQ(map.obstacles().size(), 2u) << "frame " << k;
+  }
+  const TrueObject c_stopped = c_.moved({0.06, 0.0});
+  update_map({target_, a_, b_, c_stopped}, t_s);
+  ASSERT_EQ(map.obstacles().size(), 3u);
+  EXPECT_NE(obstacle_near(map, c_stopped.xy_m, 0.01), nullptr);
 }
 
 }  // namespace
