@@ -114,6 +114,4 @@ std::vector<std::string> Collateral::knocked_over_names(const physics::World& wo
   return names;
 }
 
-bool Collateral::knocked_over(const physics::World& world) const { return !knocked_over_names(world).empty(); }
-
 }  // namespace thorgrasp::app

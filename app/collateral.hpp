@@ -33,10 +33,8 @@ class Collateral {
     for (const Body& b : bodies_) poses.push_back(b.T_start);
     return poses;
   }
-  /// Whether the robot tipped an object over (the target included) that now lies tipped and not
-  /// in a hand: the failure knocked_over.
-  bool knocked_over(const physics::World& world) const;
-  /// The names of those objects.
+  /// The objects the robot tipped over (the target included) that now lie tipped and not in a
+  /// hand: the failure knocked_over when any.
   std::vector<std::string> knocked_over_names(const physics::World& world) const;
 
  private:

@@ -260,7 +260,7 @@ json aggregate_stress(const StressRunInfo& info, const std::vector<EpisodeRecord
   std::stable_sort(ordered.begin(), ordered.end(), [](const auto* a, const auto* b) { return a->seed < b->seed; });
 
   int successes = 0;
-  int with_collateral = 0, with_obstacle_record = 0;   // episodes that moved another object; that say
+  int with_collateral = 0, with_collateral_record = 0;   // episodes that moved another object; whose summary says
   int detection_once = 0, detection_scored = 0;          // first frames with every object found as one box; scored
   std::vector<std::uint64_t> collateral_seeds;
   std::map<std::string, int> failures;
@@ -310,7 +310,7 @@ json aggregate_stress(const StressRunInfo& info, const std::vector<EpisodeRecord
     const auto episode_wall_s = number_at(s, "/wall_time_s");
     if (success) ++successes;
     const bool collateral = s.contains("collateral") && s.at("collateral").is_array() && !s.at("collateral").empty();
-    if (s.contains("collateral")) ++with_obstacle_record;
+    if (s.contains("collateral")) ++with_collateral_record;
     if (collateral) {
       ++with_collateral;
       collateral_seeds.push_back(e->seed);
@@ -345,7 +345,7 @@ json aggregate_stress(const StressRunInfo& info, const std::vector<EpisodeRecord
   for (const auto& [reason, count] : failures) failure_counts[reason] = count;
   for (const auto& [reason, seeds] : failure_seeds) seeds_of[reason] = seeds;
   const auto [low, high] = wilson95(successes, n);
-  const auto [collateral_low, collateral_high] = wilson95(with_collateral, with_obstacle_record);
+  const auto [collateral_low, collateral_high] = wilson95(with_collateral, with_collateral_record);
   const auto [detection_low, detection_high] = wilson95(detection_once, detection_scored);
   const json tracking = distribution(tracking_median_m);
   const json control = distribution(control_p95_ms);
@@ -360,7 +360,7 @@ json aggregate_stress(const StressRunInfo& info, const std::vector<EpisodeRecord
           {"failures", failure_counts},
           {"failure_seeds", seeds_of},
           {"collateral", {{"episodes", with_collateral},
-                          {"rate", with_obstacle_record > 0 ? static_cast<double>(with_collateral) / with_obstacle_record : 0.0},
+                          {"rate", with_collateral_record > 0 ? static_cast<double>(with_collateral) / with_collateral_record : 0.0},
                           {"wilson95", {collateral_low, collateral_high}},
                           {"seeds", collateral_seeds}}},
           {"detection_all_found_once", {{"episodes", detection_once},
