@@ -61,7 +61,7 @@ void register_grasp_benchmarks(const Scene& scene) {
     const grasp::RobotModel model = grasp::load_urdf(robot.urdf_file, urdf_options(robot));
     grasp::ObserverConfig observer_config = config.observer;
     observer_config.candidates = static_cast<int>(state.range(0));
-    grasp::GraspObserver observer(model, robot.T_world_base, q_home, observer_config);
+    grasp::GraspObserver observer(model, robot.T_world_base, q_home, observer_config, config.motion);
     const grasp::TrackedCuboid box = standing_cuboid();
     const grasp::Environment env = table_environment(table, static_cast<int>(state.range(1)));
     for (auto _ : state) observer.update(q_home, box, env);
@@ -97,7 +97,7 @@ void register_grasp_benchmarks(const Scene& scene) {
     const grasp::RobotModel model = grasp::load_urdf(robot.urdf_file, urdf_options(robot));
     const double dt = 1.0 / config.control_rate_hz;
     auto controller = std::make_unique<grasp::GraspController>(model, robot.T_world_base, q_home, config);
-    auto observer = std::make_unique<grasp::GraspObserver>(model, robot.T_world_base, q_home, config.observer);
+    auto observer = std::make_unique<grasp::GraspObserver>(model, robot.T_world_base, q_home, config.observer, config.motion);
     grasp::GraspInput input;
     input.q = q_home;
     input.gripper_width_m = 0.08;
@@ -111,7 +111,7 @@ void register_grasp_benchmarks(const Scene& scene) {
       if (++ticks % 240 == 0) {
         state.PauseTiming();
         controller = std::make_unique<grasp::GraspController>(model, robot.T_world_base, q_home, config);
-        observer = std::make_unique<grasp::GraspObserver>(model, robot.T_world_base, q_home, config.observer);
+        observer = std::make_unique<grasp::GraspObserver>(model, robot.T_world_base, q_home, config.observer, config.motion);
         input.q = q_home;
         input.t_s = 0.0;
         state.ResumeTiming();

@@ -112,6 +112,7 @@ void read_grasp_settings(const Node& node, grasp::GraspConfig& config) {
                       {"margin_robot_m", &O::margin_robot_m, any},
                       {"margin_obstacle_m", &O::margin_obstacle_m, any},
                       {"margin_obstacle_hand_m", &O::margin_obstacle_hand_m, any},
+                      {"margin_finger_m", &O::margin_finger_m, any},
                       {"limit_margin_rad", &O::limit_margin_rad, non_negative},
                       {"max_step_rad", &O::max_step_rad, positive},
                       {"min_damping", &O::min_damping, positive},
@@ -122,7 +123,7 @@ void read_grasp_settings(const Node& node, grasp::GraspConfig& config) {
                       {"ranking_tie_m", &O::ranking_tie_m, non_negative},
                       {"max_opening_m", &O::max_opening_m, positive},
                       {"opening_tolerance_m", &O::opening_tolerance_m, non_negative},
-                      {"max_penetration_m", &O::max_penetration_m, non_negative},
+                      {"feasible_slack_m", &O::feasible_slack_m, non_negative},
                       {"min_approach_down", &O::min_approach_down, Range::alignment()},
                       {"min_approach_alignment", &O::min_approach_alignment, Range::alignment()}},
                      {{"candidates", &O::candidates, 1, 1000}, {"reseed_age_ticks", &O::reseed_age_ticks, 1, 1000000}});
@@ -138,6 +139,7 @@ void read_grasp_settings(const Node& node, grasp::GraspConfig& config) {
                       {"margin_table_m", &M::margin_table_m, any},
                       {"margin_robot_m", &M::margin_robot_m, any},
                       {"margin_obstacle_m", &M::margin_obstacle_m, any},
+                      {"margin_obstacle_hand_m", &M::margin_obstacle_hand_m, any},
                       {"arrived_rad", &M::arrived_rad, positive}},
                      {});
   }

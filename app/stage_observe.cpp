@@ -14,7 +14,7 @@ ControlledRobotState make_controlled_robot(const EpisodeModel& model, std::size_
       Eigen::Map<const Eigen::VectorXd>(spec.q_home_rad.data(), static_cast<Eigen::Index>(spec.q_home_rad.size()));
   grasp::GraspConfig config = c.config;
   config.observer.seed = observer_seed(seed, c.robot);
-  ControlledRobotState state{grasp::GraspObserver(robot, spec.T_world_base, q_home, config.observer),
+  ControlledRobotState state{grasp::GraspObserver(robot, spec.T_world_base, q_home, config.observer, config.motion),
                              grasp::GraspController(robot, spec.T_world_base, q_home, config),
                              {},
                              {},

@@ -49,6 +49,10 @@ BacksteppingController::BacksteppingController(const RobotModel& model, const Ei
   for (int l : finger_links(model)) finger_link_[static_cast<std::size_t>(l)] = true;
 }
 
+double BacksteppingController::obstacle_margin(int link) const {
+  return hand_link_[static_cast<std::size_t>(link)] ? config_.margin_obstacle_hand_m : config_.margin_obstacle_m;
+}
+
 double BacksteppingController::object_margin(int link) const {
   const auto l = static_cast<std::size_t>(link);
   return finger_link_[l] ? config_.margin_finger_m : (hand_link_[l] ? config_.margin_hand_m : config_.margin_arm_m);
@@ -94,7 +98,7 @@ bool BacksteppingController::collides(const Eigen::VectorXd& q, const TrackedCub
   for (const Cuboid& obstacle : env.obstacles) {
     collision_.distances(kin_, obstacle, {0}, scratch_);
     for (const Distance& d : scratch_) {
-      if (d.distance_m < config_.margin_obstacle_m) return block(d, "obstacle");
+      if (d.distance_m < obstacle_margin(d.link)) return block(d, "obstacle");
     }
   }
   return false;
@@ -119,7 +123,7 @@ Eigen::VectorXd BacksteppingController::clearance_gradient(const Eigen::VectorXd
         [&](const Distance&) { return config_.margin_robot_m; });
   }
   for (const Cuboid& obstacle : env.obstacles) {
-    add(collision_.distances(kin_, obstacle, {0}), [&](const Distance&) { return config_.margin_obstacle_m; });
+    add(collision_.distances(kin_, obstacle, {0}), [&](const Distance& d) { return obstacle_margin(d.link); });
   }
   return g;
 }

@@ -53,6 +53,7 @@ class BacksteppingController {
   Eigen::VectorXd q_home_, dq_max_;
   std::vector<bool> hand_link_, finger_link_;
   double object_margin(int link) const;
+  double obstacle_margin(int link) const;
   int backsteps_ = 0;
   std::string blocking_;
   std::vector<Distance> scratch_;  ///< the obstacle queries' storage, reused

@@ -107,7 +107,7 @@ bool ranks_before(const GraspCandidate& a, const GraspCandidate& b, double tie_m
 }
 
 GraspObserver::GraspObserver(const RobotModel& model, const Eigen::Isometry3d& T_world_base,
-                             const Eigen::VectorXd& q_home, ObserverConfig config)
+                             const Eigen::VectorXd& q_home, ObserverConfig config, const BacksteppingConfig& motion)
     : model_(&model),
       config_(with_gripper_of(model, config)),
       kin_(model, T_world_base),
@@ -115,9 +115,13 @@ GraspObserver::GraspObserver(const RobotModel& model, const Eigen::Isometry3d& T
       q_home_(q_home),
       q_lower_(model.lower_limits()),
       q_upper_(model.upper_limits()),
+      motion_(motion),
       rng_(config.seed) {
   hand_link_ = hand_links(kin_);
   finger_links_ = finger_links(model);
+  for (int l = 0; l < static_cast<int>(model.links.size()); ++l) {
+    if (std::find(finger_links_.begin(), finger_links_.end(), l) == finger_links_.end()) non_finger_links_.push_back(l);
+  }
   candidates_.resize(static_cast<std::size_t>(std::max(config.candidates, 1)));
   reset(q_home);
 }
@@ -161,7 +165,7 @@ void GraspObserver::seed(GraspCandidate& c, const Eigen::VectorXd& q) {
 
 double GraspObserver::objective(const Eigen::VectorXd& q, int age, const Eigen::Matrix3d& R_random,
                                 const TrackedCuboid& object, const Environment& env, NormalEquations* ne,
-                                double* min_distance_m) {
+                                double* min_distance_m, bool* clear) {
   const int n = model_->dof();
   kin_.update(q);
   const Eigen::Isometry3d& T_tcp = kin_.tcp_pose();
@@ -213,33 +217,45 @@ double GraspObserver::objective(const Eigen::VectorXd& q, int age, const Eigen::
         [&] { return Eigen::MatrixXd(-2.0 * dot * v.transpose() * axis_jacobian(axes_e[k], J)); });
   }
 
-  // Collision: hinge (d - m)[d < m] against the object, the table and other robots.
+  // Collision: hinge (d - m)[d < m] against the object, the table, the obstacles and other
+  // robots; each distance is also held against the backstepping motion's margin for the pair
+  // (`required`), below which the arm could not be taken to q.
   double nearest_m = std::numeric_limits<double>::infinity();
-  const auto hinges = [&](const std::vector<Distance>& distances, auto margin_of, double weight) {
+  bool all_clear = true;
+  const double slack_m = config_.feasible_slack_m;
+  const auto hinges = [&](const std::vector<Distance>& distances, double weight, auto margin_of, auto required) {
     for (const Distance& d : distances) {
       nearest_m = std::min(nearest_m, d.distance_m);
+      all_clear = all_clear && d.distance_m >= required(d) + slack_m;
       const double m = margin_of(d);
       if (d.distance_m >= m) continue;
       add(config_.lambda_collision * weight, scalar(d.distance_m - m),
           [&] { return Eigen::MatrixXd(collision_.gradient(kin_, d)); });
     }
   };
+  const auto constant = [](double m) { return [m](const Distance&) { return m; }; };
   const Cuboid object_box{object.T_world_box, 0.5 * object.size_m};
-  hinges(collision_.distances(kin_, object_box, finger_links_),
-         [&](const Distance& d) { return is_hand_link(d.link) ? config_.margin_hand_m : config_.margin_arm_m; }, w_inc);
+  hinges(collision_.distances(kin_, object_box, finger_links_), w_inc,
+         [&](const Distance& d) { return is_hand_link(d.link) ? config_.margin_hand_m : config_.margin_arm_m; },
+         [&](const Distance& d) { return is_hand_link(d.link) ? motion_.margin_hand_m : motion_.margin_arm_m; });
+  // The fingers only near the motion's limit (the box of a round object is wider than it).
+  hinges(collision_.distances(kin_, object_box, non_finger_links_), w_inc, constant(config_.margin_finger_m),
+         constant(motion_.margin_finger_m));
   if (env.table) {
-    hinges(collision_.distances(kin_, *env.table, {0}), [&](const Distance&) { return config_.margin_table_m; }, 1.0);
+    hinges(collision_.distances(kin_, *env.table, {0}), 1.0, constant(config_.margin_table_m),
+           constant(motion_.margin_table_m));
   }
   for (const OtherRobot& other : env.robots) {
-    hinges(collision_.distances(kin_, *other.collision, *other.kinematics),
-           [&](const Distance&) { return config_.margin_robot_m; }, 1.0);
+    hinges(collision_.distances(kin_, *other.collision, *other.kinematics), 1.0, constant(config_.margin_robot_m),
+           constant(motion_.margin_robot_m));
   }
   for (const Cuboid& obstacle : env.obstacles) {
     collision_.distances(kin_, obstacle, {0}, obstacle_distances_);
-    hinges(obstacle_distances_, [&](const Distance& d) {
-      return is_hand_link(d.link) ? config_.margin_obstacle_hand_m : config_.margin_obstacle_m;
-    }, 1.0);
+    hinges(obstacle_distances_, 1.0,
+           [&](const Distance& d) { return is_hand_link(d.link) ? config_.margin_obstacle_hand_m : config_.margin_obstacle_m; },
+           [&](const Distance& d) { return is_hand_link(d.link) ? motion_.margin_obstacle_hand_m : motion_.margin_obstacle_m; });
   }
+  if (clear) *clear = all_clear;
 
   // Joint limits (hinge inside the limits) and homing.
   for (int j = 0; j < n; ++j) {
@@ -276,7 +292,7 @@ void GraspObserver::gauss_newton_step(GraspCandidate& c, const TrackedCuboid& ob
 void GraspObserver::evaluate(GraspCandidate& c, const TrackedCuboid& object, const Environment& env) {
   // The paper's objective at q (without the step regularization) and the nearest robot shape to
   // the object, the table or another robot; kin_ is left at q.
-  c.cost = objective(c.q, c.age, c.R_random, object, env, nullptr, &c.min_distance_m);
+  c.cost = objective(c.q, c.age, c.R_random, object, env, nullptr, &c.min_distance_m, &c.clear);
   const Eigen::Isometry3d& T_tcp = kin_.tcp_pose();
   c.T_world_tcp = T_tcp;
 
@@ -307,7 +323,7 @@ void GraspObserver::evaluate(GraspCandidate& c, const TrackedCuboid& object, con
   const bool within_limits = ((c.q - q_lower_).array() >= -1e-9).all() && ((q_upper_ - c.q).array() >= -1e-9).all();
   const bool approach_ok = config_.approach_direction.isZero() ||
                            T_tcp.linear().col(2).dot(config_.approach_direction) >= config_.min_approach_alignment;
-  c.feasible = c.inside && spans && approach_ok && c.min_distance_m >= -config_.max_penetration_m && within_limits &&
+  c.feasible = c.inside && spans && approach_ok && c.clear && within_limits &&
                std::isfinite(c.cost);
 }
 

@@ -58,8 +58,9 @@ struct GraspCandidate {
   double home_cost = 0.0;            ///< ||q - q_home||^2
   int closing_axis = -1;             ///< cuboid axis the closing direction is aligned with (-1: none)
   double closing_extent_m = 0.0;     ///< the cuboid's extent along that axis
-  double min_distance_m = 0.0;       ///< nearest robot shape to the object, table or other robots
-  bool feasible = false;             ///< inside, graspable extent, collision free, within limits
+  double min_distance_m = 0.0;       ///< nearest robot shape to the object, table, obstacles or other robots
+  bool clear = false;                ///< every distance clears the backstepping motion's margin
+  bool feasible = false;             ///< inside, graspable extent, clear, within limits
   /// Feasible and TCP inside: the ranking's and the controller's requirement.
   bool usable() const { return feasible && inside; }
 };
@@ -88,8 +89,11 @@ bool ranks_before(const GraspCandidate& a, const GraspCandidate& b, double tie_m
 /// The observer: owns the candidate set (the per-tick state) for one robot.
 class GraspObserver {
  public:
+  /// `motion`: the margins below which the backstepping motion blocks a configuration; a candidate
+  /// is feasible only where every distance clears them (by `feasible_slack_m`), so that the arm
+  /// can be taken there.
   GraspObserver(const RobotModel& model, const Eigen::Isometry3d& T_world_base, const Eigen::VectorXd& q_home,
-                ObserverConfig config = {});
+                ObserverConfig config, const BacksteppingConfig& motion);
 
   /// Re-seeds every candidate at q (new random bases, age 0).
   void reset(const Eigen::VectorXd& q);
@@ -115,7 +119,8 @@ class GraspObserver {
   struct NormalEquations;
   /// The objective at q; when `ne` is given, also its Gauss-Newton normal equations.
   double objective(const Eigen::VectorXd& q, int age, const Eigen::Matrix3d& R_random, const TrackedCuboid& object,
-                   const Environment& environment, NormalEquations* ne, double* min_distance_m = nullptr);
+                   const Environment& environment, NormalEquations* ne, double* min_distance_m = nullptr,
+                   bool* clear = nullptr);
   void gauss_newton_step(GraspCandidate& candidate, const TrackedCuboid& object, const Environment& environment);
   bool is_hand_link(int link) const { return hand_link_[static_cast<std::size_t>(link)]; }
 
@@ -126,6 +131,8 @@ class GraspObserver {
   Eigen::VectorXd q_home_, q_lower_, q_upper_;
   std::vector<bool> hand_link_;
   std::vector<int> finger_links_;
+  std::vector<int> non_finger_links_;  ///< every link but the fingers (skipped by the finger query)
+  BacksteppingConfig motion_;          ///< the margins that make a candidate feasible
   std::vector<GraspCandidate> candidates_;
   std::vector<Distance> obstacle_distances_;  ///< scratch of the obstacle queries
   std::optional<int> best_;

@@ -62,7 +62,8 @@ TEST(GraspController, TheFinalApproachMovesTheTcpAtThePreGraspSpeed) {
   // while before it the arm, at its joint speed, moves the TCP faster than that.
   const RobotModel model = load_urdf(kPandaUrdf);
   GraspController controller(model, Eigen::Isometry3d::Identity(), home());
-  GraspObserver observer(model, Eigen::Isometry3d::Identity(), home(), controller.config().observer);
+  GraspObserver observer(model, Eigen::Isometry3d::Identity(), home(), controller.config().observer,
+                         controller.config().motion);
   GraspInput input;
   input.object = standing_box(0.5, 0.05, 0.3, {0.05, 0.05, 0.15});
   input.environment = table_environment();
@@ -96,7 +97,8 @@ TEST(GraspController, AHandOverTakerHeadsForTheStandOffAtTheHandOverPose) {
   // stand-off, 8 cm back along the approach axis, without starting the final approach.
   const RobotModel model = load_urdf(kPandaUrdf);
   GraspController controller(model, Eigen::Isometry3d::Identity(), home());
-  GraspObserver observer(model, Eigen::Isometry3d::Identity(), home(), controller.config().observer);
+  GraspObserver observer(model, Eigen::Isometry3d::Identity(), home(), controller.config().observer,
+                         controller.config().motion);
   Eigen::Isometry3d meet = Eigen::Isometry3d::Identity();
   meet.translation() = Eigen::Vector3d(0.5, 0.0, 0.35);
   controller.set_plan({{}, false, true});

@@ -60,7 +60,7 @@ inline TrackedCuboid standing_box(double x, double y, double yaw_rad, const Eige
 
 /// An observer of the Panda at home after 300 ticks (2.5 s at 120 Hz) on `box` on the table.
 inline GraspObserver settled_observer(const RobotModel& model, const TrackedCuboid& box, const ObserverConfig& config = {}) {
-  GraspObserver observer(model, Eigen::Isometry3d::Identity(), home(), config);
+  GraspObserver observer(model, Eigen::Isometry3d::Identity(), home(), config, BacksteppingConfig{});
   const Environment env = table_environment();
   for (int tick = 0; tick < 300; ++tick) observer.update(home(), box, env);
   return observer;

@@ -9,6 +9,7 @@
 #include <limits>
 #include <random>
 
+#include "grasp/backstepping.hpp"
 #include "grasp_test_support.hpp"
 
 namespace thorgrasp::grasp {
@@ -62,7 +63,7 @@ TEST(Observer, CandidatesConvergeToFeasibleGraspsOfAStandingBox) {
   const double along_y = std::abs(e_close.dot(box.T_world_box.linear().col(1)));
   EXPECT_GT(std::max(along_x, along_y), std::cos(3.0 * M_PI / 180.0));
   EXPECT_LE(best.closing_extent_m, 0.08);
-  EXPECT_GE(best.min_distance_m, -config.max_penetration_m);
+  EXPECT_TRUE(best.clear);
   int feasible = 0;
   for (const GraspCandidate& c : observer.candidates()) feasible += c.feasible ? 1 : 0;
   EXPECT_GE(feasible, 3);
@@ -103,7 +104,8 @@ TEST(Observer, AnOffCentreHandIsInfeasibleWhenOneFingerWouldHitTheObject) {
     GraspCandidate off = c;
     observer.evaluate(off, moved, env);
     EXPECT_TRUE(off.inside) << offset_m;
-    EXPECT_GE(off.min_distance_m, -observer.config().max_penetration_m) << offset_m;
+    // Both the fingers' distance to the bar and the extent plus twice the offset say so.
+    EXPECT_EQ(off.clear, feasible) << offset_m;
     EXPECT_EQ(off.feasible, feasible) << offset_m;
   }
 }
@@ -210,7 +212,7 @@ TEST(Observer, PositionAndAlignmentMapsReachASmallCube) {
   for (int trial = 0; trial < 10; ++trial) {
     ObserverConfig config;
     config.seed = 100 + trial;
-    GraspObserver observer(model, Eigen::Isometry3d::Identity(), home(), config);
+    GraspObserver observer(model, Eigen::Isometry3d::Identity(), home(), config, BacksteppingConfig{});
     TrackedCuboid cube = standing_box(x(rng), y(rng), yaw(rng), {0.04, 0.04, 0.04});
     cube.T_world_box.translation().z() = z(rng);
     for (int tick = 0; tick < 300; ++tick) observer.update(home(), cube, Environment{});
@@ -227,7 +229,7 @@ TEST(Observer, PositionAndAlignmentMapsReachASmallCube) {
 TEST(Observer, AWideObjectHasNoFeasibleGrasp) {
   // 0.12 m along every axis: no closing direction spans it.
   const RobotModel model = load_urdf(kPandaUrdf);
-  GraspObserver observer(model, Eigen::Isometry3d::Identity(), home());
+  GraspObserver observer(model, Eigen::Isometry3d::Identity(), home(), ObserverConfig{}, BacksteppingConfig{});
   const TrackedCuboid box = standing_box(0.5, 0.0, 0.0, {0.12, 0.12, 0.12});
   for (int tick = 0; tick < 200; ++tick) observer.update(home(), box, table_environment());
   EXPECT_FALSE(observer.best().has_value());
@@ -246,7 +248,7 @@ TEST(Observer, CandidatesKeepTheirMarginFromAnObstacleBesideTheBox) {
   obstacle.T_world_box.translation() = Eigen::Vector3d(0.5, 0.09, 0.09);
   obstacle.half_extents_m = Eigen::Vector3d(0.03, 0.03, 0.09);
   env.obstacles.push_back(obstacle);
-  GraspObserver observer(model, Eigen::Isometry3d::Identity(), home(), config);
+  GraspObserver observer(model, Eigen::Isometry3d::Identity(), home(), config, BacksteppingConfig{});
   for (int tick = 0; tick < 300; ++tick) observer.update(home(), box, env);
 
   ASSERT_TRUE(observer.best().has_value());
@@ -261,6 +263,55 @@ TEST(Observer, CandidatesKeepTheirMarginFromAnObstacleBesideTheBox) {
   EXPECT_GT(nearest_m, config.margin_obstacle_m - 0.005);
   // The fingers do not close towards the obstacle: the closing axis is world x, the free one.
   EXPECT_GT(std::abs(best.T_world_tcp.linear().col(1).x()), std::cos(15.0 * M_PI / 180.0));
+}
+
+// A feasible candidate is one the backstepping motion will take the arm to: at every usable
+// candidate's q, no distance to the object (fingers included), the table or an obstacle is below
+// the motion's margin for that pair. Targets of random size and yaw among 2-4 random neighbours.
+// With a negative slack (the observer letting through what the motion blocks) some would be blocked.
+int blocked_usable_candidates(double slack_m, int* usable_count) {
+  const RobotModel model = load_urdf(kPandaUrdf);
+  const BacksteppingConfig motion;
+  BacksteppingController controller(model, Eigen::Isometry3d::Identity(), home(), motion);
+  std::mt19937_64 rng(11);
+  std::uniform_real_distribution<double> width(0.045, 0.07), height(0.1, 0.16), yaw(-M_PI, M_PI), unit(0.0, 1.0);
+  int blocked = 0;
+  *usable_count = 0;
+  for (int trial = 0; trial < 6; ++trial) {
+    const TrackedCuboid box = standing_box(0.5, 0.0, yaw(rng), {width(rng), width(rng), height(rng)});
+    Environment env = table_environment();
+    const int neighbours = 2 + static_cast<int>(unit(rng) * 3.0);
+    for (int k = 0; k < neighbours; ++k) {
+      const double angle = 2.0 * M_PI * (k + 0.3 * unit(rng)) / neighbours, r = 0.1 + 0.04 * unit(rng);
+      Cuboid obstacle;
+      obstacle.half_extents_m = Eigen::Vector3d(0.02 + 0.015 * unit(rng), 0.02 + 0.015 * unit(rng), 0.04 + 0.06 * unit(rng));
+      obstacle.T_world_box.translation() =
+          Eigen::Vector3d(0.5 + r * std::cos(angle), r * std::sin(angle), obstacle.half_extents_m.z());
+      obstacle.T_world_box.linear() = Eigen::AngleAxisd(yaw(rng), Eigen::Vector3d::UnitZ()).toRotationMatrix();
+      env.obstacles.push_back(obstacle);
+    }
+    ObserverConfig config;
+    config.seed = 40 + trial;
+    config.feasible_slack_m = slack_m;
+    GraspObserver observer(model, Eigen::Isometry3d::Identity(), home(), config, motion);
+    for (int tick = 0; tick < 300; ++tick) {
+      observer.update(home(), box, env);
+      if (tick % 20 != 19) continue;
+      for (const GraspCandidate& c : observer.candidates()) {
+        if (!c.usable()) continue;
+        ++*usable_count;
+        blocked += controller.collides(c.q, &box, env) ? 1 : 0;
+      }
+    }
+  }
+  return blocked;
+}
+
+TEST(Observer, EveryUsableCandidateIsOneTheBacksteppingMotionDoesNotBlock) {
+  int usable = 0;
+  EXPECT_EQ(blocked_usable_candidates(ObserverConfig{}.feasible_slack_m, &usable), 0);
+  EXPECT_GT(usable, 100);
+  EXPECT_GT(blocked_usable_candidates(-0.01, &usable), 0) << "the check would not notice";
 }
 
 }  // namespace
