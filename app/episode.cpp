@@ -46,6 +46,7 @@ void Episode::reset(std::uint64_t seed) {
     std::mt19937_64 detection_rng(seed * 0x9E3779B97F4A7C15ull + 29);
     tracker_.detection = detect_target(m.scene, *world_, *view_, m.target, detection_rng);
     tracker_.redetect_rng.seed(seed * 0x9E3779B97F4A7C15ull + 31);
+    tracker_.self_filters = make_tracker_self_filters(m, robots_in_view_);
   }
 
   // The obstacle map, from the same detection camera at its rate (its first frame at t = 0).
@@ -90,7 +91,9 @@ void Episode::sense(TickOutput& tick) {
     if (!guess) guess = robots_[i].controller.kinematic_map(world_->robot_state(model_->controlled[i].robot).q_rad);
   }
   if (tracker_.tracker) {
-    frame.track = track(tracker_, frame.camera, guess);
+    // The robots where their joint sensors say they are, for the self-filter.
+    if (!tracker_.self_filters.empty()) update_robots_in_view(robots_in_view_, *world_);
+    frame.track = track(tracker_, frame.camera, guess, robots_in_view_, tracked_);
     redetect(tracker_, *model_, *world_, *view_, frame.camera, *frame.track);
     tracked_ = frame.track->cuboid;
     if (tracked_) last_target_ = perception::OrientedBox{tracked_->T_world_box, tracked_->size_m};

@@ -430,9 +430,20 @@ void read_obstacle_settings(const Node& node, perception::ObstacleConfig& config
       .read(node, config);
 }
 
-/// The "tracker" section: {"thor_gicp": {...}, "particle": {...}, "detection": {...}, "obstacles": {...}}.
+void read_self_filter_settings(const Node& node, perception::SelfFilterConfig& config) {
+  using C = perception::SelfFilterConfig;
+  TrackerSettings<C>{.reals = {{"padding_m", &C::padding_m, Range::non_negative()}},
+                     .wholes = {},
+                     .flags = {{"enabled", &C::enabled}},
+                     .other_keys = {}}
+      .read(node, config);
+}
+
+/// The "tracker" section: {"thor_gicp": {...}, "particle": {...}, "detection": {...}, "obstacles": {...},
+/// "self_filter": {...}}.
 void read_tracker_settings(const Node& node, perception::TrackerConfig& config) {
-  node.expect_keys({"thor_gicp", "particle", "detection", "obstacles"});
+  node.expect_keys({"thor_gicp", "particle", "detection", "obstacles", "self_filter"});
+  if (const auto self_filter = node.find("self_filter")) read_self_filter_settings(*self_filter, config.self_filter);
   if (const auto obstacles = node.find("obstacles")) read_obstacle_settings(*obstacles, config.obstacles);
   if (const auto thor_gicp = node.find("thor_gicp")) read_thor_gicp_settings(*thor_gicp, config.thor_gicp);
   if (const auto particle = node.find("particle")) read_particle_settings(*particle, config.particle);

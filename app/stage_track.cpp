@@ -1,5 +1,8 @@
 // The track stage: THOR + G-ICP (or the baseline) follows the target into each camera frame.
+#include <algorithm>
 #include <chrono>
+#include <cmath>
+#include <limits>
 
 #include "app/metrics.hpp"
 #include "app/stages.hpp"
@@ -23,16 +26,82 @@ std::unique_ptr<perception::ObjectTracker> make_tracker(TrackerKind kind, const 
   return nullptr;
 }
 
-TrackOutput track(TrackerState& state, const CameraFrame& frame, const std::optional<perception::Pose>& guess) {
+std::vector<grasp::SelfFilter> make_tracker_self_filters(const EpisodeModel& model, const RobotsInView& robots) {
+  std::vector<grasp::SelfFilter> filters;
+  if (!model.scene.tracker.self_filter.enabled) return filters;
+  for (const grasp::CollisionModel& collision : robots.collision)
+    filters.emplace_back(collision, model.scene.tracker.self_filter.padding_m);
+  return filters;
+}
+
+namespace {
+
+// The pixels the target may cover: its last cuboid's image doubled in size and grown by 16 px
+// (it moves between frames, and its mask is cut from a region around it); the whole image when
+// there is none or a corner lies behind the camera.
+cv::Rect target_region(const perception::CameraModel& camera, const std::optional<grasp::TrackedCuboid>& last) {
+  const cv::Rect image(0, 0, camera.K.width, camera.K.height);
+  if (!last) return image;
+  const Eigen::Isometry3d T_cam_box = camera.T_world_cam.inverse() * last->T_world_box;
+  double u0 = std::numeric_limits<double>::infinity(), v0 = u0, u1 = -u0, v1 = -u0;
+  for (int corner = 0; corner < 8; ++corner) {
+    const Eigen::Vector3d s((corner & 1) ? 1.0 : -1.0, (corner & 2) ? 1.0 : -1.0, (corner & 4) ? 1.0 : -1.0);
+    const Eigen::Vector3d p = T_cam_box * Eigen::Vector3d(s.cwiseProduct(last->size_m));  // doubled: +-size, not +-size/2
+    if (p.z() <= 1e-3) return image;
+    const Eigen::Vector2d uv = camera.project(p);
+    u0 = std::min(u0, uv.x()), u1 = std::max(u1, uv.x()), v0 = std::min(v0, uv.y()), v1 = std::max(v1, uv.y());
+  }
+  constexpr double kMarginPx = 16.0;
+  const auto clamp = [](double x, int hi) { return static_cast<int>(std::clamp(x, 0.0, static_cast<double>(hi))); };
+  const int c0 = clamp(std::floor(u0 - kMarginPx), camera.K.width), c1 = clamp(std::ceil(u1 + kMarginPx) + 1, camera.K.width);
+  const int r0 = clamp(std::floor(v0 - kMarginPx), camera.K.height), r1 = clamp(std::ceil(v1 + kMarginPx) + 1, camera.K.height);
+  return cv::Rect(c0, r0, c1 - c0, r1 - r0) & image;
+}
+
+}  // namespace
+
+perception::RgbdFrame without_robot_points(const perception::RgbdFrame& frame,
+                                           const std::vector<grasp::SelfFilter>& filters,
+                                           const std::optional<grasp::TrackedCuboid>& last, int* removed) {
+  perception::RgbdFrame out = frame;
+  out.depth_m = frame.depth_m.clone();
+  int n = 0;
+  const cv::Rect region = target_region(frame.camera, last);
+  for (int v = region.y; v < region.y + region.height; ++v) {
+    float* row = out.depth_m.ptr<float>(v);
+    for (int u = region.x; u < region.x + region.width; ++u) {
+      const float z = row[u];
+      if (!(z > 0.0f) || !std::isfinite(z)) continue;
+      const Eigen::Vector3d p = frame.camera.back_project_world(u, v, z);
+      for (const grasp::SelfFilter& filter : filters) {
+        if (!filter.contains(p)) continue;
+        row[u] = 0.0f;
+        ++n;
+        break;
+      }
+    }
+  }
+  if (removed) *removed = n;
+  return out;
+}
+
+TrackOutput track(TrackerState& state, const CameraFrame& frame, const std::optional<perception::Pose>& guess,
+                  const RobotsInView& robots, const std::optional<grasp::TrackedCuboid>& last) {
   TrackOutput out;
+  const auto start = std::chrono::steady_clock::now();
+  if (state.self_filters.empty()) {
+    state.input = frame.render.frame;
+  } else {
+    for (std::size_t r = 0; r < state.self_filters.size(); ++r) state.self_filters[r].update(robots.kinematics[r]);
+    state.input = without_robot_points(frame.render.frame, state.self_filters, last, &out.robot_points);
+  }
   if (frame.index == 0) {
     // The first frame: the tracker takes the detected box as its template.
-    state.tracker->initialize(frame.render.frame, state.detection->object);
+    state.tracker->initialize(state.input, state.detection->object);
     out.result.T_world_object = state.detection->object.T_world_box;
   } else {
-    const auto start = std::chrono::steady_clock::now();
     out.guess = guess;
-    out.result = state.tracker->track(frame.render.frame, guess);
+    out.result = state.tracker->track(state.input, guess);
     out.ms = ms_since(start);
   }
   // What the controllers see: the tracked cuboid with the detected size, nothing while lost.
@@ -52,7 +121,7 @@ void redetect(TrackerState& state, const EpisodeModel& model, const physics::Wor
   const std::optional<std::size_t> match = perception::match_detection(
       detected, size_m, out.result.T_world_object.translation(), config.match_size_tolerance, config.match_size_floor_m);
   if (!match) return;
-  const std::optional<perception::Pose> pose = state.tracker->reacquire(frame.render.frame, detected[*match]);
+  const std::optional<perception::Pose> pose = state.tracker->reacquire(state.input, detected[*match]);
   if (!pose) return;
   out.result.T_world_object = *pose;
   out.result.lost = false;

@@ -5,7 +5,7 @@
 //   stage     file                   rate                     in -> out
 //   obstacles app/stage_obstacles.cpp detection camera (5 Hz) world, measured q -> the obstacle map (other objects)
 //   camera    app/stage_camera.cpp   tracking camera (30 Hz)  world -> CameraFrame (RGB-D + segmentation)
-//   track     app/stage_track.cpp    tracking camera          RgbdFrame, kinematic-map guess -> TrackOutput (cuboid)
+//   track     app/stage_track.cpp    tracking camera          RgbdFrame without the robots (measured q), kinematic-map guess -> TrackOutput (cuboid)
 //   observe   app/stage_observe.cpp  control (120 Hz)         q_t, cuboid -> the robot's grasp candidates
 //   control   app/stage_control.cpp  control                  q_t, width, cuboid, candidates, partner -> GraspOutput
 //   command   app/stage_command.cpp  every physics step       GraspOutput / script -> motor targets
@@ -109,6 +109,8 @@ struct TrackerState {
   std::mt19937_64 redetect_rng;                         ///< the detection camera's noise after t = 0
   double next_redetect_s = 0.0;                         ///< while lost, the detection camera is read from then
   int reacquisitions = 0;                               ///< losses ended by a re-detection
+  std::vector<grasp::SelfFilter> self_filters;          ///< one per robot (RobotsInView order); empty: none
+  perception::RgbdFrame input;                          ///< the last frame as the tracker read it
 };
 
 /// What the track stage produced for one frame.
@@ -117,13 +119,25 @@ struct TrackOutput {
   std::optional<perception::Pose> guess;          ///< the kinematic map it was given (nullopt on frame 0)
   std::optional<grasp::TrackedCuboid> cuboid;     ///< what the controllers see: nullopt while lost
   double ms = 0.0;                                ///< wall time of track() (0 on frame 0)
+  int robot_points = 0;                           ///< depth points taken out as the robots' own
 };
 
 /// The tracker of a kind, with the scene's settings. Null for TrackerKind::None.
 std::unique_ptr<perception::ObjectTracker> make_tracker(TrackerKind kind, const perception::TrackerConfig& config);
-/// Frame 0 initializes the tracker from the detection; later frames track from the guess.
+/// The robots' self-filters for the tracking camera (none when the scene's tracker/self_filter is off).
+std::vector<grasp::SelfFilter> make_tracker_self_filters(const EpisodeModel& model, const RobotsInView& robots);
+/// The frame with the depth of every point on a robot (state.self_filters at the robots' measured
+/// configurations) set to 0, no return. Only the pixels near the target are read: the last tracked
+/// cuboid's image doubled in size and grown by 16 px, or the whole image without one.
+perception::RgbdFrame without_robot_points(const perception::RgbdFrame& frame,
+                                           const std::vector<grasp::SelfFilter>& filters,
+                                           const std::optional<grasp::TrackedCuboid>& last, int* removed);
+/// Frame 0 initializes the tracker from the detection; later frames track from the guess. The
+/// tracker reads the frame without the robots' points (state.self_filters, moved to `robots`'
+/// measured configurations, around `last`, the cuboid tracked in the frame before).
 /// Precondition: state.tracker and state.detection are set.
-TrackOutput track(TrackerState& state, const CameraFrame& frame, const std::optional<perception::Pose>& guess);
+TrackOutput track(TrackerState& state, const CameraFrame& frame, const std::optional<perception::Pose>& guess,
+                  const RobotsInView& robots, const std::optional<grasp::TrackedCuboid>& last);
 /// While the tracker is lost, every redetect_interval_s: the detection camera's frame, its objects,
 /// the one that matches the target's size nearest the last estimate (perception::match_detection),
 /// and the tracker's re-acquisition from it. On success sets out's pose and cuboid and counts

@@ -231,12 +231,21 @@ struct ObstacleConfig {
   double confirm_distance_m = 0.01;     ///< ... at rest: its centre moved less than this from the frame before (horizontally)
 };
 
+/// The robots' own points out of the tracking camera's depth before the tracker reads it (a
+/// self-filter from the measured joint angles and the robot model): the hand near or around the
+/// target joins neither its mask's cloud nor its registration.
+struct SelfFilterConfig {
+  bool enabled = true;
+  double padding_m = 0.005;   ///< depth points this near a robot's collision shapes are the robot's own
+};
+
 /// The settings of every tracker and of the detection, as a scene gives them.
 struct TrackerConfig {
   ThorGicpConfig thor_gicp;     ///< "thor-gicp" (and "thor-gicp-pcl", which sets the PCL backend)
   ParticleFilterConfig particle;  ///< "particle"
   DetectionConfig detection;    ///< the top-down detection that starts every tracker
   ObstacleConfig obstacles;     ///< the other objects, from the same camera
+  SelfFilterConfig self_filter;  ///< the robots out of the tracking camera's depth
 };
 
 }  // namespace thorgrasp::perception

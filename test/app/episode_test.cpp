@@ -283,6 +283,68 @@ TEST(Episode, TheObstacleMapHoldsEveryOtherObjectOnceAndTheRobotGraspsWithoutMov
   }
 }
 
+// The tracker reads the tracking camera's depth without the robot's own points: in the frames
+// where the closing hand is at the Pringles can, the depth points taken out are the robot's (by
+// the renderer's segmentation, which the pipeline never reads), the robot's points near the can are
+// taken out, and the can keeps nearly all of its points. Off, the tracker reads the depth as rendered.
+struct SelfFilterFrames : EpisodeSubscriber {
+  int frames = 0;
+  long removed = 0, removed_robot = 0, robot_near = 0, robot_near_removed = 0, can = 0, can_removed = 0, changed = 0;
+  void on_frame(const Episode& episode, const SensedFrame& frame) override {
+    const grasp::GraspPhase phase = episode.robots().front().controller.phase();
+    const cv::Mat& seg = frame.camera.render.segmentation;
+    const cv::Mat& raw = frame.camera.render.frame.depth_m;
+    const cv::Mat& read = episode.tracker().input.depth_m;
+    for (int v = 0; v < raw.rows; ++v)
+      for (int u = 0; u < raw.cols; ++u) changed += raw.at<float>(v, u) != read.at<float>(v, u) ? 1 : 0;
+    if (phase != grasp::GraspPhase::Close && phase != grasp::GraspPhase::Verify) return;
+    ++frames;
+    // The can's image, grown by 10 px: where the hand's points would join its cloud.
+    const std::int32_t can_id = physics::segment::object(episode.model().target);
+    cv::Rect can_box;
+    for (int v = 0; v < seg.rows; ++v)
+      for (int u = 0; u < seg.cols; ++u)
+        if (seg.at<std::int32_t>(v, u) == can_id) can_box |= cv::Rect(u, v, 1, 1);
+    can_box = cv::Rect(can_box.x - 10, can_box.y - 10, can_box.width + 20, can_box.height + 20) & cv::Rect(0, 0, seg.cols, seg.rows);
+    for (int v = 0; v < raw.rows; ++v) {
+      for (int u = 0; u < raw.cols; ++u) {
+        if (!(raw.at<float>(v, u) > 0.0f)) continue;
+        const std::int32_t id = seg.at<std::int32_t>(v, u);
+        const bool robot = id >= physics::segment::kRobotBase && id < physics::segment::kHand;
+        const bool taken = read.at<float>(v, u) == 0.0f;
+        removed += taken ? 1 : 0;
+        removed_robot += taken && robot ? 1 : 0;
+        if (robot && can_box.contains(cv::Point(u, v))) ++robot_near, robot_near_removed += taken ? 1 : 0;
+        if (id == can_id) ++can, can_removed += taken ? 1 : 0;
+      }
+    }
+  }
+};
+
+TEST(Episode, TheTrackerReadsTheDepthWithoutTheRobotsOwnPoints) {
+  Scene scene = load_scene(kScenes / "pringles_push.json");
+  {
+    const EpisodeModel model = make_episode_model(scene, {12.0, TrackerKind::ThorGicp, {}, false});
+    Episode episode(model);
+    SelfFilterFrames seen;
+    episode.subscribe(seen);
+    while (!episode.done() && seen.frames < 10) episode.step();
+    ASSERT_EQ(seen.frames, 10) << "the hand never closed on the can";
+    EXPECT_GT(seen.robot_near, 1000);
+    EXPECT_GT(seen.robot_near_removed, 0.98 * seen.robot_near);
+    // Within the padding (5 mm) of the shapes: at most a thin band of the can beside the fingers.
+    EXPECT_GT(seen.removed_robot, 0.98 * seen.removed);
+    EXPECT_LT(seen.can_removed, 0.02 * seen.can);
+  }
+  scene.tracker.self_filter.enabled = false;
+  const EpisodeModel model = make_episode_model(scene, {3.0, TrackerKind::ThorGicp, {}, false});
+  Episode episode(model);
+  SelfFilterFrames seen;
+  episode.subscribe(seen);
+  while (!episode.done()) episode.step();
+  EXPECT_EQ(seen.changed, 0);
+}
+
 TEST(Episode, CollateralIsWhatTheRobotMovedNotWhatThePersonMoved) {
   // A scripted Panda lowers its hand onto a neighbour (the robot's doing: collateral, and tipped
   // over it is knocked_over), while a person's hand pushes another neighbour 10 cm (not the

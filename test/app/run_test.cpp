@@ -165,12 +165,14 @@ TEST(Run, AnArmDraggedAsideGraspsFromTheNearestPostureOfTheGrasp) {
   // collaborative, seed 9 randomized: the drag moves the arm while its hand is at the object, and
   // the grasp it followed becomes unusable. The best grasp left was 5.2 rad away in joint space and
   // T ran back through home to it (lifted at 17.3 s, 159 backsteps). A posture of about the same
-  // grasp near the dragged arm is taken instead, and the cuboid is lifted before 12 s.
+  // grasp near the dragged arm is taken instead, and the cuboid is lifted before 14 s (11.8 s with
+  // that fix; 13.1 s since feasible candidates must clear the motion's margins: the cuboid, knocked
+  // over at 6 s, is reached from another posture).
   nlohmann::json summary;
   ASSERT_NO_FATAL_FAILURE(run_scene("dragged", kScenes / "collaborative.json", "--seed 9 --randomize --duration 14", summary));
   EXPECT_TRUE(summary.at("success").get<bool>()) << summary.dump(2);
   ASSERT_TRUE(summary.at("time_to_grasp_s").is_number());
-  EXPECT_LT(summary.at("time_to_grasp_s").get<double>(), 12.0);
+  EXPECT_LT(summary.at("time_to_grasp_s").get<double>(), 14.0);
   EXPECT_GE(summary.at("target_lift_m").get<double>(), 0.10);
 }
 

@@ -448,7 +448,13 @@ std::vector<BadScene> bad_scenes() {
       // Tracker settings: every key names a member of perception/tracker_config.hpp. Long key
       // lists: only their beginning is compared.
       {"UnknownTrackerKey", R"([{"op": "add", "path": "/tracker", "value": {"thor": {}}}])", "/tracker/thor",
-       "unknown key \"thor\"; allowed keys: thor_gicp, particle, detection, obstacles"},
+       "unknown key \"thor\"; allowed keys: thor_gicp, particle, detection, obstacles, self_filter"},
+      {"NegativeSelfFilterPadding",
+       R"([{"op": "add", "path": "/tracker", "value": {"self_filter": {"padding_m": -0.01}}}])",
+       "/tracker/self_filter/padding_m", "expected a number >= 0, got -0.01"},
+      {"SelfFilterEnabledNotABoolean",
+       R"([{"op": "add", "path": "/tracker", "value": {"self_filter": {"enabled": 1}}}])",
+       "/tracker/self_filter/enabled", "expected a boolean, got a number"},
       {"TrackerNotAnObject", R"([{"op": "add", "path": "/tracker", "value": [1]}])", "/tracker",
        "expected an object, got an array"},
       {"UnknownThorKey", R"([{"op": "add", "path": "/tracker", "value": {"thor_gicp": {"thor": {"ltm_size": 5}}}}])",
