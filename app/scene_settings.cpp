@@ -112,7 +112,6 @@ void read_grasp_settings(const Node& node, grasp::GraspConfig& config) {
                       {"margin_robot_m", &O::margin_robot_m, any},
                       {"margin_obstacle_m", &O::margin_obstacle_m, any},
                       {"margin_obstacle_hand_m", &O::margin_obstacle_hand_m, any},
-                      {"margin_finger_m", &O::margin_finger_m, any},
                       {"limit_margin_rad", &O::limit_margin_rad, non_negative},
                       {"max_step_rad", &O::max_step_rad, positive},
                       {"min_damping", &O::min_damping, positive},

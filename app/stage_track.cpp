@@ -94,6 +94,7 @@ TrackOutput track(TrackerState& state, const CameraFrame& frame, const std::opti
   } else {
     for (std::size_t r = 0; r < state.self_filters.size(); ++r) state.self_filters[r].update(robots.kinematics[r]);
     state.input = without_robot_points(frame.render.frame, state.self_filters, last, &out.robot_points);
+    out.self_filter_ms = ms_since(start);
   }
   if (frame.index == 0) {
     // The first frame: the tracker takes the detected box as its template.

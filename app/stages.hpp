@@ -120,6 +120,7 @@ struct TrackOutput {
   std::optional<grasp::TrackedCuboid> cuboid;     ///< what the controllers see: nullopt while lost
   double ms = 0.0;                                ///< wall time of track() (0 on frame 0)
   int robot_points = 0;                           ///< depth points taken out as the robots' own
+  double self_filter_ms = 0.0;                    ///< wall time of taking them out
 };
 
 /// The tracker of a kind, with the scene's settings. Null for TrackerKind::None.

@@ -28,8 +28,6 @@ struct ObserverConfig {
   double margin_obstacle_m = 0.02;     ///< m of the arm links against an obstacle (another object on the table)
   double margin_obstacle_hand_m = 0.005;  ///< m of the hand and the fingers against an obstacle: the open fingers
                                           ///< pass a neighbour standing a few cm beside the object
-  double margin_finger_m = -0.004;     ///< m of the fingers against the object (their hinge acts only near the
-                                       ///< backstepping motion's limit, margin_finger_m there)
   double limit_margin_rad = 0.05;      ///< phi_limit starts this far inside the limits
   double max_step_rad = 0.2;           ///< cap of one Gauss-Newton step per joint
   double min_damping = 1e-4;           ///< Levenberg-Marquardt damping mu added to W: its range
@@ -41,7 +39,7 @@ struct ObserverConfig {
   /// The gripper's largest opening; NaN (the default): RobotModel::max_opening_m, from the URDF's finger joint limits.
   double max_opening_m = std::numeric_limits<double>::quiet_NaN();
   double opening_tolerance_m = 0.006;  ///< tracked extents this much above the opening still fit (measurement noise)
-  double feasible_slack_m = 0.001;     ///< feasible: every distance clears the backstepping motion's margin by this
+  double feasible_slack_m = 0.0;       ///< feasible: every distance clears the backstepping motion's margin by this
   int reseed_age_ticks = 240;          ///< an infeasible candidate this old is re-seeded
   double min_approach_down = 0.0;      ///< random bases: approach axis . (-z_world) >= this (no approach from below)
   double grasp_height_fraction = 0.0;  ///< the grasp point: see grasp_point()
