@@ -240,10 +240,13 @@ double GraspObserver::objective(const Eigen::VectorXd& q, int age, const Eigen::
          [&](const Distance& d) { return is_hand_link(d.link) ? motion_.margin_hand_m : motion_.margin_arm_m; });
   // The fingers have no hinge (a TCP inside the cuboid with a closing extent that fits puts them
   // beside it, and the box of a round object is wider than the object), but they must clear the
-  // motion's margin: an off-centre hand runs one into the object.
-  for (const Distance& d : collision_.distances(kin_, object_box, non_finger_links_)) {
-    nearest_m = std::min(nearest_m, d.distance_m);
-    all_clear = all_clear && d.distance_m >= motion_.margin_finger_m + slack_m;
+  // motion's margin: an off-centre hand runs one into the object. Not part of the cost, so only
+  // queried when the caller asks for the distances (evaluate), not in the Gauss-Newton steps.
+  if (clear || min_distance_m) {
+    for (const Distance& d : collision_.distances(kin_, object_box, non_finger_links_)) {
+      nearest_m = std::min(nearest_m, d.distance_m);
+      all_clear = all_clear && d.distance_m >= motion_.margin_finger_m + slack_m;
+    }
   }
   if (env.table) {
     hinges(collision_.distances(kin_, *env.table, {0}), 1.0, constant(config_.margin_table_m),
