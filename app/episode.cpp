@@ -51,6 +51,7 @@ void Episode::reset(std::uint64_t seed) {
 
   // The obstacle map, from the same detection camera at its rate (its first frame at t = 0).
   last_target_.reset();
+  target_lost_ = false;
   if (tracker_.detection) last_target_ = perception::OrientedBox{tracker_.detection->object.T_world_box, tracker_.detection->object.size_m};
   obstacles_.reset();
   if (keeps_obstacles(m)) obstacles_ = make_obstacle_state(m, robots_in_view_, seed);
@@ -96,6 +97,7 @@ void Episode::sense(TickOutput& tick) {
     frame.track = track(tracker_, frame.camera, guess, robots_in_view_, tracked_);
     redetect(tracker_, *model_, *world_, *view_, frame.camera, *frame.track);
     tracked_ = frame.track->cuboid;
+    target_lost_ = !tracked_;
     if (tracked_) last_target_ = perception::OrientedBox{tracked_->T_world_box, tracked_->size_m};
   }
   for (EpisodeSubscriber* s : subscribers_) s->on_frame(*this, frame);
@@ -106,7 +108,7 @@ void Episode::sense(TickOutput& tick) {
 void Episode::perceive(double t_s) {
   // The detection camera's frame with the robots where their joint sensors say they are.
   update_robots_in_view(robots_in_view_, *world_);
-  perceive_obstacles(*obstacles_, *model_, *world_, *view_, robots_in_view_, last_target_, t_s);
+  perceive_obstacles(*obstacles_, *model_, *world_, *view_, robots_in_view_, last_target_, target_lost_, t_s);
 }
 
 void Episode::observe_and_control(TickOutput& tick, double t_s) {

@@ -126,6 +126,7 @@ class Episode {
   RobotsInView robots_in_view_;
   std::optional<ObstacleState> obstacles_;
   std::optional<perception::OrientedBox> last_target_;   ///< the target's box as last tracked (or detected)
+  bool target_lost_ = false;                             ///< the tracker has lost the target since
   std::vector<ControlledRobotState> robots_;
   std::uint64_t step_ = 0, frame_ = 0, tick_index_ = 0;
   TickOutput tick_;

@@ -25,7 +25,7 @@ bool obstacles_due(const ObstacleState& state, double t_s) { return t_s >= state
 
 void perceive_obstacles(ObstacleState& state, const EpisodeModel& model, const physics::World& world,
                         physics::WorldView& view, const RobotsInView& robots,
-                        const std::optional<perception::OrientedBox>& target, double t_s) {
+                        const std::optional<perception::OrientedBox>& target, bool target_lost, double t_s) {
   const auto start = std::chrono::steady_clock::now();
   const physics::CameraSpec& camera = *model.scene.camera_with_role(physics::CameraSpec::Role::Detection);
   state.next_s += 1.0 / camera.rate_hz;
@@ -41,7 +41,7 @@ void perceive_obstacles(ObstacleState& state, const EpisodeModel& model, const p
   };
   const std::vector<perception::DetectedObject> detected =
       perception::detect_objects(top.frame, model.scene.tracker.detection, robots_own);
-  state.map.update(top.frame, detected, target, t_s);
+  state.map.update(top.frame, detected, target, t_s, target_lost);
   if (state.frames == 0) {
     for (const perception::DetectedObject& d : detected) state.first_detections.push_back({d.T_world_box, d.size_m});
   }

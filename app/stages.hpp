@@ -59,10 +59,11 @@ ObstacleState make_obstacle_state(const EpisodeModel& model, const RobotsInView&
 bool obstacles_due(const ObstacleState& state, double t_s);
 /// One detection frame: rendered with its noise, the robots' own points (at their measured
 /// configurations, `robots` updated) filtered out, the objects detected, the map updated with the
-/// target's box as the tracker last had it. No ground truth.
+/// target's box as the tracker last had it (`target_lost`: the tracker has lost it since). No
+/// ground truth.
 void perceive_obstacles(ObstacleState& state, const EpisodeModel& model, const physics::World& world,
                         physics::WorldView& view, const RobotsInView& robots,
-                        const std::optional<perception::OrientedBox>& target, double t_s);
+                        const std::optional<perception::OrientedBox>& target, bool target_lost, double t_s);
 
 // ---- camera ----
 

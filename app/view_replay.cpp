@@ -135,7 +135,7 @@ ViewFrame ViewReplay::frame(std::size_t index, physics::WorldView& view) {
   overlay.hud.lines.push_back(f.active_events.empty() ? "no perturbation" : "perturbation: " + f.active_events.front());
   for (std::size_t r = 0; r < f.phases.size(); ++r) {
     if (!f.phases[r].empty()) overlay.hud.lines.push_back(model_->scene.robots[r].name + ": " + f.phases[r]);
-    if (f.followed[r]) overlay.candidates.push_back({{{*f.followed[r], true}}, 0});
+    if (f.followed[r]) overlay.candidates.push_back({{{*f.followed[r], true}}, 0, {}});
   }
   if (f.tracked) {
     FrameOverlay::Track track;

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <tuple>
+#include <utility>
 
 namespace thorgrasp::perception {
 
@@ -29,11 +30,37 @@ double horizontal_distance(const OrientedBox& a, const OrientedBox& b) {
   return (a.T_world_box.translation() - b.T_world_box.translation()).head<2>().norm();
 }
 
-/// Whether a detection is the target: it holds the target's centre, or its centre lies in the
-/// target's box grown by the margin.
+/// Whether the vertical axis of a detection's box (from its bottom face's centre to its top face's)
+/// passes through `target` grown by margin_m on every side. A detection's box reaches from the
+/// table to the top of what the camera saw, so its axis runs through whatever it saw there.
+bool axis_meets(const OrientedBox& detection, const OrientedBox& target, double margin_m) {
+  const Eigen::Vector3d up = detection.T_world_box.linear().col(2) * (0.5 * detection.size_m.z());
+  const Pose T_target_world = target.T_world_box.inverse();
+  const Eigen::Vector3d a = T_target_world * (detection.T_world_box.translation() - up);
+  const Eigen::Vector3d d = T_target_world.linear() * (2.0 * up);
+  // The segment a + s d, s in [0, 1], against the slabs |x_k| <= half_k + margin.
+  double s_min = 0.0, s_max = 1.0;
+  for (int k = 0; k < 3; ++k) {
+    const double half = 0.5 * target.size_m[k] + margin_m;
+    if (std::abs(d[k]) < 1e-12) {
+      if (std::abs(a[k]) > half) return false;
+      continue;
+    }
+    double s0 = (-half - a[k]) / d[k], s1 = (half - a[k]) / d[k];
+    if (s0 > s1) std::swap(s0, s1);
+    s_min = std::max(s_min, s0);
+    s_max = std::min(s_max, s1);
+    if (s_min > s_max) return false;
+  }
+  return true;
+}
+
+/// Whether a detection (or a known obstacle) is the target or a part of it: it holds the target's
+/// centre, or its vertical axis passes through the target's box grown by the margin. The axis
+/// counts (not only the centre) for a target held above the table: a part of it seen apart, where
+/// the hand hides the middle, is a box from the table up to that part, centred far below it.
 bool is_target(const OrientedBox& detection, const OrientedBox& target, double margin_m) {
-  return detection.contains(target.T_world_box.translation()) ||
-         target.contains(detection.T_world_box.translation(), margin_m);
+  return detection.contains(target.T_world_box.translation()) || axis_meets(detection, target, margin_m);
 }
 
 }  // namespace
@@ -74,7 +101,7 @@ bool ObstacleMap::seen_free(const RgbdFrame& frame, const OrientedBox& box) cons
 }
 
 void ObstacleMap::update(const RgbdFrame& top_down, const std::vector<DetectedObject>& detected,
-                         const std::optional<OrientedBox>& target, double t_s) {
+                         const std::optional<OrientedBox>& target, double t_s, bool target_lost) {
   // 1. The detections that are not the target.
   std::vector<OrientedBox> seen;
   for (const DetectedObject& d : detected) {
@@ -106,15 +133,16 @@ void ObstacleMap::update(const RgbdFrame& top_down, const std::vector<DetectedOb
   std::vector<Obstacle> kept;
   for (std::size_t o = 0; o < obstacles_.size(); ++o) {
     const Obstacle& obstacle = obstacles_[o];
-    if (target && target->contains(obstacle.box.T_world_box.translation(), config_.target_margin_m)) continue;
+    if (target && axis_meets(obstacle.box, *target, config_.target_margin_m)) continue;
     if (!obstacle_matched[o] && seen_free(top_down, obstacle.box)) continue;
     kept.push_back(obstacle);
   }
 
   // 3. Detections left over, largest first: new obstacles, unless centred in one already known
-  // (a part of it seen apart, where the arm hides the rest).
+  // (a part of it seen apart, where the arm hides the rest). None while the target is lost: one of
+  // them may be the target, away from the stale box.
   std::vector<std::size_t> order;
-  for (std::size_t d = 0; d < seen.size(); ++d) {
+  for (std::size_t d = 0; d < seen.size() && !target_lost; ++d) {
     if (!detection_matched[d]) order.push_back(d);
   }
   std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {

@@ -3,8 +3,9 @@
 // kept current from the top-down detection camera (docs/grasping.md, "Obstacles").
 //
 // Each detection frame (detect_objects, with the robots' own points filtered out):
-//   1. a detection that holds the target's centre, or whose centre lies in the target's box, is
-//      the target (also when merged with something it touches), never an obstacle;
+//   1. a detection that holds the target's centre, or whose vertical axis (table to top) passes
+//      through the target's box, is the target (also when merged with something it touches, or a
+//      part of a target held above the table, seen apart), never an obstacle;
 //   2. detections are matched to the known obstacles, nearest first, by like size (sorted edges,
 //      so a box that fell over in place still matches) and nearness (horizontally within
 //      match_distance_m, or centred in the known box: a large object moved by less than its size):
@@ -18,7 +19,10 @@
 //      its height for a flat object), that sample is free.
 //      Mostly free: it is gone (moved away, fallen over, taken). Otherwise it is kept: hidden
 //      behind the arm, or merged into another detection, it is still there for all the robot knows.
-// Known obstacles that come to lie in the target's box are dropped (the target moved there).
+// Known obstacles whose axis comes to pass through the target's box are dropped (the target moved
+// there).
+// While the tracker has lost the target, its box is where it was last seen, and a detection apart
+// from it may be the target itself (in a hand, moved on): no new obstacle is confirmed then.
 // Nothing but the detection camera's frame, its detections and the tracked target's box.
 
 #include <Eigen/Core>
@@ -55,9 +59,10 @@ class ObstacleMap {
   /// Forgets every obstacle (ids start again at 0).
   void reset();
   /// One detection frame: `detected` are detect_objects' boxes of `top_down` (the robots' points
-  /// removed), `target` the target's box as the tracker last had it (nullopt: not known).
+  /// removed), `target` the target's box as the tracker last had it (nullopt: not known),
+  /// `target_lost` whether the tracker has lost it since (the box is then a stale one).
   void update(const RgbdFrame& top_down, const std::vector<DetectedObject>& detected,
-              const std::optional<OrientedBox>& target, double t_s);
+              const std::optional<OrientedBox>& target, double t_s, bool target_lost = false);
 
   const std::vector<Obstacle>& obstacles() const { return obstacles_; }
   const ObstacleConfig& config() const { return config_; }

@@ -220,7 +220,7 @@ struct DetectionConfig {
 struct ObstacleConfig {
   bool enabled = true;                  ///< false: the controllers know only the target, the table and the robots
   double self_padding_m = 0.02;         ///< depth points this near the robots' collision shapes are the robots' own
-  double target_margin_m = 0.01;        ///< a detection holding the target's centre, or centred in its box grown by this, is the target
+  double target_margin_m = 0.01;        ///< a detection holding the target's centre, or whose axis passes through its box grown by this, is the target
   double match_distance_m = 0.05;       ///< a detection this near (horizontally) a known obstacle, of a like size, updates it
   double match_size_tolerance = 0.3;    ///< like size: each sorted edge within this share ...
   double match_size_floor_m = 0.02;     ///< ... or this many metres

@@ -513,5 +513,68 @@ TEST_F(ObstacleMapTest, ANewObjectIsAnObstacleOnceSeenAtRestInTwoFrames) {
   EXPECT_NE(obstacle_near(map, c_stopped.xy_m, 0.01), nullptr);
 }
 
+// A bar held above the table, tilted, whose middle the hand hides (the robots' points are taken
+// out): the detection sees it as boxes from the table up to each end, centred far below the bar.
+// None is an obstacle (their axes pass through the bar's box), and a neighbour on the table still is
+TEST_F(ObstacleMapTest, ATargetHeldAboveTheTableSeenInPartsIsNoObstacle) {
+  const Eigen::Vector3d bar_size_m(0.04, 0.04, 0.20);
+  const int bar_mesh = table_.add_mesh(physics::make_box(bar_size_m));
+  const TrueObject a = add_box({0.06, 0.04, 0.08}, 20.0 * kDeg, {0.14, 0.10}, 3, kGreen);
+  for (const double tilt_deg : {30.0, 60.0, 80.0}) {
+    SCOPED_TRACE(tilt_deg);
+    OrientedBox bar;
+    bar.size_m = bar_size_m;
+    bar.T_world_box.linear() = (Eigen::AngleAxisd(40.0 * kDeg, Eigen::Vector3d::UnitZ()) *
+                                Eigen::AngleAxisd(tilt_deg * kDeg, Eigen::Vector3d::UnitY()))
+                                   .toRotationMatrix();
+    bar.T_world_box.translation() = Eigen::Vector3d(-0.02, -0.03, kTableZ + 0.30);
+    const Eigen::Vector3d axis = bar.T_world_box.linear().col(2), centre = bar.T_world_box.translation();
+    // The hand: every point within 3 cm of the bar's middle along its axis and 8 cm of the axis
+    const auto hand = [&](const Eigen::Vector3d& p) {
+      const double along = (p - centre).dot(axis);
+      return std::abs(along) < 0.03 && ((p - centre) - along * axis).norm() < 0.08;
+    };
+    const RgbdFrame frame = table_.render(top_down_camera(), {test_support::object_item(bar_mesh, bar.T_world_box, kRed, 2),
+                                                              test_support::object_item(a.mesh, a.T_world_object(), a.colour_rgb, a.id)})
+                                .frame;
+    const std::vector<DetectedObject> detected = detect_objects(frame, detection_, hand);
+    // The case at hand: a part that neither holds the bar's centre nor is centred in its box
+    const bool apart = std::any_of(detected.begin(), detected.end(), [&](const DetectedObject& d) {
+      const OrientedBox box{d.T_world_box, d.size_m};
+      return !box.contains(centre) && !bar.contains(box.T_world_box.translation(), map_.config().target_margin_m) &&
+             (box.T_world_box.translation() - a.T_world_box().translation()).head<2>().norm() > 0.05;
+    });
+    ASSERT_TRUE(apart) << detected.size() << " detections";
+
+    map_.reset();
+    map_.update(frame, detected, bar, 0.0);
+    ASSERT_EQ(map_.obstacles().size(), 1u);
+    expect_box_near(map_.obstacles()[0].box, a, 0.005);
+  }
+}
+
+// While the tracker has lost the target its box is a stale one: the target, moved on, and an object
+// put down meanwhile are no new obstacles; known ones are kept. Tracked again, the new object is one
+TEST_F(ObstacleMapTest, WhileTheTargetIsLostNoNewObstacleIsConfirmed) {
+  add_scene();
+  update({target_, a_}, target_.box(), 0.0);
+  ASSERT_EQ(map_.obstacles().size(), 1u);
+  const int a_id = map_.obstacles()[0].id;
+
+  const TrueObject moved = target_.moved({-0.15, -0.05});
+  const RgbdFrame lost_frame = render({moved, a_, b_});
+  map_.update(lost_frame, detect(lost_frame), target_.box(), 0.5, /*target_lost=*/true);
+  ASSERT_EQ(map_.obstacles().size(), 1u);
+  EXPECT_EQ(map_.obstacles()[0].id, a_id);
+  expect_box_near(map_.obstacles()[0].box, a_, 0.005);
+
+  const RgbdFrame found_frame = render({moved, a_, b_});
+  map_.update(found_frame, detect(found_frame), moved.box(), 1.0, /*target_lost=*/false);
+  EXPECT_EQ(map_.obstacles().size(), 2u);
+  EXPECT_NE(obstacle_with_id(map_, a_id), nullptr);
+  EXPECT_NE(obstacle_near(map_, b_.xy_m, 0.01), nullptr);
+  EXPECT_EQ(obstacle_near(map_, moved.xy_m, 0.05), nullptr);
+}
+
 }  // namespace
 }  // namespace thorgrasp::perception
