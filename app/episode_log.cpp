@@ -66,6 +66,8 @@ void EpisodeLog::on_frame(const Episode& episode, const SensedFrame& frame) {
                        {"score_2d", tracked.score_2d},
                        {"rmse_m", tracked.fitness_rmse_m}};
   }
+  // The obstacle map as the robots believe it (updated at the detection camera's rate).
+  if (episode.obstacles()) line["obstacles"] = obstacles_json(episode.obstacles()->map);
   // What the person (or the script) does with a force: the spring of a drag, displace_arm, move_object.
   for (std::size_t i = 0; i < world.events().size(); ++i) {
     const physics::EventState& event = world.events()[i];

@@ -179,13 +179,7 @@ json EpisodeMetrics::summary(const Episode& episode, double wall_s) const {
   }
   if (episode.obstacles()) {
     summary["detection"] = score_first_detections(episode.obstacles()->first_detections, collateral_.start_poses(), scene);
-    summary["obstacles"] = json::array();
-    for (const perception::Obstacle& o : episode.obstacles()->map.obstacles()) {
-      const Eigen::Vector3d c = o.box.T_world_box.translation();
-      summary["obstacles"].push_back({{"id", o.id},
-                                      {"centre_m", {c.x(), c.y(), c.z()}},
-                                      {"size_m", {o.box.size_m.x(), o.box.size_m.y(), o.box.size_m.z()}}});
-    }
+    summary["obstacles"] = obstacles_json(episode.obstacles()->map);
   }
   if (m.controlled.empty()) return summary;
 

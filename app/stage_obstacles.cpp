@@ -2,6 +2,7 @@
 #include <chrono>
 
 #include "app/metrics.hpp"
+#include "app/output.hpp"
 #include "app/stages.hpp"
 #include "perception/detection.hpp"
 
@@ -51,6 +52,21 @@ void perceive_obstacles(ObstacleState& state, const EpisodeModel& model, const p
     state.cuboids.push_back({o.box.T_world_box, 0.5 * o.box.size_m});
   ++state.frames;
   state.ms = ms_since(start);
+}
+
+nlohmann::json obstacles_json(const perception::ObstacleMap& map) {
+  nlohmann::json obstacles = nlohmann::json::array();
+  for (const perception::Obstacle& o : map.obstacles()) {
+    const Eigen::Vector3d c = o.box.T_world_box.translation();
+    const Eigen::Quaterniond q(o.box.T_world_box.linear());
+    obstacles.push_back({{"id", o.id},
+                         {"centre_m", {c.x(), c.y(), c.z()}},
+                         {"quat_wxyz", {q.w(), q.x(), q.y(), q.z()}},
+                         {"size_m", {o.box.size_m.x(), o.box.size_m.y(), o.box.size_m.z()}},
+                         {"first_seen_s", o.first_seen_s},
+                         {"last_seen_s", o.last_seen_s}});
+  }
+  return obstacles;
 }
 
 }  // namespace thorgrasp::app

@@ -15,6 +15,7 @@
 
 #include <cstdint>
 #include <future>
+#include <nlohmann/json_fwd.hpp>
 #include <memory>
 #include <optional>
 #include <random>
@@ -64,6 +65,9 @@ bool obstacles_due(const ObstacleState& state, double t_s);
 void perceive_obstacles(ObstacleState& state, const EpisodeModel& model, const physics::World& world,
                         physics::WorldView& view, const RobotsInView& robots,
                         const std::optional<perception::OrientedBox>& target, bool target_lost, double t_s);
+/// The obstacle map as the robots believe it: per obstacle its id, box (centre, orientation, edge
+/// lengths) and the times it was first and last seen. For the summary and the log.
+nlohmann::json obstacles_json(const perception::ObstacleMap& map);
 
 // ---- camera ----
 

@@ -73,6 +73,15 @@ ViewReplay::ViewReplay(const Scene& scene, const std::filesystem::path& log)
         f.followed.push_back(robot.contains("followed") ? std::optional(pose_of(robot["followed"].at("tcp"), where)) : std::nullopt);
       }
       f.active_events = line.value("active_events", std::vector<std::string>{});
+      for (const json& o : line.value("obstacles", json::array())) {
+        const json& c = key(o, "centre_m", where);
+        perception::OrientedBox box;
+        box.T_world_box = pose_of({{"position", c}, {"quat_wxyz", key(o, "quat_wxyz", where)}}, where);
+        const std::vector<double> size = key(o, "size_m", where).get<std::vector<double>>();
+        if (size.size() != 3) throw std::invalid_argument(where + ": an obstacle's size_m has " + std::to_string(size.size()) + " values");
+        box.size_m = Eigen::Vector3d(size[0], size[1], size[2]);
+        f.obstacles.push_back(box);
+      }
       if (line.contains("tracker")) {
         const json& tracker = line["tracker"];
         f.tracked = pose_of(key(tracker, "pose", where), where);
@@ -137,6 +146,8 @@ ViewFrame ViewReplay::frame(std::size_t index, physics::WorldView& view) {
     if (!f.phases[r].empty()) overlay.hud.lines.push_back(model_->scene.robots[r].name + ": " + f.phases[r]);
     if (f.followed[r]) overlay.candidates.push_back({{{*f.followed[r], true}}, 0, {}});
   }
+  overlay.obstacles = f.obstacles;
+  if (!f.obstacles.empty()) overlay.hud.lines.push_back("obstacles: " + std::to_string(f.obstacles.size()));
   if (f.tracked) {
     FrameOverlay::Track track;
     track.result.lost = f.lost;

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "app/view_session.hpp"
+#include "perception/obstacle_map.hpp"
 #include "physics/world.hpp"
 
 namespace thorgrasp::app {
@@ -41,6 +42,7 @@ class ViewReplay {
     std::vector<std::string> phases;               ///< per robot, "" for a scripted one
     std::vector<std::optional<Eigen::Isometry3d>> followed;  ///< per robot: the followed candidate's TCP
     std::vector<std::string> active_events;
+    std::vector<perception::OrientedBox> obstacles;  ///< the obstacle map as the robots believed it
     std::optional<Eigen::Isometry3d> tracked;      ///< the tracker's estimate
     bool lost = false;
     double score = 0.0, rmse_m = 0.0;

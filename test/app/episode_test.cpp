@@ -268,7 +268,9 @@ TEST(Episode, TheObstacleMapHoldsEveryOtherObjectOnceAndTheRobotGraspsWithoutMov
     int near = 0;
     for (const perception::Obstacle& obstacle : obstacles) {
       near += (obstacle.box.T_world_box.translation() - p).head<2>().norm() < 0.015 ? 1 : 0;
-      if (o == model.target) EXPECT_FALSE(obstacle.box.contains(p)) << "an obstacle holds the target";
+      if (o == model.target) {
+        EXPECT_FALSE(obstacle.box.contains(p)) << "an obstacle holds the target";
+      }
     }
     EXPECT_EQ(near, o == model.target ? 0 : 1) << scene.objects[o].name;
   }
@@ -413,7 +415,9 @@ TEST(CameraNoise, DrawnAheadItIsTheNoiseDrawnInPlace) {
     EXPECT_EQ(cv::norm(a.rgb, b.rgb, cv::NORM_INF), 0.0) << "frame " << frame;
     EXPECT_EQ(cv::countNonZero(a.depth_m != b.depth_m), 0) << "frame " << frame;
     EXPECT_GT(cv::norm(a.rgb, clean.rgb, cv::NORM_L1), 0.0) << "the noise is there";
-    if (!previous_rgb.empty()) EXPECT_GT(cv::norm(a.rgb, previous_rgb, cv::NORM_L1), 0.0) << "and new every frame";
+    if (!previous_rgb.empty()) {
+      EXPECT_GT(cv::norm(a.rgb, previous_rgb, cv::NORM_L1), 0.0) << "and new every frame";
+    }
     previous_rgb = a.rgb;
   }
 }

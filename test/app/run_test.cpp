@@ -7,6 +7,7 @@
 #include <opencv2/videoio.hpp>
 #include <sstream>
 #include <string>
+#include <vector>
 
 namespace {
 
@@ -223,6 +224,37 @@ TEST(View, WithoutAWindowItWritesTheLogOfRun) {
   }
   EXPECT_FALSE(std::getline(b, line_b)) << "run's log is longer";
   EXPECT_EQ(lines, 45);
+}
+
+TEST(Run, TheLogFollowsTheObstacleMapToTheMapTheSummaryEndsWith) {
+  // Each log line holds the obstacle map as it stood at that frame: empty at t = 0 (a new object is
+  // an obstacle once seen at rest in two detection frames), then growing; the last line's map is
+  // the summary's (the last detection frame, at 0.8 s, comes before the last camera frame).
+  const fs::path dir = fresh_dir("obstacle_log");
+  ASSERT_EQ(run("run " + (kScenes / "clutter_pick.json").string() + " --duration 0.9 --quiet --log " +
+                    (dir / "log.jsonl").string() + " --summary " + (dir / "summary.json").string(),
+                dir)
+                .exit_code,
+            0);
+  const nlohmann::json summary = read_json(dir / "summary.json");
+  ASSERT_FALSE(summary["obstacles"].empty());
+  std::ifstream in(dir / "log.jsonl");
+  std::string text;
+  std::vector<nlohmann::json> lines;
+  while (std::getline(in, text)) lines.push_back(nlohmann::json::parse(text));
+  ASSERT_GT(lines.size(), 20u);
+  EXPECT_TRUE(lines.front().at("obstacles").empty());
+  EXPECT_EQ(lines.back().at("obstacles"), summary["obstacles"]);
+  std::size_t before = 0;
+  for (const nlohmann::json& line : lines) {
+    const double t_s = line.at("t").get<double>();
+    for (const nlohmann::json& o : line.at("obstacles")) {
+      EXPECT_LE(o.at("first_seen_s").get<double>(), o.at("last_seen_s").get<double>());
+      EXPECT_LE(o.at("last_seen_s").get<double>(), t_s + 1e-9);
+    }
+    EXPECT_GE(line.at("obstacles").size(), before) << "at " << t_s << " s the map lost an object no one moved";
+    before = line.at("obstacles").size();
+  }
 }
 
 TEST(View, AReplayOfAnotherScenesLogIsRefusedNamingTheLine) {
