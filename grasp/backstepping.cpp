@@ -44,19 +44,7 @@ BacksteppingController::BacksteppingController(const RobotModel& model, const Ei
       collision_(model),
       q_home_(q_home),
       dq_max_(model.velocity_limits()),
-      hand_link_(hand_links(kin_)),
-      finger_link_(model.links.size(), false) {
-  for (int l : finger_links(model)) finger_link_[static_cast<std::size_t>(l)] = true;
-}
-
-double BacksteppingController::obstacle_margin(int link) const {
-  return hand_link_[static_cast<std::size_t>(link)] ? config_.margin_obstacle_hand_m : config_.margin_obstacle_m;
-}
-
-double BacksteppingController::object_margin(int link) const {
-  const auto l = static_cast<std::size_t>(link);
-  return finger_link_[l] ? config_.margin_finger_m : (hand_link_[l] ? config_.margin_hand_m : config_.margin_arm_m);
-}
+      link_kind_(link_kinds(kin_)) {}
 
 Eigen::VectorXd BacksteppingController::limited_step(const Eigen::VectorXd& q_t, const Eigen::VectorXd& q_goal,
                                                      double dt_s) const {

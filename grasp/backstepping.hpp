@@ -51,9 +51,9 @@ class BacksteppingController {
   Kinematics kin_;
   CollisionModel collision_;
   Eigen::VectorXd q_home_, dq_max_;
-  std::vector<bool> hand_link_, finger_link_;
-  double object_margin(int link) const;
-  double obstacle_margin(int link) const;
+  std::vector<LinkKind> link_kind_;   ///< indexed like RobotModel::links
+  double object_margin(int link) const { return config_.object_margin(link_kind_[static_cast<std::size_t>(link)]); }
+  double obstacle_margin(int link) const { return config_.obstacle_margin(link_kind_[static_cast<std::size_t>(link)]); }
   int backsteps_ = 0;
   std::string blocking_;
   std::vector<Distance> scratch_;  ///< the obstacle queries' storage, reused

@@ -48,6 +48,9 @@ struct ObserverConfig {
   std::uint64_t seed = 1;
 };
 
+/// What a robot link is to the margins: a finger, the rest of the hand (palm, TCP frame), or the arm.
+enum class LinkKind { Arm, Hand, Finger };
+
 /// Every setting of the backstepping motion.
 struct BacksteppingConfig {
   double tau_rad = 0.05;            ///< step of T and of the collision look-ahead (joint-space norm)
@@ -61,6 +64,15 @@ struct BacksteppingConfig {
   double margin_obstacle_m = 0.005; ///< arm links to an obstacle (another object on the table)
   double margin_obstacle_hand_m = 0.003;  ///< hand and fingers to an obstacle
   double arrived_rad = 0.01;        ///< |q_t - q*| below this: arrived
+
+  /// The margin a step must keep between a link of this kind and the target object. The observer
+  /// holds its candidates to the same margins, so that a feasible candidate is one the motion
+  /// takes the arm to.
+  double object_margin(LinkKind kind) const {
+    return kind == LinkKind::Finger ? margin_finger_m : (kind == LinkKind::Hand ? margin_hand_m : margin_arm_m);
+  }
+  /// The same against an obstacle (the hand and the fingers alike).
+  double obstacle_margin(LinkKind kind) const { return kind == LinkKind::Arm ? margin_obstacle_m : margin_obstacle_hand_m; }
 };
 
 /// Every setting of the pose IK (solve_tcp_pose).

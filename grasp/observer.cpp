@@ -52,16 +52,17 @@ struct GraspObserver::NormalEquations {
   }
 };
 
-std::vector<bool> hand_links(const Kinematics& kin) {
+std::vector<LinkKind> link_kinds(const Kinematics& kin) {
   const RobotModel& model = kin.model();
   const int last_arm_link = model.joints[static_cast<std::size_t>(model.arm_joints.back())].child_link;
-  std::vector<bool> hand(model.links.size(), false);
+  std::vector<LinkKind> kinds(model.links.size(), LinkKind::Arm);
   for (int l = 1; l < static_cast<int>(model.links.size()); ++l) {
     bool moved_by_all = true;
     for (int i = 0; i < model.dof(); ++i) moved_by_all = moved_by_all && kin.moves(i, l);
-    hand[static_cast<std::size_t>(l)] = moved_by_all && l != last_arm_link;
+    if (moved_by_all && l != last_arm_link) kinds[static_cast<std::size_t>(l)] = LinkKind::Hand;
   }
-  return hand;
+  for (int l : finger_links(model)) kinds[static_cast<std::size_t>(l)] = LinkKind::Finger;
+  return kinds;
 }
 
 std::vector<int> finger_links(const RobotModel& model) {
@@ -117,7 +118,7 @@ GraspObserver::GraspObserver(const RobotModel& model, const Eigen::Isometry3d& T
       q_upper_(model.upper_limits()),
       motion_(motion),
       rng_(config.seed) {
-  hand_link_ = hand_links(kin_);
+  link_kind_ = link_kinds(kin_);
   finger_links_ = finger_links(model);
   for (int l = 0; l < static_cast<int>(model.links.size()); ++l) {
     if (std::find(finger_links_.begin(), finger_links_.end(), l) == finger_links_.end()) non_finger_links_.push_back(l);
@@ -236,8 +237,8 @@ double GraspObserver::objective(const Eigen::VectorXd& q, int age, const Eigen::
   const auto constant = [](double m) { return [m](const Distance&) { return m; }; };
   const Cuboid object_box{object.T_world_box, 0.5 * object.size_m};
   hinges(collision_.distances(kin_, object_box, finger_links_), w_inc,
-         [&](const Distance& d) { return is_hand_link(d.link) ? config_.margin_hand_m : config_.margin_arm_m; },
-         [&](const Distance& d) { return is_hand_link(d.link) ? motion_.margin_hand_m : motion_.margin_arm_m; });
+         [&](const Distance& d) { return kind_of(d.link) == LinkKind::Arm ? config_.margin_arm_m : config_.margin_hand_m; },
+         [&](const Distance& d) { return motion_.object_margin(kind_of(d.link)); });
   // The fingers have no hinge (a TCP inside the cuboid with a closing extent that fits puts them
   // beside it, and the box of a round object is wider than the object), but they must clear the
   // motion's margin: an off-centre hand runs one into the object. Not part of the cost, so only
@@ -245,7 +246,7 @@ double GraspObserver::objective(const Eigen::VectorXd& q, int age, const Eigen::
   if (clear || min_distance_m) {
     for (const Distance& d : collision_.distances(kin_, object_box, non_finger_links_)) {
       nearest_m = std::min(nearest_m, d.distance_m);
-      all_clear = all_clear && d.distance_m >= motion_.margin_finger_m + slack_m;
+      all_clear = all_clear && d.distance_m >= motion_.object_margin(kind_of(d.link)) + slack_m;
     }
   }
   if (env.table) {
@@ -259,8 +260,8 @@ double GraspObserver::objective(const Eigen::VectorXd& q, int age, const Eigen::
   for (const Cuboid& obstacle : env.obstacles) {
     collision_.distances(kin_, obstacle, {0}, obstacle_distances_);
     hinges(obstacle_distances_, 1.0,
-           [&](const Distance& d) { return is_hand_link(d.link) ? config_.margin_obstacle_hand_m : config_.margin_obstacle_m; },
-           [&](const Distance& d) { return is_hand_link(d.link) ? motion_.margin_obstacle_hand_m : motion_.margin_obstacle_m; });
+           [&](const Distance& d) { return kind_of(d.link) == LinkKind::Arm ? config_.margin_obstacle_m : config_.margin_obstacle_hand_m; },
+           [&](const Distance& d) { return motion_.obstacle_margin(kind_of(d.link)); });
   }
   if (clear) *clear = all_clear;
 

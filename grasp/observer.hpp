@@ -76,9 +76,10 @@ Eigen::Vector3d grasp_point(const TrackedCuboid& object, double height_fraction)
 /// T * S, S among them, describe the same cuboid. The identity comes first.
 std::vector<Eigen::Matrix3d> cuboid_symmetries(const Eigen::Vector3d& size_m, double tolerance_m);
 
-/// Which links belong to the hand (moved by every arm joint, but not the last arm link itself):
-/// the hand, its TCP frame and the fingers. Indexed like RobotModel::links.
-std::vector<bool> hand_links(const Kinematics& kin);
+/// Each link's kind, indexed like RobotModel::links: the fingers (children of the finger joints);
+/// the rest of the hand (moved by every arm joint, but not the last arm link itself: the hand and
+/// its TCP frame); the arm.
+std::vector<LinkKind> link_kinds(const Kinematics& kin);
 /// The finger links (children of the finger joints).
 std::vector<int> finger_links(const RobotModel& model);
 
@@ -122,14 +123,14 @@ class GraspObserver {
                    const Environment& environment, NormalEquations* ne, double* min_distance_m = nullptr,
                    bool* clear = nullptr);
   void gauss_newton_step(GraspCandidate& candidate, const TrackedCuboid& object, const Environment& environment);
-  bool is_hand_link(int link) const { return hand_link_[static_cast<std::size_t>(link)]; }
+  LinkKind kind_of(int link) const { return link_kind_[static_cast<std::size_t>(link)]; }
 
   const RobotModel* model_;
   ObserverConfig config_;
   Kinematics kin_;
   CollisionModel collision_;
   Eigen::VectorXd q_home_, q_lower_, q_upper_;
-  std::vector<bool> hand_link_;
+  std::vector<LinkKind> link_kind_;
   std::vector<int> finger_links_;
   std::vector<int> non_finger_links_;  ///< every link but the fingers (skipped by the finger query)
   BacksteppingConfig motion_;          ///< the margins that make a candidate feasible
