@@ -99,7 +99,7 @@ TEST(StressAggregate, CountsRatesAndDistributions) {
       finished(3, true, nullptr, 10.0, 2, 40, 0.003, 0.5),  finished(1, true, nullptr, 5.0, 0, 0, 0.001, 0.2),
       finished(2, false, "missed", 0.0, 3, 10, 0.002, 0.4), crashed(5, 139, "killed by signal 11 (Segmentation fault)"),
       finished(4, true, nullptr, 6.0, 1, 2, 0.004, 0.9)};
-  const json a = thorgrasp::app::aggregate_stress({"scenes/x.json", 1, true, 42.0}, records);
+  const json a = thorgrasp::app::aggregate_stress({"scenes/x.json", 1, true, 42.0, 0.0, std::nullopt}, records);
 
   EXPECT_EQ(a.at("scene"), "scenes/x.json");
   EXPECT_EQ(a.at("episodes"), 5);
@@ -147,7 +147,7 @@ TEST(StressAggregate, CountsRatesAndDistributions) {
 TEST(StressAggregate, NonZeroExitCountsAsCrashedEvenWithASummary) {
   EpisodeRecord r = finished(7, true, nullptr, 5.0, 0, 0, 0.001, 0.2);
   r.exit_code = 1;
-  const json a = thorgrasp::app::aggregate_stress({"s.json", 7, false, 1.0}, {r});
+  const json a = thorgrasp::app::aggregate_stress({"s.json", 7, false, 1.0, 0.0, std::nullopt}, {r});
   EXPECT_EQ(a.at("successes"), 0);
   EXPECT_EQ(a.at("failures"), (json{{"crashed", 1}}));
   EXPECT_EQ(a.at("per_episode")[0].at("crash"), "exit code 1");
@@ -157,7 +157,7 @@ TEST(StressAggregate, NonZeroExitCountsAsCrashedEvenWithASummary) {
 
 TEST(StressAggregate, CsvHasOneRowPerEpisodeWithEmptyCellsForNulls) {
   const json a = thorgrasp::app::aggregate_stress(
-      {"s.json", 1, true, 1.0}, {finished(1, true, nullptr, 5.5, 0, 3, 0.001, 0.2), crashed(2, 1, "exit code 1: boom")});
+      {"s.json", 1, true, 1.0, 0.0, std::nullopt}, {finished(1, true, nullptr, 5.5, 0, 3, 0.001, 0.2), crashed(2, 1, "exit code 1: boom")});
   std::istringstream csv(thorgrasp::app::stress_csv(a));
   std::string header, first, second, extra;
   std::getline(csv, header);

@@ -82,7 +82,7 @@ TEST(CarryPlan, EndsAboveATableInTheWay) {
   ASSERT_FALSE(path.complete());
   ASSERT_GT(path.q.size(), 1u);
   Kinematics kin(model);
-  for (const Eigen::VectorXd& q : path.q) EXPECT_FALSE(motion.collides(q, nullptr, Environment{table, {}}));
+  for (const Eigen::VectorXd& q : path.q) EXPECT_FALSE(motion.collides(q, nullptr, Environment{table, {}, {}}));
   kin.update(path.q.back());
   // It got within 3 cm of the table with the TCP (the fingertips reach 1 cm below it).
   EXPECT_LT(kin.tcp_pose().translation().z(), top_z + 0.03);

@@ -705,7 +705,9 @@ void expect_near_shape_is_the_distance(const Shape& shape, std::mt19937_64& rng,
     }
   }
   EXPECT_GT(near, 50);
-  if (exact) EXPECT_GT(far, 50);
+  if (exact) {
+    EXPECT_GT(far, 50);
+  }
 }
 
 TEST(SelfFilter, ANearPointIsOneWithinThePaddingOfTheShape) {
