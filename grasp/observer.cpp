@@ -119,10 +119,8 @@ GraspObserver::GraspObserver(const RobotModel& model, const Eigen::Isometry3d& T
       motion_(motion),
       rng_(config.seed) {
   link_kind_ = link_kinds(kin_);
-  finger_links_ = finger_links(model);
-  for (int l = 0; l < static_cast<int>(model.links.size()); ++l) {
-    if (std::find(finger_links_.begin(), finger_links_.end(), l) == finger_links_.end()) non_finger_links_.push_back(l);
-  }
+  for (int l = 0; l < static_cast<int>(model.links.size()); ++l)
+    (kind_of(l) == LinkKind::Finger ? finger_links_ : non_finger_links_).push_back(l);
   candidates_.resize(static_cast<std::size_t>(std::max(config.candidates, 1)));
   reset(q_home);
 }

@@ -142,8 +142,10 @@ void ObstacleMap::update(const RgbdFrame& top_down, const std::vector<DetectedOb
   // (a part of it seen apart, where the arm hides the rest). None while the target is lost: one of
   // them may be the target, away from the stale box.
   std::vector<std::size_t> order;
-  for (std::size_t d = 0; d < seen.size() && !target_lost; ++d) {
-    if (!detection_matched[d]) order.push_back(d);
+  if (!target_lost) {
+    for (std::size_t d = 0; d < seen.size(); ++d) {
+      if (!detection_matched[d]) order.push_back(d);
+    }
   }
   std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
     return seen[a].size_m.prod() > seen[b].size_m.prod();
