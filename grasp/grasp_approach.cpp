@@ -4,7 +4,7 @@
 #include <cmath>
 #include <limits>
 
-// Approach and pre-grasp: the candidate to follow, T = q0 -> [detour] -> q_pre -> q*, the final
+// Approach and pre-grasp: the candidate to follow, T = q0 -> [anchor] -> [detour] -> q_pre -> q*, the final
 // approach at the TCP speed, stalls, detours and given-up candidates (docs/grasping.md, "Phases").
 namespace thorgrasp::grasp {
 
@@ -170,6 +170,11 @@ void GraspController::approach(const GraspInput& in, const GraspObserver& observ
     approach_.stall_gap_rad = std::numeric_limits<double>::infinity();
     approach_.stall_gap_m = std::numeric_limits<double>::infinity();
     approach_.stall_since_s = t;
+    // T of the new candidate starts where the arm is (the paper: "a trajectory starting in the
+    // current configuration q_t"): q0 -> q_t -> ... A T from q0 alone would first take an arm that
+    // is far from home towards the line q0 -> q*, through postures that lift the hand high.
+    approach_.anchor.clear();
+    if ((q_cmd_ - q_home_).norm() > motion_.config().arrived_rad) approach_.anchor.push_back(q_cmd_);
   }
   approach_.last_chosen = approach_.chosen;
   const GraspCandidate& candidate = observer.candidates()[static_cast<std::size_t>(*approach_.chosen)];
@@ -187,11 +192,11 @@ void GraspController::approach(const GraspInput& in, const GraspObserver& observ
   }
   approach_.q_pre = approach_.via.front();
 
-  // Move along T = q0 -> [detour] -> q_pre -> (straight line of the TCP) -> q*, slower after
-  // q_pre (pre-grasp).
-  std::vector<Eigen::VectorXd> via;
-  via.reserve(approach_.detour.size() + approach_.via.size());
-  via.insert(via.end(), approach_.detour.begin(), approach_.detour.end());
+  // Move along T = q0 -> [anchor] -> [detour] -> q_pre -> (straight line of the TCP) -> q*, slower
+  // after q_pre (pre-grasp).
+  std::vector<Eigen::VectorXd> to_standoff = approach_.anchor;   // q0 -> [anchor] -> [detour] -> q_pre
+  to_standoff.insert(to_standoff.end(), approach_.detour.begin(), approach_.detour.end());
+  std::vector<Eigen::VectorXd> via = to_standoff;
   via.insert(via.end(), approach_.via.begin(), approach_.via.end());
   std::vector<Eigen::VectorXd> T = {q_home_};
   T.insert(T.end(), via.begin(), via.end());
@@ -199,10 +204,10 @@ void GraspController::approach(const GraspInput& in, const GraspObserver& observ
   const PolylinePoint at = closest_on_polyline(T, q_cmd_);
   // Arc length of T up to q_pre: where the final segment starts.
   double s_pre = 0.0;
-  for (std::size_t k = 0; k <= approach_.detour.size(); ++k) s_pre += (T[k + 1] - T[k]).norm();
+  for (std::size_t k = 0; k <= to_standoff.size(); ++k) s_pre += (T[k + 1] - T[k]).norm();
   const bool final_segment = at.s >= s_pre - motion_.config().tau_rad;
   const MotionStep m = wait_at_standoff
-                           ? motion_.step(q_cmd_, approach_.q_pre, approach_.detour, &*in.object, in.environment, dt_s)   // T = q0 -> [detour] -> q_pre
+                           ? motion_.step(q_cmd_, approach_.q_pre, to_standoff, &*in.object, in.environment, dt_s)   // T = q0 -> [anchor] -> [detour] -> q_pre
                            : motion_.step(q_cmd_, approach_.q_star, via, &*in.object, in.environment, dt_s);
   approach_.path = std::move(T);
   // The final approach at the pre-grasp TCP speed (within the joint limits of the step).

@@ -202,8 +202,9 @@ class GraspController {
     int blocked_candidates = 0;            // candidates given up because the way to them collided
     double given_up_s = -1e9;              // when the last one was given up
     Eigen::VectorXd q_star, q_pre;
+    std::vector<Eigen::VectorXd> anchor;   // where the arm was when it took up the followed candidate (empty: at home)
     std::vector<Eigen::VectorXd> via;                                     // the pre-grasp path of the target
-    std::vector<Eigen::VectorXd> path;                                    // T of the last approach tick: q0 -> via... -> q*
+    std::vector<Eigen::VectorXd> path;                                    // T of the last approach tick: q0 -> [anchor] -> via... -> q*
     Eigen::Isometry3d T_world_tcp_target = Eigen::Isometry3d::Identity();  // the grasp pose being approached
     double no_grasp_since_s = -1.0;
   } approach_;

@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <optional>
 #include <random>
 
 #include "grasp_test_support.hpp"
@@ -40,6 +41,14 @@ TEST(GraspChoice, ANewChoiceIsTheNearestPostureOfAboutTheBestGrasp) {
 }
 
 
+// The Panda at home with its controller and the observer beside it, at their default settings.
+struct Rig {
+  RobotModel model = load_urdf(kPandaUrdf);
+  GraspController controller{model, Eigen::Isometry3d::Identity(), home()};
+  GraspObserver observer{model, Eigen::Isometry3d::Identity(), home(), controller.config().observer,
+                         controller.config().motion};
+};
+
 // Ticks of a controller and its observer whose arm follows its command exactly, the gripper open,
 // until `each` returns false or `ticks` have passed; `each` sees every tick's output.
 template <typename Each>
@@ -60,10 +69,10 @@ void run_controller(GraspController& controller, GraspObserver& observer, const 
 TEST(GraspController, TheFinalApproachMovesTheTcpAtThePreGraspSpeed) {
   // Approach a standing box: in pre-grasp the TCP never moves faster than pregrasp_speed_mps,
   // while before it the arm, at its joint speed, moves the TCP faster than that.
-  const RobotModel model = load_urdf(kPandaUrdf);
-  GraspController controller(model, Eigen::Isometry3d::Identity(), home());
-  GraspObserver observer(model, Eigen::Isometry3d::Identity(), home(), controller.config().observer,
-                         controller.config().motion);
+  Rig rig;
+  const RobotModel& model = rig.model;
+  GraspController& controller = rig.controller;
+  GraspObserver& observer = rig.observer;
   GraspInput input;
   input.object = standing_box(0.5, 0.05, 0.3, {0.05, 0.05, 0.15});
   input.environment = table_environment();
@@ -91,14 +100,72 @@ TEST(GraspController, TheFinalApproachMovesTheTcpAtThePreGraspSpeed) {
   EXPECT_GT(approach_max_mps, 1.5 * controller.config().pregrasp_speed_mps);
 }
 
+TEST(GraspController, ANewCandidateTakenUpAwayFromHomeIsApproachedFromWhereTheArmIs) {
+  // The arm follows a grasp of a standing box and is halfway there when that candidate is
+  // re-seeded (as when the controller gives one up): the next one's T runs q0 -> the arm's
+  // command at that tick -> ... -> q*, and the arm heads from there for the new stand-off,
+  // without first going back towards the line from home.
+  Rig rig;
+  GraspInput box_on_table;
+  box_on_table.environment = table_environment();
+  box_on_table.object = standing_box(0.5, 0.05, 0.3, {0.05, 0.05, 0.15});
+  const double dt = 1.0 / rig.controller.config().control_rate_hz;
+  int tick = 0;
+  std::optional<int> first;
+  Eigen::VectorXd q_switch, q_pre, q_last;
+  std::optional<int> second;
+  double travelled_rad = 0.0;
+  bool reached_standoff = false;
+  run_controller(rig.controller, rig.observer, box_on_table, 2000, [&](const GraspOutput& out) {
+    ++tick;
+    if (q_last.size() > 0 && second) travelled_rad += (out.q_target - q_last).norm();
+    q_last = out.q_target;
+    if (!first) {
+      first = rig.controller.chosen();
+      return true;
+    }
+    if (!second) {
+      // Halfway through the approach to the first choice: drop it.
+      const GraspCandidate& c = rig.observer.candidates()[static_cast<std::size_t>(*first)];
+      if ((out.q_target - home()).norm() > 0.5 * (c.q - home()).norm()) {
+        rig.observer.reseed(*first, out.q_target);
+        q_switch = out.q_target;
+        second = -1;
+      }
+      return true;
+    }
+    if (*second < 0) {
+      if (!rig.controller.chosen()) return true;
+      second = rig.controller.chosen();
+      const std::vector<Eigen::VectorXd>& T = rig.controller.approach_path();
+      EXPECT_GE(T.size(), 3U);
+      EXPECT_LT((T.front() - home()).norm(), 1e-12);
+      // The command the new choice was made at, one tick after the re-seed: within a tick's step.
+      EXPECT_LT((T[1] - q_switch).norm(), rig.controller.config().motion.speed_radps * dt + 1e-9);
+      q_pre = T[T.size() - 1 - static_cast<std::size_t>(rig.controller.config().pregrasp_waypoints)];
+      return true;
+    }
+    if (out.phase == GraspPhase::PreGrasp) {
+      reached_standoff = true;
+      return false;
+    }
+    return tick < 2000;
+  });
+  ASSERT_TRUE(second.has_value() && *second >= 0);
+  ASSERT_TRUE(reached_standoff);
+  // The way from the switch to the stand-off is about the straight joint-space line to the
+  // stand-off of that tick (the candidate settles on the way); via home's line it is longer.
+  EXPECT_LT(travelled_rad, 1.15 * (q_pre - q_switch).norm() + rig.controller.config().motion.tau_rad);
+}
+
 TEST(GraspController, AHandOverTakerHeadsForTheStandOffAtTheHandOverPose) {
   // The giver still lifts the bar from the table, 0.3 m from where it will present it upright.
   // The taker's grasp is one of the bar at the hand-over pose, and its arm waits at that grasp's
   // stand-off, 8 cm back along the approach axis, without starting the final approach.
-  const RobotModel model = load_urdf(kPandaUrdf);
-  GraspController controller(model, Eigen::Isometry3d::Identity(), home());
-  GraspObserver observer(model, Eigen::Isometry3d::Identity(), home(), controller.config().observer,
-                         controller.config().motion);
+  Rig rig;
+  const RobotModel& model = rig.model;
+  GraspController& controller = rig.controller;
+  GraspObserver& observer = rig.observer;
   Eigen::Isometry3d meet = Eigen::Isometry3d::Identity();
   meet.translation() = Eigen::Vector3d(0.5, 0.0, 0.35);
   controller.set_plan({{}, false, true});
