@@ -110,31 +110,29 @@ TEST(GraspController, ANewCandidateTakenUpAwayFromHomeIsApproachedFromWhereTheAr
   box_on_table.environment = table_environment();
   box_on_table.object = standing_box(0.5, 0.05, 0.3, {0.05, 0.05, 0.15});
   const double dt = 1.0 / rig.controller.config().control_rate_hz;
-  int tick = 0;
-  std::optional<int> first;
+  std::optional<int> first, second;   // the first choice; the one taken up after it was re-seeded
+  bool reseeded = false;
   Eigen::VectorXd q_switch, q_pre, q_last;
-  std::optional<int> second;
   double travelled_rad = 0.0;
   bool reached_standoff = false;
   run_controller(rig.controller, rig.observer, box_on_table, 2000, [&](const GraspOutput& out) {
-    ++tick;
-    if (q_last.size() > 0 && second) travelled_rad += (out.q_target - q_last).norm();
+    if (reseeded) travelled_rad += (out.q_target - q_last).norm();
     q_last = out.q_target;
     if (!first) {
       first = rig.controller.chosen();
       return true;
     }
-    if (!second) {
+    if (!reseeded) {
       // Halfway through the approach to the first choice: drop it.
       const GraspCandidate& c = rig.observer.candidates()[static_cast<std::size_t>(*first)];
       if ((out.q_target - home()).norm() > 0.5 * (c.q - home()).norm()) {
         rig.observer.reseed(*first, out.q_target);
         q_switch = out.q_target;
-        second = -1;
+        reseeded = true;
       }
       return true;
     }
-    if (*second < 0) {
+    if (!second) {
       if (!rig.controller.chosen()) return true;
       second = rig.controller.chosen();
       const std::vector<Eigen::VectorXd>& T = rig.controller.approach_path();
@@ -149,9 +147,9 @@ TEST(GraspController, ANewCandidateTakenUpAwayFromHomeIsApproachedFromWhereTheAr
       reached_standoff = true;
       return false;
     }
-    return tick < 2000;
+    return true;
   });
-  ASSERT_TRUE(second.has_value() && *second >= 0);
+  ASSERT_TRUE(second.has_value());
   ASSERT_TRUE(reached_standoff);
   // The way from the switch to the stand-off is about the straight joint-space line to the
   // stand-off of that tick (the candidate settles on the way); via home's line it is longer.
