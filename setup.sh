@@ -7,6 +7,7 @@ packages=(
   libbullet-dev libbullet-extras-dev libeigen3-dev libopencv-dev libpcl-dev
   libegl-dev libegl-mesa0 libgl1-mesa-dri libgl-dev libgles-dev
   libassimp-dev libqhull-dev liburdfdom-dev nlohmann-json3-dev libcli11-dev
+  libavcodec-dev libavformat-dev libswscale-dev libavutil-dev
   libgtest-dev libgmock-dev libbenchmark-dev ffmpeg libglfw3-dev
   xvfb xdotool slurm-wlm munge
 )

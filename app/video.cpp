@@ -7,27 +7,6 @@
 
 namespace thorgrasp::app {
 
-VideoWriter::VideoWriter(const std::filesystem::path& file, double fps, cv::Size size) : size_(size) {
-  if (file.has_parent_path()) std::filesystem::create_directories(file.parent_path());
-  for (const char* codec : {"avc1", "mp4v"}) {
-    const int fourcc = cv::VideoWriter::fourcc(codec[0], codec[1], codec[2], codec[3]);
-    if (writer_.open(file.string(), cv::CAP_FFMPEG, fourcc, fps, size, true)) {
-      codec_ = codec;
-      return;
-    }
-  }
-  throw std::runtime_error(file.string() + ": cannot open an MP4 writer (neither H.264 'avc1' nor MPEG-4 'mp4v')");
-}
-
-void VideoWriter::close() { writer_.release(); }
-
-void VideoWriter::write(const cv::Mat& bgr) {
-  if (!writer_.isOpened()) throw std::logic_error("VideoWriter::write: the file is closed");
-  if (bgr.size() != size_ || bgr.type() != CV_8UC3) throw std::invalid_argument("VideoWriter::write: wrong frame size or type");
-  writer_.write(bgr);
-  ++frames_;
-}
-
 void draw_label(cv::Mat& image, const std::string& text, cv::Point origin, double scale) {
   int baseline = 0;
   const cv::Size size = cv::getTextSize(text, cv::FONT_HERSHEY_SIMPLEX, scale, 1, &baseline);

@@ -2,8 +2,8 @@
 // MP4 export of an episode: the tracking camera beside an overview camera, with a HUD.
 
 #include <filesystem>
+#include <memory>
 #include <opencv2/core/mat.hpp>
-#include <opencv2/videoio.hpp>
 #include <string>
 #include <vector>
 
@@ -12,11 +12,25 @@
 
 namespace thorgrasp::app {
 
-/// Writes frames to an MP4 through OpenCV's FFmpeg backend: H.264 ('avc1'), else MPEG-4 ('mp4v').
+/// How the MP4 is encoded. The preset trades encoder time for file size at the same quality (the
+/// constant rate factor): x264's "veryfast" takes about half the CPU time of its default "medium"
+/// for a file a few per cent larger (docs/performance.md).
+struct VideoSettings {
+  std::string x264_preset = "veryfast";
+  int x264_crf = 23;        ///< x264's constant rate factor (its default; lower: better and larger)
+  int encoder_threads = 1;  ///< the encoder's own threads (0: the encoder's choice); 1 encodes on the caller's thread
+};
+
+/// Writes frames to an MP4 with libavformat / libavcodec: H.264 through libx264 ('avc1'), else
+/// MPEG-4 part 2 ('mp4v').
 class VideoWriter {
  public:
-  /// Opens the file. Throws std::runtime_error naming the file when no codec can write it.
-  VideoWriter(const std::filesystem::path& file, double fps, cv::Size size);
+  /// Opens the file. Throws std::runtime_error naming the file when it cannot be written (no
+  /// encoder, an odd size, an unwritable path).
+  VideoWriter(const std::filesystem::path& file, double fps, cv::Size size, const VideoSettings& settings = {});
+  VideoWriter(VideoWriter&&) noexcept;
+  VideoWriter& operator=(VideoWriter&&) noexcept;
+  ~VideoWriter();
   void write(const cv::Mat& bgr);
   /// Finishes the file (also done on destruction); later writes are refused.
   void close();
@@ -25,8 +39,9 @@ class VideoWriter {
   cv::Size size() const { return size_; }
 
  private:
-  cv::VideoWriter writer_;
+  struct Encoder;
   cv::Size size_;
+  std::unique_ptr<Encoder> encoder_;
   std::string codec_;
   int frames_ = 0;
 };
