@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cstdint>
 #include <cstdio>
+#include <system_error>
 #include <stdexcept>
 #include <string>
 
@@ -61,6 +62,7 @@ struct VideoWriter::Encoder {
     int error = avcodec_send_frame(codec, f);
     if (error < 0) fail("cannot encode a frame", error);
     while ((error = avcodec_receive_packet(codec, packet)) >= 0) {
+      if (packet->duration == 0) packet->duration = 1;  // one frame, in the codec's time base: the file's length and rate
       av_packet_rescale_ts(packet, codec->time_base, stream->time_base);
       packet->stream_index = stream->index;
       error = av_interleaved_write_frame(format, packet);
@@ -81,7 +83,11 @@ VideoWriter::VideoWriter(const std::filesystem::path& file, double fps, cv::Size
   // YUV 4:2:0 needs even sides: an odd side is encoded one pixel shorter (the frame scaled to it).
   const int width = size.width / 2 * 2, height = size.height / 2 * 2;
   if (!(fps > 0.0)) e.fail("the video's frame rate must be positive", 0);
-  if (file.has_parent_path()) std::filesystem::create_directories(file.parent_path());
+  if (file.has_parent_path()) {
+    std::error_code error;
+    std::filesystem::create_directories(file.parent_path(), error);
+    if (error) e.fail("cannot create its folder: " + error.message(), 0);
+  }
 
   int error = avformat_alloc_output_context2(&e.format, nullptr, "mp4", file.string().c_str());
   if (error < 0 || !e.format) e.fail("cannot create an MP4 container", error);
@@ -116,6 +122,7 @@ VideoWriter::VideoWriter(const std::filesystem::path& file, double fps, cv::Size
   e.stream = avformat_new_stream(e.format, nullptr);
   if (!e.stream) e.fail("out of memory", 0);
   e.stream->time_base = e.codec->time_base;
+  e.stream->avg_frame_rate = rate;
   error = avcodec_parameters_from_context(e.stream->codecpar, e.codec);
   if (error < 0) e.fail("cannot describe the video stream", error);
   error = avio_open(&e.format->pb, file.string().c_str(), AVIO_FLAG_WRITE);

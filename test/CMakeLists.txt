@@ -42,6 +42,7 @@ thorgrasp_add_test(run_test app/run_test.cpp nlohmann_json::nlohmann_json opencv
 thorgrasp_add_test(stress_test app/stress_test.cpp thorgrasp_app)
 thorgrasp_add_test(slurm_test app/slurm_test.cpp nlohmann_json::nlohmann_json)
 thorgrasp_add_test(episode_test app/episode_test.cpp thorgrasp_app opencv_videoio opencv_core)
+thorgrasp_add_test(video_writer_test app/video_writer_test.cpp thorgrasp_app opencv_videoio opencv_core)
 thorgrasp_add_test(view_session_test app/view_session_test.cpp thorgrasp_app)
 thorgrasp_add_test(view_window_test app/view_window_test.cpp nlohmann_json::nlohmann_json Eigen3::Eigen opencv_imgcodecs opencv_core)
 thorgrasp_add_test(camera_model_test perception/camera_model_test.cpp thorgrasp_perception)
