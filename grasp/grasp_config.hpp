@@ -9,6 +9,9 @@
 
 namespace thorgrasp::grasp {
 
+/// What a robot link is to the margins: a finger, the rest of the hand (palm, TCP frame), or the arm.
+enum class LinkKind { Arm, Hand, Finger };
+
 /// Every setting of the observer (defaults used in the experiments; docs/grasping.md explains them).
 struct ObserverConfig {
   int candidates = 10;                 ///< N
@@ -46,10 +49,13 @@ struct ObserverConfig {
   Eigen::Vector3d approach_direction = Eigen::Vector3d::Zero();  ///< preferred approach axis (world, unit); zero: none
   double min_approach_alignment = 0.0; ///< with a preferred direction: approach axis . it >= this (random bases, feasibility)
   std::uint64_t seed = 1;
+
+  /// The hinge's margin between a link of this kind and the target object (the fingers have none).
+  double object_margin(LinkKind kind) const { return kind == LinkKind::Arm ? margin_arm_m : margin_hand_m; }
+  /// The same against an obstacle.
+  double obstacle_margin(LinkKind kind) const { return kind == LinkKind::Arm ? margin_obstacle_m : margin_obstacle_hand_m; }
 };
 
-/// What a robot link is to the margins: a finger, the rest of the hand (palm, TCP frame), or the arm.
-enum class LinkKind { Arm, Hand, Finger };
 
 /// Every setting of the backstepping motion.
 struct BacksteppingConfig {

@@ -235,7 +235,7 @@ double GraspObserver::objective(const Eigen::VectorXd& q, int age, const Eigen::
   const auto constant = [](double m) { return [m](const Distance&) { return m; }; };
   const Cuboid object_box{object.T_world_box, 0.5 * object.size_m};
   hinges(collision_.distances(kin_, object_box, finger_links_), w_inc,
-         [&](const Distance& d) { return kind_of(d.link) == LinkKind::Arm ? config_.margin_arm_m : config_.margin_hand_m; },
+         [&](const Distance& d) { return config_.object_margin(kind_of(d.link)); },
          [&](const Distance& d) { return motion_.object_margin(kind_of(d.link)); });
   // The fingers have no hinge (a TCP inside the cuboid with a closing extent that fits puts them
   // beside it, and the box of a round object is wider than the object), but they must clear the
@@ -258,7 +258,7 @@ double GraspObserver::objective(const Eigen::VectorXd& q, int age, const Eigen::
   for (const Cuboid& obstacle : env.obstacles) {
     collision_.distances(kin_, obstacle, {0}, obstacle_distances_);
     hinges(obstacle_distances_, 1.0,
-           [&](const Distance& d) { return kind_of(d.link) == LinkKind::Arm ? config_.margin_obstacle_m : config_.margin_obstacle_hand_m; },
+           [&](const Distance& d) { return config_.obstacle_margin(kind_of(d.link)); },
            [&](const Distance& d) { return motion_.obstacle_margin(kind_of(d.link)); });
   }
   if (clear) *clear = all_clear;
