@@ -32,6 +32,22 @@ void GraspController::give_up_candidate(GraspOutput& out, double t_s) {
   }
 }
 
+namespace {
+
+// Whether the joint-space line from q_from to q_to collides (checked every step_rad; q_from itself
+// is not checked).
+bool way_collides(BacksteppingController& motion, double step_rad, const Eigen::VectorXd& q_from,
+                  const Eigen::VectorXd& q_to, const TrackedCuboid& object, const Environment& environment) {
+  if (!(step_rad > 0.0)) return false;
+  const int n = static_cast<int>(std::ceil((q_to - q_from).norm() / step_rad));
+  for (int i = 1; i <= n; ++i) {
+    if (motion.collides(q_from + (static_cast<double>(i) / n) * (q_to - q_from), &object, environment)) return true;
+  }
+  return false;
+}
+
+}  // namespace
+
 int nearest_good_candidate(const std::vector<GraspCandidate>& candidates, int best, const Eigen::VectorXd& q,
                            double window_m) {
   const double limit_m = candidates[static_cast<std::size_t>(best)].centre_distance_m + window_m;
@@ -164,7 +180,8 @@ void GraspController::approach(const GraspInput& in, const GraspObserver& observ
     return;
   }
   approach_.no_grasp_since_s = -1.0;
-  if (approach_.chosen != approach_.last_chosen) {
+  const bool taken_up = approach_.chosen != approach_.last_chosen;
+  if (taken_up) {
     approach_.blocked_approaches = 0;
     approach_.detour.clear();
     approach_.stall_gap_rad = std::numeric_limits<double>::infinity();
@@ -191,6 +208,15 @@ void GraspController::approach(const GraspInput& in, const GraspObserver& observ
     if (!approach_.detour.empty()) approach_.detour = detour_above(observed);
   }
   approach_.q_pre = approach_.via.front();
+  // A candidate taken up while the hand is beside the object (after a push, a missed grasp) often
+  // has the object in the straight way to its stand-off: then over the object at once, as a stall
+  // would send it, instead of backstepping there until the stall is noticed.
+  if (taken_up && approach_.detour.empty() &&
+      way_collides(motion_, config_.way_check_step_rad, q_cmd_, approach_.q_pre, *in.object, in.environment)) {
+    approach_.q_detour_start = q_cmd_;
+    approach_.detour = detour_above(observed);
+    ++approach_.detours;
+  }
 
   // Move along T = q0 -> [anchor] -> [detour] -> q_pre -> (straight line of the TCP) -> q*, slower
   // after q_pre (pre-grasp).

@@ -56,7 +56,6 @@ struct ObserverConfig {
   double obstacle_margin(LinkKind kind) const { return kind == LinkKind::Arm ? margin_obstacle_m : margin_obstacle_hand_m; }
 };
 
-
 /// Every setting of the backstepping motion.
 struct BacksteppingConfig {
   double tau_rad = 0.05;            ///< step of T and of the collision look-ahead (joint-space norm)
@@ -105,6 +104,9 @@ struct GraspConfig {
   double stall_progress_rad = 0.05;        ///< ... nearer meaning by at least this (joint-space norm)
   double stall_progress_m = 0.01;          ///< ... and the TCP nearer its target by at least this
   double detour_clearance_m = 0.1;         ///< stalled: T goes through the stand-off raised to this far above the object's top
+  double way_check_step_rad = 0.05;        ///< a newly followed candidate whose straight way from the arm to its stand-off
+                                           ///< collides (checked at this joint-space spacing) is approached over the
+                                           ///< object at once, as after a stall; 0: not checked
   double retarget_m = 0.01;                ///< during pre-grasp the target is held unless the grasp pose moves farther
   double retarget_rad = 0.1;               ///< ... or turns more
   double grasp_position_tolerance_m = 0.01;   ///< TCP this near the candidate's TCP: close

@@ -116,7 +116,7 @@ class GraspController {
   GraspFailure last_retry_reason() const { return last_retry_reason_; }
   int retries() const { return retries_; }
   int backsteps() const { return motion_.backsteps(); }
-  int detours() const { return approach_.detours; }   ///< stalls that sent T over the object
+  int detours() const { return approach_.detours; }   ///< stalls and way checks that sent T over the object
   std::optional<double> time_lifted_s() const { return time_lifted_s_; }   ///< first time the lift completed
   const std::vector<double>& carry_plan_ms() const { return carry_.plan_ms; }   ///< wall time of each carry plan
   std::optional<int> chosen() const { return approach_.chosen; }       ///< the candidate being followed

@@ -6,8 +6,10 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <optional>
 #include <random>
+#include <vector>
 
 #include "grasp_test_support.hpp"
 
@@ -154,6 +156,94 @@ TEST(GraspController, ANewCandidateTakenUpAwayFromHomeIsApproachedFromWhereTheAr
   // The way from the switch to the stand-off is about the straight joint-space line to the
   // stand-off of that tick (the candidate settles on the way); via home's line it is longer.
   EXPECT_LT(travelled_rad, 1.15 * (q_pre - q_switch).norm() + rig.controller.config().motion.tau_rad);
+}
+
+// A settled observer on a standing box and a controller whose arm starts with the hand low beside
+// the box's +y side (as after a push carried the box past the hand): the first candidate taken up
+// approaches from its -y side, so the straight joint-space way to its stand-off runs through the
+// box. What the controller does with it, with the way check at `way_check_step_rad`.
+struct FarSideStart {
+  int detours_at_take_up = -1;         // the controller's detours on the tick the first candidate is taken up
+  std::vector<Eigen::VectorXd> path;   // T on that tick
+  Eigen::VectorXd q_start;
+  int ticks_to_pregrasp = -1;
+  int backsteps = 0;
+};
+FarSideStart start_beside_the_far_side(double way_check_step_rad) {
+  const RobotModel model = load_urdf(kPandaUrdf);
+  GraspConfig config;
+  config.way_check_step_rad = way_check_step_rad;
+  GraspController controller(model, Eigen::Isometry3d::Identity(), home(), config);
+  const TrackedCuboid box = standing_box(0.5, 0.05, 0.0, {0.05, 0.05, 0.15});
+  GraspObserver observer = settled_observer(model, box, controller.config().observer);
+  Kinematics kin(model);
+  kin.update(home());
+  Eigen::Isometry3d T_start = kin.tcp_pose();          // pointing down, as at home
+  T_start.translation() = Eigen::Vector3d(0.50, 0.15, 0.07);
+  FarSideStart run;
+  run.q_start = solve_tcp_pose(kin, home(), T_start, controller.config().ik).q;
+  GraspInput in;
+  in.object = box;
+  in.environment = table_environment();
+  in.q = run.q_start;
+  in.gripper_width_m = 0.08;
+  const double dt = 1.0 / controller.config().control_rate_hz;
+  for (int tick = 0; tick < 1800; ++tick) {
+    in.t_s = tick * dt;
+    const GraspOutput out = grasp_tick(controller, observer, in, dt);
+    if (run.detours_at_take_up < 0 && controller.chosen()) {
+      run.detours_at_take_up = controller.detours();
+      run.path = controller.approach_path();
+    }
+    run.backsteps += out.backstep ? 1 : 0;
+    if (out.phase == GraspPhase::PreGrasp) {
+      run.ticks_to_pregrasp = tick;
+      break;
+    }
+    in.q = out.q_target;
+  }
+  return run;
+}
+
+TEST(GraspController, ACandidateWhoseWayRunsThroughTheObjectIsApproachedOverItAtOnce) {
+  const FarSideStart unchecked = start_beside_the_far_side(0.0);
+  const FarSideStart checked = start_beside_the_far_side(GraspConfig{}.way_check_step_rad);
+
+  // Without the check, T = q0 -> the arm -> q_pre -> ... -> q*: the straight way from the arm to
+  // the stand-off collides (checked here with the motion's own margins, every 0.01 rad).
+  ASSERT_EQ(unchecked.detours_at_take_up, 0);
+  ASSERT_GE(unchecked.path.size(), 3U);
+  const RobotModel model = load_urdf(kPandaUrdf);
+  BacksteppingController motion(model, Eigen::Isometry3d::Identity(), home(), GraspConfig{}.motion);
+  const TrackedCuboid box = standing_box(0.5, 0.05, 0.0, {0.05, 0.05, 0.15});
+  const Eigen::VectorXd& q_pre = unchecked.path[2];
+  bool collides = false;
+  const int n = static_cast<int>(std::ceil((q_pre - unchecked.q_start).norm() / 0.01));
+  for (int i = 1; i <= n && !collides; ++i) {
+    collides = motion.collides(unchecked.q_start + (static_cast<double>(i) / n) * (q_pre - unchecked.q_start), &box,
+                               table_environment());
+  }
+  ASSERT_TRUE(collides) << "the scenario must put the box in the way";
+
+  // With it, the detour is in T from the take-up on: its first point lifts the hand straight up
+  // to the detour's clearance above the box's top.
+  EXPECT_EQ(checked.detours_at_take_up, 1);
+  ASSERT_GE(checked.path.size(), 4U);
+  Kinematics kin(model);
+  kin.update(checked.path[2]);  // q0, the arm, the lifted hand, ...
+  const double clear_z = box.size_m.z() + GraspConfig{}.detour_clearance_m;
+  EXPECT_GT(kin.tcp_pose().translation().z(), clear_z - 0.01);
+  kin.update(checked.q_start);
+  const Eigen::Vector3d p_start = kin.tcp_pose().translation();
+  kin.update(checked.path[2]);
+  EXPECT_LT((kin.tcp_pose().translation() - p_start).head<2>().norm(), 0.02) << "straight up";
+
+  // Both reach the stand-off; the checked one without waiting for a stall (stall_s of backsteps).
+  ASSERT_GE(unchecked.ticks_to_pregrasp, 0);
+  ASSERT_GE(checked.ticks_to_pregrasp, 0);
+  std::printf("ticks to pre-grasp: %d checked (%d backsteps), %d unchecked (%d backsteps)\n", checked.ticks_to_pregrasp,
+              checked.backsteps, unchecked.ticks_to_pregrasp, unchecked.backsteps);
+  EXPECT_LT(checked.ticks_to_pregrasp, unchecked.ticks_to_pregrasp);
 }
 
 TEST(GraspController, AHandOverTakerHeadsForTheStandOffAtTheHandOverPose) {
