@@ -13,8 +13,8 @@
 namespace thorgrasp::app {
 
 /// How the MP4 is encoded. The preset trades encoder time for file size at the same quality (the
-/// constant rate factor): x264's "veryfast" takes about half the CPU time of its default "medium"
-/// for a file a few per cent larger (docs/performance.md).
+/// constant rate factor): x264's "veryfast" takes about 60 % of the CPU time of its default
+/// "medium", for a file about a quarter larger (docs/performance.md).
 struct VideoSettings {
   std::string x264_preset = "veryfast";
   int x264_crf = 23;        ///< x264's constant rate factor (its default; lower: better and larger)
