@@ -53,6 +53,22 @@ void run_scene(const std::string& dir_name, const fs::path& scene_file, const st
 
 const fs::path kScenes = fs::path(THORGRASP_SOURCE_DIR) / "scenes";
 
+// A copy of a shipped scene (its mesh and URDF paths made absolute) in `dir`, with the way check
+// of a newly followed candidate off (`grasp/way_check_step_rad` 0): for the tests of what the
+// controller does without it (the stall detection, the choice of posture).
+fs::path without_way_check(const std::string& name, const fs::path& dir) {
+  nlohmann::json scene = read_json(kScenes / (name + ".json"));
+  const std::string root = THORGRASP_SOURCE_DIR;
+  for (nlohmann::json& object : scene["objects"]) {
+    if (object["shape"].contains("mesh")) object["shape"]["mesh"]["file"] = root + "/scenes/" + object["shape"]["mesh"]["file"].get<std::string>();
+  }
+  for (nlohmann::json& robot : scene["robots"]) robot["urdf"] = root + "/scenes/" + robot["urdf"].get<std::string>();
+  scene["grasp"]["way_check_step_rad"] = 0.0;
+  const fs::path file = dir / (name + "_without_way_check.json");
+  std::ofstream(file) << scene.dump(2);
+  return file;
+}
+
 TEST(Run, WritesVideoLogAndSummaryMatchingDurationAndRate) {
   const fs::path dir = fresh_dir("video");
   const std::string scene = std::string(THORGRASP_SOURCE_DIR) + "/scenes/pringles_push.json";
@@ -115,11 +131,25 @@ TEST(Run, AStalledApproachDetoursOverTheCanAndGraspsIt) {
   // pringles_push, seed 16 randomized: after the push the joint-space line to the chosen grasp
   // runs a finger onto the can's top edge, and the candidate does not change. Backstepping alone
   // oscillates at the obstacle; the stall detection lifts the hand and sends T over the can, and
-  // the grasp succeeds.
+  // the grasp succeeds. (With the way check, the default, the detour is in T before any backstep:
+  // the next test.)
+  const fs::path dir = fresh_dir("detour_scene");
   nlohmann::json summary;
-  ASSERT_NO_FATAL_FAILURE(run_scene("detour", kScenes / "pringles_push.json", "--seed 16 --randomize --duration 15", summary));
+  ASSERT_NO_FATAL_FAILURE(
+      run_scene("detour", without_way_check("pringles_push", dir), "--seed 16 --randomize --duration 15", summary));
   EXPECT_GE(summary.at("detours").get<int>(), 1);
   EXPECT_GE(summary.at("backsteps").get<int>(), 1);
+  EXPECT_TRUE(summary.at("success").get<bool>()) << summary.dump(2);
+  EXPECT_GE(summary.at("target_lift_m").get<double>(), 0.10);
+}
+
+TEST(Run, AWayThroughTheCanGoesOverItWithoutABackstep) {
+  // The same seed as above with the way check: the straight way to the grasp taken up after the
+  // push runs through the can, so T goes over it from that tick on; the arm never backsteps.
+  nlohmann::json summary;
+  ASSERT_NO_FATAL_FAILURE(run_scene("way_check", kScenes / "pringles_push.json", "--seed 16 --randomize --duration 15", summary));
+  EXPECT_GE(summary.at("detours").get<int>(), 1);
+  EXPECT_EQ(summary.at("backsteps").get<int>(), 0);
   EXPECT_TRUE(summary.at("success").get<bool>()) << summary.dump(2);
   EXPECT_GE(summary.at("target_lift_m").get<double>(), 0.10);
 }
@@ -173,9 +203,12 @@ TEST(Run, AnArmDraggedAsideFollowsTheNearestPostureOfTheGrasp) {
   // starts at the arm the hand reaches the cuboid, knocked over at 6 s, at 10.1 s, where the tracked
   // box is 2.1 cm off it: the fingers close beside its centre, the tracker loses it under the
   // hand, the lift is not confirmed and the episode fails (docs/stress.md). What it grasps in the
-  // randomized campaigns is measured there, not here.
+  // randomized campaigns is measured there, not here. Run without the way check: with it the
+  // episode takes another course after the drag (the cuboid falls at 6.6 s), and the grasps of the
+  // fallen cuboid then lie up to 4 rad from the arm, which says nothing about the choice the drag
+  // asked for.
   const fs::path dir = fresh_dir("dragged");
-  const Result r = run("run " + (kScenes / "collaborative.json").string() + " --seed 9 --randomize --duration 11 --quiet --log " +
+  const Result r = run("run " + without_way_check("collaborative", dir).string() + " --seed 9 --randomize --duration 11 --quiet --log " +
                            (dir / "log.jsonl").string() + " --summary " + (dir / "s.json").string(),
                        dir);
   ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
