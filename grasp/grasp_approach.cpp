@@ -208,14 +208,18 @@ void GraspController::approach(const GraspInput& in, const GraspObserver& observ
     if (!approach_.detour.empty()) approach_.detour = detour_above(observed);
   }
   approach_.q_pre = approach_.via.front();
+  // T over the object from where the command is (a stall, or a way that collides).
+  const auto start_detour = [&] {
+    approach_.q_detour_start = q_cmd_;
+    approach_.detour = detour_above(observed);
+    ++approach_.detours;
+  };
   // A candidate taken up while the hand is beside the object (after a push, a missed grasp) often
   // has the object in the straight way to its stand-off: then over the object at once, as a stall
   // would send it, instead of backstepping there until the stall is noticed.
   if (taken_up && approach_.detour.empty() &&
       way_collides(motion_, config_.way_check_step_rad, q_cmd_, approach_.q_pre, *in.object, in.environment)) {
-    approach_.q_detour_start = q_cmd_;
-    approach_.detour = detour_above(observed);
-    ++approach_.detours;
+    start_detour();
   }
 
   // Move along T = q0 -> [anchor] -> [detour] -> q_pre -> (straight line of the TCP) -> q*, slower
@@ -253,9 +257,7 @@ void GraspController::approach(const GraspInput& in, const GraspObserver& observ
     approach_.stall_since_s = t;
   } else if (m.backstep && t - approach_.stall_since_s > config_.stall_s) {
     if (approach_.detour.empty()) {
-      approach_.q_detour_start = q_cmd_;
-      approach_.detour = detour_above(observed);
-      ++approach_.detours;
+      start_detour();
     } else {
       give_up_candidate(out, t);
     }
