@@ -66,6 +66,8 @@ void read_grasp_settings(const Node& node, grasp::GraspConfig& config) {
                     {"disturbance_rad", &G::disturbance_rad, positive},
                     {"lost_timeout_s", &G::lost_timeout_s, positive},
                     {"lost_backoff_s", &G::lost_backoff_s, positive},
+                    {"blind_final_approach_s", &G::blind_final_approach_s, non_negative},
+                    {"still_window_s", &G::still_window_s, positive},
                     {"stall_s", &G::stall_s, positive},
                     {"stall_progress_rad", &G::stall_progress_rad, non_negative},
                     {"stall_progress_m", &G::stall_progress_m, non_negative},
@@ -126,7 +128,8 @@ void read_grasp_settings(const Node& node, grasp::GraspConfig& config) {
                       {"feasible_slack_m", &O::feasible_slack_m, non_negative},
                       {"min_approach_down", &O::min_approach_down, Range::alignment()},
                       {"min_approach_alignment", &O::min_approach_alignment, Range::alignment()}},
-                     {{"candidates", &O::candidates, 1, 1000}, {"reseed_age_ticks", &O::reseed_age_ticks, 1, 1000000}});
+                     {{"candidates", &O::candidates, 1, 1000}, {"reseed_age_ticks", &O::reseed_age_ticks, 1, 1000000},
+                      {"reseed_infeasible_ticks", &O::reseed_infeasible_ticks, 1, 1000000}});
   }
   if (const auto motion = node.find("motion")) {
     read_settings<M>(*motion, config.motion,
@@ -313,6 +316,7 @@ void read_thor_gicp_settings(const Node& node, perception::ThorGicpConfig& confi
                                {"max_table_penetration_m", &C::max_table_penetration_m, non_negative},
                                {"free_direction_eigenvalue", &C::free_direction_eigenvalue, unit},
                                {"free_rotation_eigenvalue", &C::free_rotation_eigenvalue, unit},
+                               {"unchecked_turn_eigenvalue", &C::unchecked_turn_eigenvalue, unit},
                                {"max_free_shift_m", &C::max_free_shift_m, non_negative},
                                {"max_hidden_for_free_hold", &C::max_hidden_for_free_hold, unit},
                                {"recovery_region_inflation", &C::recovery_region_inflation,

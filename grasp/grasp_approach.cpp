@@ -152,10 +152,23 @@ Eigen::VectorXd GraspController::tcp_speed_limited(const Eigen::VectorXd& q_next
   return moved_m > max_m ? Eigen::VectorXd(q_cmd_ + (max_m / moved_m) * (q_next - q_cmd_)) : q_next;
 }
 
+bool GraspController::object_was_still() const {
+  if (recent_object_positions_.empty()) return false;
+  const Eigen::Vector3d& last = recent_object_positions_.back().second;
+  return std::all_of(recent_object_positions_.begin(), recent_object_positions_.end(),
+                     [&](const auto& p) { return (p.second - last).norm() < config_.retarget_m; });
+}
+
 void GraspController::approach(const GraspInput& in, const GraspObserver& observer, double dt_s, GraspOutput& out) {
   const double t = in.t_s;
   gripper_cmd_m_ = config_.gripper_open_m;
-  if (!in.object) {
+  // Lost during the final approach while the object stood still: mostly the hand itself hides it
+  // from the camera. The last few centimetres go on towards the held grasp, judged against the last
+  // tracked box; verify then checks that the object came along.
+  const bool blind = !in.object && phase_ == GraspPhase::PreGrasp && last_object_ &&
+                     t - lost_since_s_ < config_.blind_final_approach_s && object_was_still();
+  if (!in.object && !blind) {
+    approach_.contact_since_s = -1.0;
     if (t - lost_since_s_ > config_.lost_timeout_s) {
       failure_ = GraspFailure::TrackingLost;
       enter(GraspPhase::Failed, t);
@@ -169,7 +182,8 @@ void GraspController::approach(const GraspInput& in, const GraspObserver& observ
   }
   // Follow the chosen one of the candidates the observer stepped towards `observed` this tick.
   const bool wait_at_standoff = waits_at_standoff(plan_, in);
-  const TrackedCuboid& observed = *observation_;
+  const TrackedCuboid& object = in.object ? *in.object : *last_object_;
+  const TrackedCuboid& observed = observation_ ? *observation_ : object;
   choose_candidate(observer, t);
   if (!approach_.chosen) {
     if (approach_.no_grasp_since_s < 0.0) approach_.no_grasp_since_s = t;
@@ -218,7 +232,7 @@ void GraspController::approach(const GraspInput& in, const GraspObserver& observ
   // has the object in the straight way to its stand-off: then over the object at once, as a stall
   // would send it, instead of backstepping there until the stall is noticed.
   if (taken_up && approach_.detour.empty() &&
-      way_collides(motion_, config_.way_check_step_rad, q_cmd_, approach_.q_pre, *in.object, in.environment)) {
+      way_collides(motion_, config_.way_check_step_rad, q_cmd_, approach_.q_pre, object, in.environment)) {
     start_detour();
   }
 
@@ -237,8 +251,8 @@ void GraspController::approach(const GraspInput& in, const GraspObserver& observ
   for (std::size_t k = 0; k <= to_standoff.size(); ++k) s_pre += (T[k + 1] - T[k]).norm();
   const bool final_segment = at.s >= s_pre - motion_.config().tau_rad;
   const MotionStep m = wait_at_standoff
-                           ? motion_.step(q_cmd_, approach_.q_pre, to_standoff, &*in.object, in.environment, dt_s)   // T = q0 -> [anchor] -> [detour] -> q_pre
-                           : motion_.step(q_cmd_, approach_.q_star, via, &*in.object, in.environment, dt_s);
+                           ? motion_.step(q_cmd_, approach_.q_pre, to_standoff, &object, in.environment, dt_s)   // T = q0 -> [anchor] -> [detour] -> q_pre
+                           : motion_.step(q_cmd_, approach_.q_star, via, &object, in.environment, dt_s);
   approach_.path = std::move(T);
   // The final approach at the pre-grasp TCP speed (within the joint limits of the step).
   q_cmd_ = final_segment && !wait_at_standoff ? tcp_speed_limited(m.q_next, config_.pregrasp_speed_mps, dt_s) : m.q_next;
@@ -277,6 +291,19 @@ void GraspController::approach(const GraspInput& in, const GraspObserver& observ
   // At the grasp configuration, with the measured TCP there too: close.
   kin_.update(in.q);
   const double tcp_error_m = (kin_.tcp_pose().translation() - approach_.T_world_tcp_target.translation()).norm();
+  // A final approach the hand does not follow: a finger sits on the object's rim (the motion lets the
+  // fingers 6 mm into the tracked box, the object itself does not), and the measured TCP gets no
+  // nearer for stall_s. That candidate cannot be executed either.
+  if (phase_ != GraspPhase::PreGrasp) {
+    approach_.contact_since_s = -1.0;
+  } else if (approach_.contact_since_s < 0.0 || tcp_error_m < approach_.contact_gap_m - config_.stall_progress_m) {
+    approach_.contact_gap_m = tcp_error_m;
+    approach_.contact_since_s = t;
+  } else if (t - approach_.contact_since_s > config_.stall_s) {
+    approach_.contact_since_s = -1.0;
+    give_up_candidate(out, t);
+    return;
+  }
   const bool usable = candidate.usable();
   if (phase_ == GraspPhase::PreGrasp && usable && m.arrived && tcp_error_m < config_.grasp_position_tolerance_m) {
     grip_.extent_m = candidate.closing_extent_m;

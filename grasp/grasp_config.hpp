@@ -43,7 +43,8 @@ struct ObserverConfig {
   double max_opening_m = std::numeric_limits<double>::quiet_NaN();
   double opening_tolerance_m = 0.006;  ///< tracked extents this much above the opening still fit (measurement noise)
   double feasible_slack_m = 0.0;       ///< feasible: every distance clears the backstepping motion's margin by this
-  int reseed_age_ticks = 240;          ///< an infeasible candidate this old is re-seeded
+  int reseed_age_ticks = 240;          ///< an infeasible candidate this old is re-seeded...
+  int reseed_infeasible_ticks = 30;    ///< ...once it has been infeasible this many ticks in a row (a lapse is kept)
   double min_approach_down = 0.0;      ///< random bases: approach axis . (-z_world) >= this (no approach from below)
   double grasp_height_fraction = 0.0;  ///< the grasp point: see grasp_point()
   Eigen::Vector3d approach_direction = Eigen::Vector3d::Zero();  ///< preferred approach axis (world, unit); zero: none
@@ -132,6 +133,8 @@ struct GraspConfig {
   double disturbance_rad = 0.08;           ///< measured q this far from the command (any joint): the arm is being moved
   double lost_timeout_s = 4.0;             ///< tracking lost this long: failure tracking_lost
   double lost_backoff_s = 1.0;             ///< lost this long while approaching: back off towards home (the hand may be what hides the object)
+  double blind_final_approach_s = 1.0;     ///< lost during pre-grasp, the object still before: the final approach goes on this long; 0: freeze
+  double still_window_s = 0.5;             ///< the object counts as still when it moved less than retarget_m over this long
   double no_grasp_timeout_s = 8.0;         ///< no feasible candidate this long: failure no_feasible_grasp
   double carry_speed_mps = 0.15;           ///< the object's speed while carried through the plan's poses
   double carry_turn_rate_rad_s = 1.0;      ///< the object's turn rate while carried

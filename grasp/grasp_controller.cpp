@@ -145,6 +145,8 @@ std::optional<TrackedCuboid> GraspController::sense(const GraspInput& in, double
   if (in.object) {
     last_object_ = in.object;
     lost_since_s_ = -1.0;
+    recent_object_positions_.emplace_back(t, in.object->T_world_box.translation());
+    while (recent_object_positions_.front().first < t - config_.still_window_s) recent_object_positions_.pop_front();
   } else if (lost_since_s_ < 0.0) {
     lost_since_s_ = t;
   }

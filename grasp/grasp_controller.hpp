@@ -13,6 +13,7 @@
 // (grasp_tick() below, and the episode's observe and control stages in app/).
 
 #include <Eigen/Geometry>
+#include <deque>
 #include <future>
 #include <optional>
 #include <string>
@@ -158,6 +159,8 @@ class GraspController {
   Eigen::VectorXd lift_target(double height_m);
   /// The step from the command to q_next, shortened so that the TCP moves at most speed_mps * dt_s.
   Eigen::VectorXd tcp_speed_limited(const Eigen::VectorXd& q_next, double speed_mps, double dt_s);
+  // The tracked object moved less than retarget_m over the last still_window_s it was seen.
+  bool object_was_still() const;
   void carry(const GraspInput& in, double dt_s);
   void request_carry_plan(const Environment& environment, double t_s);
   void after_lift(const Environment& environment, double t_s);
@@ -180,6 +183,7 @@ class GraspController {
   bool sensed_ = false;                      // sense() ran and act() has not yet
   double t_s_ = 0.0;                         // time of the last tick
   std::optional<TrackedCuboid> last_object_;
+  std::deque<std::pair<double, Eigen::Vector3d>> recent_object_positions_;  // (t, position) over still_window_s
   std::optional<TrackedCuboid> observation_;   // what sense() asked the observer to observe this tick
   double lost_since_s_ = -1.0;
   double last_width_m_ = 0.0;
@@ -196,6 +200,9 @@ class GraspController {
     double stall_gap_rad = 0.0;
     double stall_gap_m = 0.0;   ///< the same for the TCP and its target
     double stall_since_s = 0.0;
+    // Pre-grasp progress of the measured TCP (a hand held up by contact): its nearest since contact_since_s.
+    double contact_gap_m = 0.0;
+    double contact_since_s = -1.0;
     std::vector<Eigen::VectorXd> detour;   // T's extra configurations above the object, while stalled (else empty)
     Eigen::VectorXd q_detour_start;        // where the detour started: the hand rises from there first
     int detours = 0;

@@ -156,6 +156,7 @@ void GraspObserver::seed(GraspCandidate& c, const Eigen::VectorXd& q) {
   c.R_random.col(2) = v3;
   c.q = q.cwiseMax(q_lower_).cwiseMin(q_upper_);
   c.age = 0;
+  c.infeasible_ticks = 0;
   c.damping = 1e-2;
   c.cost = 0.0;
   c.feasible = false;
@@ -335,14 +336,17 @@ void GraspObserver::evaluate(GraspCandidate& c, const TrackedCuboid& object, con
 
 void GraspObserver::update(const Eigen::VectorXd& q_t, const TrackedCuboid& object, const Environment& env) {
   for (GraspCandidate& c : candidates_) {
-    // Re-seed what diverged or stayed infeasible too long.
-    if (!c.q.allFinite() || (!c.feasible && c.age >= config_.reseed_age_ticks)) {
+    // Re-seed what diverged or stayed infeasible too long. A settled candidate infeasible for a
+    // few ticks (tracking noise at a margin) is kept through the lapse, as the controller keeps it.
+    if (!c.q.allFinite() ||
+        (c.age >= config_.reseed_age_ticks && c.infeasible_ticks >= config_.reseed_infeasible_ticks)) {
       seed(c, q_t);
       ++reseeds_;
     }
     gauss_newton_step(c, object, env);
     ++c.age;
     evaluate(c, object, env);
+    c.infeasible_ticks = c.feasible ? 0 : c.infeasible_ticks + 1;
   }
   // Rank.
   best_.reset();

@@ -49,6 +49,7 @@ struct GraspCandidate {
   Eigen::VectorXd q;                 ///< arm configuration
   double cost = 0.0;                 ///< weighted sum of squared task maps at q
   int age = 0;                       ///< ticks since it was seeded
+  int infeasible_ticks = 0;          ///< ticks in a row it has been infeasible
   double damping = 1e-2;             ///< its Levenberg-Marquardt damping mu
   Eigen::Matrix3d R_random = Eigen::Matrix3d::Identity();  ///< columns v1 (closing), v2, v3 (approach)
   // Evaluated at q against the newest tracked cuboid:

@@ -145,6 +145,7 @@ ThorGicpTracker::~ThorGicpTracker() = default;
 void ThorGicpTracker::initialize(const RgbdFrame& frame, const DetectedObject& object) {
   const CameraModel& camera = frame.camera;
   T_world_object_ = T_world_object_previous_ = object.T_world_box;
+  unchecked_turns_.setZero();
   table_plane_ = object.support_plane;
   bad_frames_ = 0;
   lost_ = false;
@@ -201,7 +202,13 @@ TrackResult ThorGicpTracker::track(const RgbdFrame& frame, const std::optional<P
     // The last frame-to-frame motion (translation capped, rotation capped) applied once more.
     Eigen::Vector3d velocity = T_world_object_.translation() - T_world_object_previous_.translation();
     if (velocity.norm() > config_.max_jump_m) velocity *= config_.max_jump_m / velocity.norm();
+    // The turn about axes the last fit barely constrained is not carried on: the registration could
+    // not correct it, and the next frame's motion would be the extrapolated turn again.
     Eigen::AngleAxisd turn(T_world_object_.linear() * T_world_object_previous_.linear().transpose());
+    if (!unchecked_turns_.isZero()) {
+      const Eigen::Vector3d checked = (Eigen::Matrix3d::Identity() - unchecked_turns_) * (turn.angle() * turn.axis());
+      turn = checked.norm() > 0.0 ? Eigen::AngleAxisd(checked.norm(), checked.normalized()) : Eigen::AngleAxisd::Identity();
+    }
     turn.angle() = std::clamp(turn.angle(), -config_.max_turn_rad, config_.max_turn_rad);
     prior.linear() = turn.toRotationMatrix() * T_world_object_.linear();
     prior.translation() += velocity;
@@ -256,6 +263,7 @@ TrackResult ThorGicpTracker::track(const RgbdFrame& frame, const std::optional<P
   bad_frames_ = attempt.trusted ? 0 : bad_frames_ + 1;
   lost_ = bad_frames_ >= config_.bad_frames_to_lost;
   T_world_object_previous_ = attempt.trusted && !was_lost ? T_world_object_ : attempt.result.T_world_object;
+  if (attempt.trusted && attempt.unchecked_turns) unchecked_turns_ = *attempt.unchecked_turns;
   T_world_object_ = attempt.result.T_world_object;
   attempt.result.lost = lost_;
   attempt.result.ms_total = ms_since(t0);
@@ -345,7 +353,7 @@ ThorGicpTracker::Attempt ThorGicpTracker::register_points(const RgbdFrame& frame
   result.inlier_ratio = reg.inlier_ratio;
 
   // Directions the visible surface leaves free are held by the centroid of the observation.
-  const Pose T = hold_free_directions(frame, observed, reg.T_world_template);
+  const Pose T = hold_free_directions(frame, observed, reg.T_world_template, attempt.unchecked_turns);
 
   // Judge the fit: close pairs, most observed points explained, no template point where the camera
   // sees free space, the box not sunk into the table; a jump is implausible only while tracking.
@@ -368,8 +376,13 @@ ThorGicpTracker::Attempt ThorGicpTracker::register_points(const RgbdFrame& frame
   return attempt;
 }
 
-Pose ThorGicpTracker::hold_free_directions(const RgbdFrame& frame, const PointCloud& observed, const Pose& T) const {
-  if ((config_.free_direction_eigenvalue <= 0.0 && config_.free_rotation_eigenvalue <= 0.0) || observed.empty()) return T;
+Pose ThorGicpTracker::hold_free_directions(const RgbdFrame& frame, const PointCloud& observed, const Pose& T,
+                                           std::optional<Eigen::Matrix3d>& unchecked_turns) const {
+  if ((config_.free_direction_eigenvalue <= 0.0 && config_.free_rotation_eigenvalue <= 0.0 &&
+       config_.unchecked_turn_eigenvalue <= 0.0) ||
+      observed.empty()) {
+    return T;
+  }
   const CameraModel& camera = frame.camera;
 
   // The template points the camera should see at T and that no occluder hides, with their normals.
@@ -439,6 +452,14 @@ Pose ThorGicpTracker::hold_free_directions(const RgbdFrame& frame, const PointCl
     H += u * u.transpose();
   }
   const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 6, 6>> motions(H);
+  // The weakly constrained turns (eigenvalues ascending), their axes made orthonormal: the prediction's.
+  unchecked_turns = Eigen::Matrix3d::Zero();
+  for (int k = 0; k < 6 && motions.eigenvalues()[k] < config_.unchecked_turn_eigenvalue; ++k) {
+    const Eigen::Vector3d w = motions.eigenvectors().col(k).head<3>();
+    if (w.squaredNorm() < 0.5) continue;
+    const Eigen::Vector3d rest = w - *unchecked_turns * w;
+    if (rest.norm() > 1e-6) *unchecked_turns += rest.normalized() * rest.normalized().transpose();
+  }
   for (int k = 0; k < 6; ++k) {
     const Eigen::Matrix<double, 6, 1> motion = motions.eigenvectors().col(k);
     if (motions.eigenvalues()[k] >= config_.free_rotation_eigenvalue || motion.head<3>().squaredNorm() < 0.5) continue;

@@ -10,6 +10,7 @@
 // 2D box's centre, then G-ICP from the rotations of the box frame (docs/tracking.md, steps 5-9).
 
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -44,13 +45,18 @@ class ThorGicpTracker final : public ObjectTracker {
     bool trusted = false;
     double see_through = 1.0;  ///< see_through_fraction of the registered pose
     double cost = 1e9;         ///< lower is better: rmse, unexplained points and see-through, each scaled
+    /// Projector onto the rotation axes (world) the fit barely constrains; none when too little was visible to tell.
+    std::optional<Eigen::Matrix3d> unchecked_turns;
   };
   Attempt register_frame(const RgbdFrame& frame, const cv::Rect2d& box, const Pose& prior, double score) const;
   // Registers an observed cloud from `start` and judges the fit (trust, cost).
   Attempt register_points(const RgbdFrame& frame, const PointCloud& observed, const Pose& start) const;
   // Along translation directions the visible surface does not constrain (two planes, a cylinder's
-  // axis), moves the pose so that the visible, unoccluded template centroid meets the observation's.
-  Pose hold_free_directions(const RgbdFrame& frame, const PointCloud& observed, const Pose& T) const;
+  // axis), moves the pose so that the visible, unoccluded template centroid meets the observation's;
+  // about rotation axes it does not show, keeps the last pose's turn. `unchecked_turns` (when enough
+  // was visible) gets the projector onto the rotation axes below unchecked_turn_eigenvalue.
+  Pose hold_free_directions(const RgbdFrame& frame, const PointCloud& observed, const Pose& T,
+                            std::optional<Eigen::Matrix3d>& unchecked_turns) const;
   // Re-acquisition: a colour mask independent of the prediction, G-ICP from the 24 rotations of the
   // box frame composed with the prediction, each centred on the observation; the best fit wins.
   Attempt recover(const RgbdFrame& frame, const cv::Rect2d& box, const Pose& prior, double score) const;
@@ -67,6 +73,7 @@ class ThorGicpTracker final : public ObjectTracker {
   Eigen::Vector4d table_plane_{0, 0, 1, 0};
   Pose T_world_object_ = Pose::Identity();
   Pose T_world_object_previous_ = Pose::Identity();
+  Eigen::Matrix3d unchecked_turns_ = Eigen::Matrix3d::Zero();  // of the last trusted fit: not extrapolated
   int bad_frames_ = 0;
   bool lost_ = false;
 };

@@ -137,6 +137,10 @@ struct ThorGicpConfig {
                                             ///< the turn scaled by the visible part's RMS radius) is below this is
                                             ///< free (a can's axis: about 0.001): it keeps the last pose's value;
                                             ///< 0 = off
+  double unchecked_turn_eigenvalue = 0.02; ///< a rotation with less information than this is not extrapolated
+                                            ///< by the constant-velocity prediction: the registration barely
+                                            ///< checks it, and a spin about a can's axis would keep itself
+                                            ///< going; 0 = off
   double max_free_shift_m = 0.01;           ///< the most that hold moves the pose per registration
   double max_hidden_for_free_hold = 0.05;   ///< the hold applies only while at most this share of the visible
                                             ///< template is hidden by something in front (an occluder)

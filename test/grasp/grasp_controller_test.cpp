@@ -246,6 +246,110 @@ TEST(GraspController, ACandidateWhoseWayRunsThroughTheObjectIsApproachedOverItAt
   EXPECT_LT(checked.ticks_to_pregrasp, unchecked.ticks_to_pregrasp);
 }
 
+// Approach a standing box; halfway through the final approach (0.5 s of pre-grasp) the tracker loses
+// it, after the box was moved by `moved_m` along x over the 0.25 s before. Whether the fingers close
+// while it is lost, and how far the TCP moved and ended from the box centre while lost.
+struct BlindApproach {
+  bool closed = false;
+  double lost_s = 0.0;           // lost this long when it closed (or when the run stopped)
+  double moved_while_lost_m = 0.0;
+  double tcp_to_centre_m = 0.0;  // at the end
+};
+BlindApproach lose_it_during_the_final_approach(const GraspConfig& config, double moved_m) {
+  const RobotModel model = load_urdf(kPandaUrdf);
+  GraspController controller(model, Eigen::Isometry3d::Identity(), home(), config);
+  GraspObserver observer(model, Eigen::Isometry3d::Identity(), home(), controller.config().observer,
+                         controller.config().motion);
+  Kinematics kin(model);
+  const double dt = 1.0 / controller.config().control_rate_hz;
+  const int half = static_cast<int>(0.5 * controller.config().control_rate_hz);
+  GraspInput in;
+  in.object = standing_box(0.5, 0.05, 0.3, {0.05, 0.05, 0.15});
+  const TrackedCuboid box = *in.object;
+  in.environment = table_environment();
+  in.q = home();
+  in.gripper_width_m = 0.08;
+  BlindApproach run;
+  int pregrasp_ticks = 0, lost_at = -1;
+  Eigen::Vector3d p_lost = Eigen::Vector3d::Zero();
+  for (int tick = 0; tick < 4000; ++tick) {
+    in.t_s = tick * dt;
+    if (lost_at < 0 && controller.phase() == GraspPhase::PreGrasp) ++pregrasp_ticks;
+    if (lost_at < 0 && pregrasp_ticks > half - half / 2) {
+      in.object->T_world_box.translation().x() += moved_m / (half / 2);
+    }
+    if (lost_at < 0 && pregrasp_ticks == half) {
+      lost_at = tick;
+      in.object.reset();
+      kin.update(in.q);
+      p_lost = kin.tcp_pose().translation();
+    }
+    const GraspOutput out = grasp_tick(controller, observer, in, dt);
+    in.q = out.q_target;
+    if (lost_at < 0) continue;
+    run.lost_s = (tick - lost_at) * dt;
+    kin.update(in.q);
+    run.moved_while_lost_m = (kin.tcp_pose().translation() - p_lost).norm();
+    run.tcp_to_centre_m = (kin.tcp_pose().translation() - box.T_world_box.translation()).norm();
+    run.closed = out.phase == GraspPhase::Close;
+    if (run.closed || run.lost_s + 1.5 * dt > controller.config().lost_backoff_s) break;  // before any backing off
+  }
+  EXPECT_GE(lost_at, 0) << "never half way through a final approach";
+  return run;
+}
+
+TEST(GraspController, AnObjectLostBehindTheHandDuringTheFinalApproachIsGraspedWhereItStood) {
+  const GraspConfig config;
+  // The box stood still: the last 4 cm go on, and the fingers close at the box within the blind time.
+  const BlindApproach blind = lose_it_during_the_final_approach(config, 0.0);
+  EXPECT_TRUE(blind.closed);
+  EXPECT_LT(blind.lost_s, config.blind_final_approach_s);
+  EXPECT_GT(blind.moved_while_lost_m, 0.02);
+  EXPECT_LT(blind.tcp_to_centre_m, config.grasp_position_tolerance_m);
+  // Without the blind approach the arm stands still until it backs off.
+  GraspConfig freeze = config;
+  freeze.blind_final_approach_s = 0.0;
+  const BlindApproach frozen = lose_it_during_the_final_approach(freeze, 0.0);
+  EXPECT_FALSE(frozen.closed);
+  EXPECT_LT(frozen.moved_while_lost_m, 1e-9);
+  // A box that was moving (2 cm in the quarter second before the loss) is not grasped blind.
+  const BlindApproach moving = lose_it_during_the_final_approach(config, 0.02);
+  EXPECT_FALSE(moving.closed);
+  EXPECT_LT(moving.moved_while_lost_m, 1e-9);
+}
+
+// The final approach of a standing box, the arm held up 4 cm short of the grasp (a finger on the
+// object's rim: the measured joints stop following the command). The controller gives that candidate
+// up once the measured TCP has got no nearer for stall_s, and never closes on it.
+TEST(GraspController, AFinalApproachTheHandDoesNotFollowIsGivenUp) {
+  Rig rig;
+  GraspController& controller = rig.controller;
+  GraspInput in;
+  in.object = standing_box(0.5, 0.05, 0.3, {0.05, 0.05, 0.15});
+  in.environment = table_environment();
+  in.q = home();
+  in.gripper_width_m = 0.08;
+  Kinematics kin(rig.model);
+  const double dt = 1.0 / controller.config().control_rate_hz;
+  std::optional<double> held_at_s, given_up_s;
+  bool closed = false;
+  for (int tick = 0; tick < 3000 && !given_up_s; ++tick) {
+    in.t_s = tick * dt;
+    const GraspOutput out = grasp_tick(controller, rig.observer, in, dt);
+    closed = closed || out.phase == GraspPhase::Close;
+    if (out.given_up && held_at_s) given_up_s = in.t_s;
+    kin.update(out.q_target);
+    const double to_centre_m = (kin.tcp_pose().translation() - in.object->T_world_box.translation()).norm();
+    if (!held_at_s && out.phase == GraspPhase::PreGrasp && to_centre_m < 0.04) held_at_s = in.t_s;
+    if (!held_at_s) in.q = out.q_target;  // from then on the arm stays where it was held up
+  }
+  ASSERT_TRUE(held_at_s.has_value());
+  ASSERT_TRUE(given_up_s.has_value());
+  EXPECT_FALSE(closed);
+  EXPECT_GT(*given_up_s - *held_at_s, controller.config().stall_s - 0.1);
+  EXPECT_LT(*given_up_s - *held_at_s, controller.config().stall_s + 0.5);
+}
+
 TEST(GraspController, AHandOverTakerHeadsForTheStandOffAtTheHandOverPose) {
   // The giver still lifts the bar from the table, 0.3 m from where it will present it upright.
   // The taker's grasp is one of the bar at the hand-over pose, and its arm waits at that grasp's

@@ -69,6 +69,58 @@ TEST(Observer, CandidatesConvergeToFeasibleGraspsOfAStandingBox) {
   EXPECT_GE(feasible, 3);
 }
 
+// A settled feasible candidate that is infeasible for a few ticks (the tracked box too wide to grasp
+// for 3 ticks, as a noisy fit at a limit flickers) is kept through the lapse and feasible again after
+// it; one infeasible for reseed_infeasible_ticks in a row is re-seeded. With 1 (re-seeding at the
+// first infeasible tick) the same 3-tick lapse re-seeds every one of them.
+TEST(Observer, ASettledCandidateIsKeptThroughAShortLapseAndReseededAfterALongOne) {
+  const RobotModel model = load_urdf(kPandaUrdf);
+  const TrackedCuboid box = standing_box(0.5, 0.05, 20.0 * M_PI / 180.0, {0.05, 0.05, 0.15});
+  TrackedCuboid too_wide = box;
+  too_wide.size_m = {0.2, 0.2, 0.15};
+  const Environment env = table_environment();
+  // The candidates feasible after settling, and their ages after a lapse of `ticks` and one more tick.
+  const auto lapse = [&](const ObserverConfig& config, int ticks, GraspObserver& observer) {
+    observer = GraspObserver(model, Eigen::Isometry3d::Identity(), home(), config, BacksteppingConfig{});
+    for (int tick = 0; tick < 800; ++tick) observer.update(home(), box, env);
+    std::vector<int> settled, settled_ages;  // feasible and old enough to be re-seeded
+    for (int i = 0; i < static_cast<int>(observer.candidates().size()); ++i) {
+      const GraspCandidate& c = observer.candidates()[static_cast<std::size_t>(i)];
+      if (c.feasible && c.age >= config.reseed_age_ticks) settled.push_back(i), settled_ages.push_back(c.age);
+    }
+    EXPECT_GE(settled.size(), 3u);
+    for (int tick = 0; tick < ticks; ++tick) {
+      observer.update(home(), too_wide, env);
+      for (const GraspCandidate& c : observer.candidates()) EXPECT_FALSE(c.feasible);  // the lapse is real
+    }
+    observer.update(home(), box, env);
+    // Each one's age minus its age before the lapse: ticks + 1 if kept.
+    std::vector<int> grown;
+    for (std::size_t k = 0; k < settled.size(); ++k) {
+      grown.push_back(observer.candidates()[static_cast<std::size_t>(settled[k])].age - settled_ages[k]);
+    }
+    return std::make_pair(grown, settled_ages);
+  };
+  const ObserverConfig config;
+  ASSERT_EQ(config.reseed_infeasible_ticks, 30);
+  GraspObserver observer(model, Eigen::Isometry3d::Identity(), home(), config, BacksteppingConfig{});
+  // Kept: each aged by the lapse's 3 ticks and one more, and a kept one is the best again soon after.
+  const auto [kept, ages_before] = lapse(config, 3, observer);
+  for (const int grown : kept) EXPECT_EQ(grown, 4);
+  for (int tick = 0; tick < 60; ++tick) observer.update(home(), box, env);
+  ASSERT_TRUE(observer.best().has_value());
+  EXPECT_GE(observer.candidates()[static_cast<std::size_t>(*observer.best())].age,
+            *std::min_element(ages_before.begin(), ages_before.end()));
+  // A lapse as long as the patience: they start again at the measured joints (age 1 after the tick).
+  const auto [long_lapse, before_long] = lapse(config, config.reseed_infeasible_ticks, observer);
+  for (std::size_t k = 0; k < long_lapse.size(); ++k) EXPECT_EQ(long_lapse[k] + before_long[k], 1);
+  // Re-seeding at the first infeasible tick: the 3-tick lapse already starts them again (age 3).
+  ObserverConfig at_once;
+  at_once.reseed_infeasible_ticks = 1;
+  const auto [eager, before_eager] = lapse(at_once, 3, observer);
+  for (std::size_t k = 0; k < eager.size(); ++k) EXPECT_EQ(eager[k] + before_eager[k], 3);
+}
+
 TEST(Observer, GraspPointMovesAlongTheAxisNearestVerticalTowardsTheTop) {
   TrackedCuboid bar = standing_box(0.5, 0.1, 0.3, {0.04, 0.04, 0.2});
   EXPECT_LT((grasp_point(bar, 0.0) - bar.T_world_box.translation()).norm(), 1e-12);

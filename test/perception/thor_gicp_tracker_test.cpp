@@ -223,6 +223,56 @@ TEST(ThorGicpTracker, ReacquiresFromANewDetectionOfTheBoxLyingElsewhere) {
   EXPECT_GE(held, 3) << held << " of 4 noise seeds re-acquired from the detection and held for 10 frames";
 }
 
+// The Pringles can standing still; one frame's fit is handed a pose turned 20 degrees about the
+// can's axis (as one wrong fit would leave it). The surface does not show that turn, so nothing in
+// the next frames turns it back, and a constant-velocity prediction that carried it on would spin
+// the estimate by 20 degrees a frame for good. The hold of free rotations is off here, as it is for
+// a can whose noisy template puts that turn's information above free_rotation_eigenvalue
+// (0.006-0.0075 in stress_pringles seed 211, randomized, where the estimate spun 30 degrees a frame).
+// With the turn not extrapolated the estimate stays put; with unchecked_turn_eigenvalue 0 it spins.
+TEST(ThorGicpTracker, ATurnThatTheSurfaceDoesNotShowIsNotCarriedOnByThePrediction) {
+  const app::Scene scene = app::load_scene(kScenes / "pringles_push.json");
+  const auto spin_per_frame = [&](double unchecked_turn_eigenvalue) {
+    physics::World world(scene);
+    physics::Renderer renderer;
+    physics::WorldView view(renderer, world);
+    const physics::CameraSpec& camera = *scene.camera_with_role(physics::CameraSpec::Role::Tracking);
+    const DetectedObject object = detect(scene, world, view);
+    ThorGicpConfig config = scene.tracker.thor_gicp;
+    config.free_rotation_eigenvalue = 0.0;
+    config.unchecked_turn_eigenvalue = unchecked_turn_eigenvalue;
+    ThorGicpTracker tracker(config);
+    std::mt19937_64 rng(1);
+    Pose last = object.T_world_box;
+    double turned_rad = 0.0;
+    int frames = 0;
+    for (int frame = 0; frame < 12; ++frame) {
+      for (int step = 0; step < 8; ++step) world.step();  // 240 Hz physics, 30 Hz camera; the push starts at 2 s
+      const physics::RenderOutput out = view.render(camera, world, rng);
+      if (frame == 0) {
+        tracker.initialize(out.frame, object);
+        continue;
+      }
+      std::optional<Pose> guess;
+      if (frame == 1) {
+        const Eigen::Vector3d axis = object.T_world_box.linear().col(2);
+        guess = Pose(Eigen::Translation3d(last.translation()) * Eigen::AngleAxisd(20.0 * M_PI / 180.0, axis) *
+                     Eigen::Translation3d(-last.translation()) * last);
+      }
+      const TrackResult r = tracker.track(out.frame, guess);
+      EXPECT_FALSE(r.lost) << "frame " << frame;
+      if (frame >= 3) {
+        turned_rad += rotation_angle_rad(last.linear(), r.T_world_object.linear());
+        ++frames;
+      }
+      last = r.T_world_object;
+    }
+    return turned_rad / frames;
+  };
+  EXPECT_LT(spin_per_frame(ThorGicpConfig{}.unchecked_turn_eigenvalue), 1.0 * M_PI / 180.0);
+  EXPECT_GT(spin_per_frame(0.0), 10.0 * M_PI / 180.0);
+}
+
 TEST(ThorGicpTracker, APredictionOutsideTheImageIsAnUntrustedFrameNotAnError) {
   // stress_pringles seed 175 stopped with OpenCV's "empty matrix": the 2D box and the prediction
   // both left the image, and the mask's region was empty. Such a frame is simply not trusted.
