@@ -137,7 +137,7 @@ struct ThorGicpConfig {
                                             ///< the turn scaled by the visible part's RMS radius) is below this is
                                             ///< free (a can's axis: about 0.001): it keeps the last pose's value;
                                             ///< 0 = off
-  double unchecked_turn_eigenvalue = 0.02; ///< a rotation with less information than this is not extrapolated
+  double unchecked_turn_eigenvalue = 0.01; ///< a rotation with less information than this is not extrapolated
                                             ///< by the constant-velocity prediction: the registration barely
                                             ///< checks it, and a spin about a can's axis would keep itself
                                             ///< going; 0 = off
