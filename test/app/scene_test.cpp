@@ -834,8 +834,9 @@ TEST_F(SceneFiles, GraspSettingsFromJsonReachTheScene) {
     "carry_turn_rate_rad_s": 0.5, "symmetry_tolerance_m": 0.0, "carry_turn_tolerance_rad": 0.1,
     "release_gap_m": 0.02, "switch_posture_rad": 0.5, "posture_window_m": 0.0,
     "pregrasp_speed_mps": 0.05, "carry_plan_s": 0.1, "carry_replans": 0,
+    "blind_final_approach_s": 0.0, "still_window_s": 0.25,
     "observer": {"candidates": 4, "alpha_ticks": 20, "lambda_random": 5, "margin_hand_m": -0.001,
-                 "reseed_age_ticks": 100, "min_approach_down": 0.5},
+                 "reseed_age_ticks": 100, "reseed_infeasible_ticks": 1, "min_approach_down": 0.5},
     "motion": {"tau_rad": 0.03, "speed_radps": 0.4, "margin_table_m": 0.0},
     "ik": {"iterations": 5, "orientation_weight_m": 0.1}
   })");
@@ -869,6 +870,9 @@ TEST_F(SceneFiles, GraspSettingsFromJsonReachTheScene) {
   EXPECT_DOUBLE_EQ(scene.grasp.observer.lambda_random, 5.0);
   EXPECT_DOUBLE_EQ(scene.grasp.observer.margin_hand_m, -0.001);
   EXPECT_EQ(scene.grasp.observer.reseed_age_ticks, 100);
+  EXPECT_EQ(scene.grasp.observer.reseed_infeasible_ticks, 1);
+  EXPECT_DOUBLE_EQ(scene.grasp.blind_final_approach_s, 0.0);
+  EXPECT_DOUBLE_EQ(scene.grasp.still_window_s, 0.25);
   EXPECT_DOUBLE_EQ(scene.grasp.observer.min_approach_down, 0.5);
   EXPECT_DOUBLE_EQ(scene.grasp.observer.lambda_position, defaults.observer.lambda_position);
   EXPECT_DOUBLE_EQ(scene.grasp.motion.tau_rad, 0.03);
@@ -900,7 +904,7 @@ TEST_F(SceneFiles, TrackerSettingsFromJsonReachTheScene) {
   document["tracker"] = json::parse(R"({
     "thor_gicp": {
       "voxel_leaf_m": 0.004, "registration_backend": "pcl", "bad_frames_to_lost": 8,
-      "complete_back_half_turn": false,
+      "complete_back_half_turn": false, "unchecked_turn_eigenvalue": 0.0,
       "thor": {"lt_capacity": 3, "st_capacity": 4, "st_update_interval_frames": 7, "lower_bound_l": 0.8,
                "dynamic_lower_bound": false},
       "siamese": {"scales": [0.95, 1.0, 1.05], "search_size_px": 160, "window_influence": 0.3},
@@ -920,6 +924,7 @@ TEST_F(SceneFiles, TrackerSettingsFromJsonReachTheScene) {
   EXPECT_EQ(thor_gicp.registration_backend, perception::RegistrationBackend::Pcl);
   EXPECT_EQ(thor_gicp.bad_frames_to_lost, 8);
   EXPECT_FALSE(thor_gicp.complete_back_half_turn);
+  EXPECT_DOUBLE_EQ(thor_gicp.unchecked_turn_eigenvalue, 0.0);
   EXPECT_DOUBLE_EQ(thor_gicp.max_rmse_m, defaults.thor_gicp.max_rmse_m);
   EXPECT_EQ(thor_gicp.thor.st_capacity, 4);
   EXPECT_DOUBLE_EQ(thor_gicp.thor.lower_bound_l, 0.8);
