@@ -34,14 +34,8 @@ void perceive_obstacles(ObstacleState& state, const EpisodeModel& model, const p
 
   // The robots' own links as their measured joint angles place them.
   for (std::size_t r = 0; r < state.self_filters.size(); ++r) state.self_filters[r].update(robots.kinematics[r]);
-  const auto robots_own = [&](const Eigen::Vector3d& p_world) {
-    for (const grasp::SelfFilter& filter : state.self_filters) {
-      if (filter.contains(p_world)) return true;
-    }
-    return false;
-  };
   const std::vector<perception::DetectedObject> detected =
-      perception::detect_objects(top.frame, model.scene.tracker.detection, robots_own);
+      detect_without_robots(top.frame, model.scene.tracker.detection, state.self_filters);
   state.map.update(top.frame, detected, target, t_s, target_lost);
   if (state.frames == 0) {
     for (const perception::DetectedObject& d : detected) state.first_detections.push_back({d.T_world_box, d.size_m});

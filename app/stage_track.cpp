@@ -110,6 +110,16 @@ TrackOutput track(TrackerState& state, const CameraFrame& frame, const std::opti
   return out;
 }
 
+std::vector<perception::DetectedObject> detect_without_robots(const perception::RgbdFrame& top_down,
+                                                           const perception::DetectionConfig& config,
+                                                           const std::vector<grasp::SelfFilter>& self_filters) {
+  if (self_filters.empty()) return perception::detect_objects(top_down, config);
+  return perception::detect_objects(top_down, config, [&](const Eigen::Vector3d& p_world) {
+    return std::any_of(self_filters.begin(), self_filters.end(),
+                       [&](const grasp::SelfFilter& filter) { return filter.contains(p_world); });
+  });
+}
+
 void redetect(TrackerState& state, const EpisodeModel& model, const physics::World& world, physics::WorldView& view,
               const CameraFrame& frame, TrackOutput& out) {
   const perception::DetectionConfig& config = model.scene.tracker.detection;
@@ -117,12 +127,18 @@ void redetect(TrackerState& state, const EpisodeModel& model, const physics::Wor
   if (!out.result.lost || !camera || config.redetect_interval_s <= 0.0 || frame.t_s < state.next_redetect_s) return;
   state.next_redetect_s = frame.t_s + config.redetect_interval_s;
   const physics::RenderOutput top = view.render(*camera, world, state.redetect_rng);
-  const std::vector<perception::DetectedObject> detected = perception::detect_objects(top.frame, config);
+  // Without the robots' own points (the self-filters track() updated this tick): from above, the
+  // hand over the table is an object of about the target's size, and the nearest to where the
+  // target was lost.
+  const std::vector<perception::DetectedObject> detected = detect_without_robots(top.frame, config, state.self_filters);
+  // Every detection of the target's size, nearest the last estimate first, until one re-acquires:
+  // the nearest may be a person's hand of about the target's size beside it.
   const Eigen::Vector3d& size_m = state.detection->object.size_m;
-  const std::optional<std::size_t> match = perception::match_detection(
-      detected, size_m, out.result.T_world_object.translation(), config.match_size_tolerance, config.match_size_floor_m);
-  if (!match) return;
-  const std::optional<perception::Pose> pose = state.tracker->reacquire(state.input, detected[*match]);
+  std::optional<perception::Pose> pose;
+  for (const std::size_t i : perception::match_detections(detected, size_m, out.result.T_world_object.translation(),
+                                                          config.match_size_tolerance, config.match_size_floor_m)) {
+    if ((pose = state.tracker->reacquire(state.input, detected[i]))) break;
+  }
   if (!pose) return;
   out.result.T_world_object = *pose;
   out.result.lost = false;

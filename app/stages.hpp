@@ -144,10 +144,18 @@ perception::RgbdFrame without_robot_points(const perception::RgbdFrame& frame,
 /// Precondition: state.tracker and state.detection are set.
 TrackOutput track(TrackerState& state, const CameraFrame& frame, const std::optional<perception::Pose>& guess,
                   const RobotsInView& robots, const std::optional<grasp::TrackedCuboid>& last);
-/// While the tracker is lost, every redetect_interval_s: the detection camera's frame, its objects,
-/// the one that matches the target's size nearest the last estimate (perception::match_detection),
-/// and the tracker's re-acquisition from it. On success sets out's pose and cuboid and counts
-/// state.reacquisitions. No ground truth: the detection camera's image and the target's size.
+/// The objects of a detection camera's frame without the points inside the robots' self-filters
+/// (moved to the measured configurations by the caller): a hand over the table is no object.
+/// With no filters, every object.
+std::vector<perception::DetectedObject> detect_without_robots(const perception::RgbdFrame& top_down,
+                                                           const perception::DetectionConfig& config,
+                                                           const std::vector<grasp::SelfFilter>& self_filters);
+/// While the tracker is lost, every redetect_interval_s: the detection camera's frame without the
+/// robots' points (state.self_filters, as track() left them), its objects, those that match the
+/// target's size (perception::match_detections), and the tracker's re-acquisition from each,
+/// nearest the last estimate first, until one succeeds. On success sets out's pose and cuboid and
+/// counts state.reacquisitions. No ground truth: the detection camera's image, the robots' measured
+/// joints and the target's size.
 void redetect(TrackerState& state, const EpisodeModel& model, const physics::World& world, physics::WorldView& view,
               const CameraFrame& frame, TrackOutput& out);
 

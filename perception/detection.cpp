@@ -671,26 +671,24 @@ cv::Rect2d project_box(const DetectedObject& object, const CameraModel& tracking
   return {x0, y0, x1 - x0, y1 - y0};
 }
 
-std::optional<std::size_t> match_detection(const std::vector<DetectedObject>& detected, const Eigen::Vector3d& size_m,
-                                           const Eigen::Vector3d& near_world, double size_tolerance, double size_floor_m) {
+std::vector<std::size_t> match_detections(const std::vector<DetectedObject>& detected, const Eigen::Vector3d& size_m,
+                                          const Eigen::Vector3d& near_world, double size_tolerance, double size_floor_m) {
   const auto sorted = [](Eigen::Vector3d v) {
     std::sort(v.data(), v.data() + 3);
     return v;
   };
   const Eigen::Vector3d target = sorted(size_m);
-  std::optional<std::size_t> best;
-  double best_distance = std::numeric_limits<double>::infinity();
+  std::vector<std::pair<double, std::size_t>> matches;  // (distance, index)
   for (std::size_t i = 0; i < detected.size(); ++i) {
     const Eigen::Vector3d size = sorted(detected[i].size_m);
     bool same = true;
     for (int k = 0; k < 3; ++k) same = same && std::abs(size[k] - target[k]) <= std::max(size_tolerance * target[k], size_floor_m);
-    const double distance = (detected[i].T_world_box.translation() - near_world).norm();
-    if (same && distance < best_distance) {
-      best = i;
-      best_distance = distance;
-    }
+    if (same) matches.emplace_back((detected[i].T_world_box.translation() - near_world).norm(), i);
   }
-  return best;
+  std::sort(matches.begin(), matches.end());
+  std::vector<std::size_t> nearest_first;
+  for (const auto& [distance, i] : matches) nearest_first.push_back(i);
+  return nearest_first;
 }
 
 }  // namespace thorgrasp::perception

@@ -60,12 +60,12 @@ std::vector<DetectedObject> detect_objects(const RgbdFrame& top_down, const Dete
 std::vector<DetectedObject> detect_objects(const RgbdFrame& top_down, const DetectionConfig& config,
                                            const std::function<bool(const Eigen::Vector3d& p_world)>& excluded);
 
-/// Which detection is an object of edge lengths `size_m` last seen near `near_world`: its edge
-/// lengths, sorted (an object that fell over shows them in another order), each within
-/// max(size_tolerance x the target's, size_floor_m) of the target's, and of those the nearest.
-/// nullopt when none qualifies. Nothing but the detections and the target's own description.
-std::optional<std::size_t> match_detection(const std::vector<DetectedObject>& detected, const Eigen::Vector3d& size_m,
-                                           const Eigen::Vector3d& near_world, double size_tolerance, double size_floor_m);
+/// Which detections may be an object of edge lengths `size_m` last seen near `near_world`: those
+/// whose edge lengths, sorted (an object that fell over shows them in another order), each lie
+/// within max(size_tolerance x the target's, size_floor_m) of the target's; nearest first. Empty
+/// when none qualifies. Nothing but the detections and the target's own description.
+std::vector<std::size_t> match_detections(const std::vector<DetectedObject>& detected, const Eigen::Vector3d& size_m,
+                                          const Eigen::Vector3d& near_world, double size_tolerance, double size_floor_m);
 
 /// Bounding rectangle of the box's 8 corners projected into `tracking_camera`, clipped to the
 /// image; empty when the box is entirely behind the camera or outside the image. Edges follow

@@ -46,7 +46,7 @@ class ObjectTracker {
   /// holds the object (T_world_tcp(q) * T_tcp_object), nullopt otherwise.
   virtual TrackResult track(const RgbdFrame& frame, const std::optional<Pose>& guess) = 0;
   /// While lost: a new detection of the target (from the detection camera, matched to it by
-  /// match_detection) to start again from. Returns the pose and clears `lost` when the tracking
+  /// match_detections) to start again from. Returns the pose and clears `lost` when the tracking
   /// frame confirms it; nullopt leaves the tracker as it was. The default cannot re-acquire.
   virtual std::optional<Pose> reacquire(const RgbdFrame& frame, const DetectedObject& object) { return std::nullopt; }
   virtual std::string name() const = 0;

@@ -213,7 +213,7 @@ struct DetectionConfig {
   double split_hue_step_rad = 0.5;        ///< a cell whose hue differs more from its region's is another object
   double split_min_chroma = 20.0;         ///< colours of lower chroma (8-bit units) are grey or dark: no hue
   double split_min_region_area_m2 = 2e-4;  ///< regions with less interior area fold into a neighbour
-  // Re-detection while the tracker is lost (app/stage_track.cpp, match_detection):
+  // Re-detection while the tracker is lost (app/stage_track.cpp, match_detections):
   double redetect_interval_s = 0.5;       ///< the detection camera is read this often while lost; 0: never
   double match_size_tolerance = 0.25;     ///< a detection is the target when each sorted edge is this close (relative)
   double match_size_floor_m = 0.01;       ///< ... or this close (absolute), whichever is larger

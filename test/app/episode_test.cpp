@@ -4,18 +4,23 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
 #include <opencv2/videoio.hpp>
+#include <random>
 #include <string>
 #include <vector>
 
 #include "app/episode_summary.hpp"
 #include "app/run.hpp"
+#include "app/stages.hpp"
+#include "grasp/ik.hpp"
 #include "grasp/kinematics.hpp"
 #include "grasp/robot_model.hpp"
+#include "perception/detection.hpp"
 #include "physics/world.hpp"
 #include "physics/world_view.hpp"
 #include "physics/camera_noise.hpp"
@@ -345,6 +350,54 @@ TEST(Episode, TheTrackerReadsTheDepthWithoutTheRobotsOwnPoints) {
   episode.subscribe(seen);
   while (!episode.done()) episode.step();
   EXPECT_EQ(seen.changed, 0);
+}
+
+// The re-detection while the tracker is lost reads the detection camera without the robots' own
+// points. Seen from above, the hand held low 12 cm beside the can joins it in one cluster, not of
+// the can's size; held 20 cm beside it, the hand is an object of about the can's size of its own.
+// With the self-filters the can is detected as with the arm at home, and nothing else is.
+TEST(Episode, TheRedetectionSeesTheCanAndNotTheHandBesideIt) {
+  const Scene scene = load_scene(kScenes / "pringles_push.json");
+  const EpisodeModel model = make_episode_model(scene, {1.0, TrackerKind::ThorGicp, {}, false});
+  const perception::DetectionConfig& config = model.scene.tracker.detection;
+  physics::World world(model.scene);
+  physics::Renderer renderer;
+  physics::WorldView view(renderer, world);
+  std::mt19937_64 rng(1);
+  const physics::CameraSpec& camera = *model.scene.camera_with_role(physics::CameraSpec::Role::Detection);
+  const Eigen::Vector3d can = world.object_pose(0).translation();
+  const std::vector<perception::DetectedObject> at_home = detect_without_robots(view.render(camera, world, rng).frame, config, {});
+  ASSERT_EQ(at_home.size(), 1u);
+  // How many detections pass for the can (its size with the arm at home, nearest it first).
+  const auto can_matches = [&](const std::vector<perception::DetectedObject>& detected) {
+    return perception::match_detections(detected, at_home[0].size_m, can, config.match_size_tolerance,
+                                        config.match_size_floor_m).size();
+  };
+  RobotsInView robots = make_robots_in_view(model);
+  const Eigen::VectorXd q_home = world.robot_state(0).q_rad;
+  const Eigen::Isometry3d T_home = world.robot_state(0).T_world_tcp;  // pointing down
+  // The hand at the can's height, `beside_m` towards -y; the frame's detections without and with the filters.
+  const auto detections = [&](double beside_m) {
+    Eigen::Isometry3d T_hand = T_home;
+    T_hand.translation() = can - Eigen::Vector3d(0.0, beside_m, 0.0);
+    const grasp::PoseIkResult ik = grasp::solve_tcp_pose(robots.kinematics[0], q_home, T_hand);
+    EXPECT_LT(ik.position_error_m, 1e-3);
+    world.set_joint_positions(0, ik.q, 0.04);
+    update_robots_in_view(robots, world);
+    std::vector<grasp::SelfFilter> filters = make_tracker_self_filters(model, robots);
+    EXPECT_EQ(filters.size(), 1u);
+    for (grasp::SelfFilter& filter : filters) filter.update(robots.kinematics[0]);
+    const perception::RgbdFrame top = view.render(camera, world, rng).frame;
+    return std::make_pair(detect_without_robots(top, config, {}), detect_without_robots(top, config, filters));
+  };
+  for (const double beside_m : {0.12, 0.2}) {
+    const auto [all, own_removed] = detections(beside_m);
+    EXPECT_EQ(can_matches(all), beside_m < 0.15 ? 0u : 2u) << beside_m;
+    ASSERT_EQ(own_removed.size(), 1u) << beside_m;
+    EXPECT_EQ(can_matches(own_removed), 1u) << beside_m;
+    EXPECT_LT((own_removed[0].T_world_box.translation() - at_home[0].T_world_box.translation()).norm(), 0.005) << beside_m;
+    EXPECT_LT((own_removed[0].size_m - at_home[0].size_m).cwiseAbs().maxCoeff(), 0.005) << beside_m;
+  }
 }
 
 TEST(Episode, CollateralIsWhatTheRobotMovedNotWhatThePersonMoved) {

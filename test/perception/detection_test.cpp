@@ -547,27 +547,28 @@ TEST(ProjectBox, CornersClippingAndBehindTheCamera) {
   EXPECT_TRUE(project_box(box, camera).empty());
 }
 
-TEST(MatchDetection, TheTargetBySortedSizeAndThenNearness) {
+TEST(MatchDetection, EveryDetectionOfTheTargetsSortedSizeNearestFirst) {
   const auto box = [](Eigen::Vector3d size_m, Eigen::Vector3d at) {
     DetectedObject d;
     d.size_m = size_m;
     d.T_world_box.translation() = at;
     return d;
   };
+  using Matches = std::vector<std::size_t>;
   const Eigen::Vector3d target(0.15, 0.05, 0.05);  // a standing cuboid's box: long, short, height
   const std::vector<DetectedObject> detected = {
       box({0.30, 0.10, 0.10}, {0.50, 0.00, 0.05}),   // twice the size: another object
-      box({0.052, 0.049, 0.148}, {0.70, 0.20, 0.07}),  // the cuboid standing up, far
+      box({0.052, 0.049, 0.148}, {0.70, 0.20, 0.07}),  // the cuboid standing up, far (or a hand of its size)
       box({0.148, 0.051, 0.048}, {0.45, 0.05, 0.02}),  // the cuboid lying, near
   };
-  EXPECT_EQ(match_detection(detected, target, {0.45, 0.0, 0.05}, 0.25, 0.01), 2u);
-  EXPECT_EQ(match_detection(detected, target, {0.70, 0.25, 0.05}, 0.25, 0.01), 1u) << "nearest among the matches";
+  EXPECT_EQ(match_detections(detected, target, {0.45, 0.0, 0.05}, 0.25, 0.01), (Matches{2, 1}));
+  EXPECT_EQ(match_detections(detected, target, {0.70, 0.25, 0.05}, 0.25, 0.01), (Matches{1, 2})) << "nearest first";
   // 0.05 m edges against 0.10: 100 % off, beyond 25 % (and beyond the 1 cm floor).
-  EXPECT_EQ(match_detection({detected[0]}, target, {0.5, 0.0, 0.05}, 0.25, 0.01), std::nullopt);
-  EXPECT_EQ(match_detection({}, target, {0.5, 0.0, 0.05}, 0.25, 0.01), std::nullopt);
+  EXPECT_TRUE(match_detections({detected[0]}, target, {0.5, 0.0, 0.05}, 0.25, 0.01).empty());
+  EXPECT_TRUE(match_detections({}, target, {0.5, 0.0, 0.05}, 0.25, 0.01).empty());
   // A small edge off by 8 mm: outside 25 % of 2 cm (5 mm), inside a 1 cm floor.
-  EXPECT_EQ(match_detection({box({0.10, 0.028, 0.05}, {0, 0, 0})}, {0.10, 0.02, 0.05}, {0, 0, 0}, 0.25, 0.005), std::nullopt);
-  EXPECT_EQ(match_detection({box({0.10, 0.028, 0.05}, {0, 0, 0})}, {0.10, 0.02, 0.05}, {0, 0, 0}, 0.25, 0.01), 0u);
+  EXPECT_TRUE(match_detections({box({0.10, 0.028, 0.05}, {0, 0, 0})}, {0.10, 0.02, 0.05}, {0, 0, 0}, 0.25, 0.005).empty());
+  EXPECT_EQ(match_detections({box({0.10, 0.028, 0.05}, {0, 0, 0})}, {0.10, 0.02, 0.05}, {0, 0, 0}, 0.25, 0.01), (Matches{0}));
 }
 
 }  // namespace

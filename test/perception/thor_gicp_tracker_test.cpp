@@ -206,10 +206,10 @@ TEST(ThorGicpTracker, ReacquiresFromANewDetectionOfTheBoxLyingElsewhere) {
     ASSERT_TRUE(lost) << "seed " << seed;
 
     const std::vector<DetectedObject> detected = detect_objects(view_lying.render(top, world_lying, rng).frame, {});
-    const std::optional<std::size_t> match =
-        match_detection(detected, object.size_m, object.T_world_box.translation(), 0.25, 0.01);
-    ASSERT_TRUE(match) << "the lying box, its edges in another order, is the target";
-    const std::optional<Pose> pose = tracker.reacquire(view_lying.render(camera, world_lying, rng).frame, detected[*match]);
+    const std::vector<std::size_t> match =
+        match_detections(detected, object.size_m, object.T_world_box.translation(), 0.25, 0.01);
+    ASSERT_EQ(match.size(), 1u) << "the lying box, its edges in another order, is the target";
+    const std::optional<Pose> pose = tracker.reacquire(view_lying.render(camera, world_lying, rng).frame, detected[match[0]]);
     if (!pose) continue;
     bool good = true;
     for (int frame = 0; frame < 10; ++frame) {
