@@ -36,6 +36,11 @@ std::vector<grasp::SelfFilter> make_tracker_self_filters(const EpisodeModel& mod
 
 namespace {
 
+// Whether a point lies inside one of the robots' self-filters.
+bool on_a_robot(const std::vector<grasp::SelfFilter>& filters, const Eigen::Vector3d& p_world) {
+  return std::any_of(filters.begin(), filters.end(), [&](const grasp::SelfFilter& f) { return f.contains(p_world); });
+}
+
 // The pixels the target may cover: its last cuboid's image doubled in size and grown by 16 px
 // (it moves between frames, and its mask is cut from a region around it); the whole image when
 // there is none or a corner lies behind the camera.
@@ -72,13 +77,9 @@ perception::RgbdFrame without_robot_points(const perception::RgbdFrame& frame,
     for (int u = region.x; u < region.x + region.width; ++u) {
       const float z = row[u];
       if (!(z > 0.0f) || !std::isfinite(z)) continue;
-      const Eigen::Vector3d p = frame.camera.back_project_world(u, v, z);
-      for (const grasp::SelfFilter& filter : filters) {
-        if (!filter.contains(p)) continue;
-        row[u] = 0.0f;
-        ++n;
-        break;
-      }
+      if (!on_a_robot(filters, frame.camera.back_project_world(u, v, z))) continue;
+      row[u] = 0.0f;
+      ++n;
     }
   }
   if (removed) *removed = n;
@@ -114,10 +115,8 @@ std::vector<perception::DetectedObject> detect_without_robots(const perception::
                                                            const perception::DetectionConfig& config,
                                                            const std::vector<grasp::SelfFilter>& self_filters) {
   if (self_filters.empty()) return perception::detect_objects(top_down, config);
-  return perception::detect_objects(top_down, config, [&](const Eigen::Vector3d& p_world) {
-    return std::any_of(self_filters.begin(), self_filters.end(),
-                       [&](const grasp::SelfFilter& filter) { return filter.contains(p_world); });
-  });
+  return perception::detect_objects(top_down, config,
+                                    [&](const Eigen::Vector3d& p_world) { return on_a_robot(self_filters, p_world); });
 }
 
 void redetect(TrackerState& state, const EpisodeModel& model, const physics::World& world, physics::WorldView& view,

@@ -368,7 +368,7 @@ TEST(Episode, TheRedetectionSeesTheCanAndNotTheHandBesideIt) {
   const Eigen::Vector3d can = world.object_pose(0).translation();
   const std::vector<perception::DetectedObject> at_home = detect_without_robots(view.render(camera, world, rng).frame, config, {});
   ASSERT_EQ(at_home.size(), 1u);
-  // How many detections pass for the can (its size with the arm at home, nearest it first).
+  // How many detections pass for the can (its size as detected with the arm at home).
   const auto can_matches = [&](const std::vector<perception::DetectedObject>& detected) {
     return perception::match_detections(detected, at_home[0].size_m, can, config.match_size_tolerance,
                                         config.match_size_floor_m).size();
