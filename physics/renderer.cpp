@@ -16,6 +16,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <deque>
 #include <optional>
 #include <map>
 #include <opencv2/core.hpp>
@@ -212,6 +213,18 @@ Eigen::Matrix4d clip_from_cam(const perception::CameraIntrinsics& K, double near
   return P;
 }
 
+/// Clears the bound framebuffer's targets: colour black, linear depth 0 (no return), id 0, z-buffer far.
+void clear_targets() {
+  const GLfloat black[] = {0.0f, 0.0f, 0.0f, 1.0f};
+  const GLfloat no_return[] = {0.0f, 0.0f, 0.0f, 0.0f};
+  const GLint background[] = {0, 0, 0, 0};
+  const GLfloat far_depth = 1.0f;
+  glClearBufferfv(GL_COLOR, 0, black);
+  glClearBufferfv(GL_COLOR, 1, no_return);
+  glClearBufferiv(GL_COLOR, 2, background);
+  glClearBufferfv(GL_DEPTH, 0, &far_depth);
+}
+
 /// A mesh resident on the GPU: interleaved position, normal, uv and 32-bit indices.
 struct GpuMesh {
   GLuint vao = 0;
@@ -228,6 +241,55 @@ struct Framebuffer {
   GLuint segment_rb = 0;
   GLuint depth_test_rb = 0;
 };
+
+/// Copies all four targets of `from` into `to` (the same size and formats: a plain copy, no
+/// filtering), one colour attachment at a time, then the depth-test buffer; `to` draws into all
+/// three colour attachments again afterwards.
+void copy_targets(const Framebuffer& from, const Framebuffer& to, int width, int height) {
+  glBindFramebuffer(GL_READ_FRAMEBUFFER, from.fbo);
+  glBindFramebuffer(GL_DRAW_FRAMEBUFFER, to.fbo);
+  const GLenum all[] = {GL_COLOR_ATTACHMENT0, GL_COLOR_ATTACHMENT1, GL_COLOR_ATTACHMENT2};
+  for (int i = 0; i < 3; ++i) {
+    GLenum one[] = {GL_NONE, GL_NONE, GL_NONE};
+    one[i] = all[i];
+    glReadBuffer(all[i]);
+    glDrawBuffers(3, one);
+    glBlitFramebuffer(0, 0, width, height, 0, 0, width, height, GL_COLOR_BUFFER_BIT, GL_NEAREST);
+  }
+  glBlitFramebuffer(0, 0, width, height, 0, 0, width, height, GL_DEPTH_BUFFER_BIT, GL_NEAREST);
+  glDrawBuffers(3, all);
+}
+
+/// The fixed items as one camera saw them: what identifies the view, and its buffers once drawn.
+struct KeptBackground {
+  std::vector<double> key;          ///< camera, light and fixed items, bit for bit (background_key)
+  int renders = 0;                  ///< renders with this key so far
+  std::optional<Framebuffer> fb;    ///< the fixed items alone, drawn at the key's second render
+};
+
+/// Everything that decides the fixed items' images: the camera, the light and each fixed item.
+std::vector<double> background_key(const perception::CameraModel& camera, const Light& light,
+                                   std::span<const DrawItem> items) {
+  const perception::CameraIntrinsics& K = camera.K;
+  std::vector<double> key{static_cast<double>(K.width), static_cast<double>(K.height), K.fx, K.fy, K.cx, K.cy,
+                          camera.min_range_m, camera.max_range_m};
+  const auto append = [&key](const auto& matrix) {
+    for (Eigen::Index i = 0; i < matrix.size(); ++i) key.push_back(static_cast<double>(matrix.data()[i]));
+  };
+  append(camera.T_world_cam.matrix());
+  append(light.direction_world);
+  key.insert(key.end(), {light.ambient, light.diffuse, light.specular, light.shininess});
+  for (const DrawItem& item : items) {
+    if (!item.fixed) continue;
+    key.insert(key.end(), {static_cast<double>(item.mesh), static_cast<double>(item.segment_id),
+                           static_cast<double>(item.material.texture),
+                           item.material.surface == Surface::Reflective ? 1.0 : 0.0});
+    append(item.T_world_item.matrix());
+    append(item.scale);
+    append(item.material.color_rgb);
+  }
+  return key;
+}
 
 
 /// Uniform locations of a shader program.
@@ -266,6 +328,8 @@ struct Renderer::Impl {
   std::vector<GpuMesh> meshes;
   std::vector<GLuint> textures;
   std::map<std::pair<int, int>, Framebuffer> framebuffers;  ///< by (width, height)
+  std::deque<KeptBackground> backgrounds;                   ///< the latest cameras' fixed items, newest last
+  static constexpr std::size_t kKeptBackgrounds = 4;
 
   // Releases GL objects and the context. The display is not terminated: EGL hands every Renderer
   // of the process the same display, and eglTerminate would destroy their contexts too.
@@ -278,10 +342,9 @@ struct Renderer::Impl {
         glDeleteBuffers(1, &m.ebo);
       }
       if (!textures.empty()) glDeleteTextures(static_cast<GLsizei>(textures.size()), textures.data());
-      for (const auto& [size, fb] : framebuffers) {
-        glDeleteFramebuffers(1, &fb.fbo);
-        const GLuint rbs[] = {fb.color_rb, fb.depth_rb, fb.segment_rb, fb.depth_test_rb};
-        glDeleteRenderbuffers(4, rbs);
+      for (const auto& [size, fb] : framebuffers) delete_framebuffer(fb);
+      for (const KeptBackground& kept : backgrounds) {
+        if (kept.fb) delete_framebuffer(*kept.fb);
       }
       for (const Program& program : programs) {
         if (program.id != 0) glDeleteProgram(program.id);
@@ -461,7 +524,33 @@ struct Renderer::Impl {
   Framebuffer& framebuffer(int width, int height) {
     const auto found = framebuffers.find({width, height});
     if (found != framebuffers.end()) return found->second;
+    return framebuffers.emplace(std::pair{width, height}, make_framebuffer(width, height)).first->second;
+  }
 
+  static void delete_framebuffer(const Framebuffer& fb) {
+    glDeleteFramebuffers(1, &fb.fbo);
+    const GLuint rbs[] = {fb.color_rb, fb.depth_rb, fb.segment_rb, fb.depth_test_rb};
+    glDeleteRenderbuffers(4, rbs);
+  }
+
+  /// The kept background of `key`, its render counted; a new key replaces the oldest of four.
+  KeptBackground& background(std::vector<double> key) {
+    auto found = std::find_if(backgrounds.begin(), backgrounds.end(),
+                              [&](const KeptBackground& kept) { return kept.key == key; });
+    if (found == backgrounds.end()) {
+      if (backgrounds.size() == kKeptBackgrounds) {
+        if (backgrounds.front().fb) delete_framebuffer(*backgrounds.front().fb);
+        backgrounds.pop_front();
+      }
+      backgrounds.push_back(KeptBackground{std::move(key), 0, std::nullopt});
+      found = std::prev(backgrounds.end());
+    }
+    ++found->renders;
+    return *found;
+  }
+
+  /// A framebuffer of one resolution with all four targets.
+  static Framebuffer make_framebuffer(int width, int height) {
     // Renderbuffers: RGBA8 colour, R32F linear depth, R32I segment id, 32F depth for the depth test
     Framebuffer fb;
     GLuint rbs[4];
@@ -496,9 +585,8 @@ struct Renderer::Impl {
       throw std::runtime_error("OpenGL framebuffer " + std::to_string(width) + "x" + std::to_string(height) +
                                " incomplete: status " + hex_code(status));
     }
-    Framebuffer& stored = framebuffers.emplace(std::pair{width, height}, fb).first->second;
     check_gl("creating the framebuffer");
-    return stored;
+    return fb;
   }
 };
 
@@ -603,23 +691,14 @@ RenderOutput Renderer::render(const perception::CameraModel& camera, std::span<c
   }
   impl_->make_current();
 
-  // Target, fixed state and clears: colour black, linear depth 0 (no return), id 0, z-buffer far
+  // Fixed state
   const Framebuffer& fb = impl_->framebuffer(K.width, K.height);
-  glBindFramebuffer(GL_FRAMEBUFFER, fb.fbo);
   glViewport(0, 0, K.width, K.height);
   glEnable(GL_DEPTH_TEST);
   glDepthFunc(GL_LESS);
   glDepthMask(GL_TRUE);
   glDisable(GL_CULL_FACE);  // the image-down projection mirrors the winding
   glDisable(GL_BLEND);
-  const GLfloat black[] = {0.0f, 0.0f, 0.0f, 1.0f};
-  const GLfloat no_return[] = {0.0f, 0.0f, 0.0f, 0.0f};
-  const GLint background[] = {0, 0, 0, 0};
-  const GLfloat far_depth = 1.0f;
-  glClearBufferfv(GL_COLOR, 0, black);
-  glClearBufferfv(GL_COLOR, 1, no_return);
-  glClearBufferiv(GL_COLOR, 2, background);
-  glClearBufferfv(GL_DEPTH, 0, &far_depth);
 
   // Per-frame uniforms of every variant: projection, light and range in the camera frame
   const double near_m = std::min(kNearPlaneMax_m, 0.5 * camera.min_range_m);
@@ -647,7 +726,7 @@ RenderOutput Renderer::render(const perception::CameraModel& camera, std::span<c
   // One draw call per item, in the caller's order, with its material's variant; the normal matrix
   // is the inverse transpose of rotation * scale
   int current_variant = -1;
-  for (const DrawItem& item : items) {
+  const auto draw = [&](const DrawItem& item) {
     const bool textured = item.material.texture >= 0;
     const int variant = 2 * (item.material.surface == Surface::Reflective ? 1 : 0) + (textured ? 1 : 0);
     if (variant != current_variant) glUseProgram(impl_->programs[variant].id);
@@ -667,6 +746,30 @@ RenderOutput Renderer::render(const perception::CameraModel& camera, std::span<c
     const GpuMesh& mesh = impl_->meshes[item.mesh];
     glBindVertexArray(mesh.vao);
     glDrawElements(GL_TRIANGLES, mesh.index_count, GL_UNSIGNED_INT, nullptr);
+  };
+
+  // The fixed items from their kept buffers where this camera saw them before, then the rest; or
+  // everything in the caller's order
+  const bool any_fixed = std::any_of(items.begin(), items.end(), [](const DrawItem& item) { return item.fixed; });
+  KeptBackground* kept = any_fixed ? &impl_->background(background_key(camera, light, items)) : nullptr;
+  if (kept != nullptr && kept->renders >= 2) {
+    if (!kept->fb) {
+      kept->fb = Impl::make_framebuffer(K.width, K.height);
+      glBindFramebuffer(GL_FRAMEBUFFER, kept->fb->fbo);
+      clear_targets();
+      for (const DrawItem& item : items) {
+        if (item.fixed) draw(item);
+      }
+    }
+    copy_targets(*kept->fb, fb, K.width, K.height);
+    glBindFramebuffer(GL_FRAMEBUFFER, fb.fbo);
+    for (const DrawItem& item : items) {
+      if (!item.fixed) draw(item);
+    }
+  } else {
+    glBindFramebuffer(GL_FRAMEBUFFER, fb.fbo);
+    clear_targets();
+    for (const DrawItem& item : items) draw(item);
   }
   glBindVertexArray(0);
 

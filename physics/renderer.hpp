@@ -33,6 +33,10 @@ struct DrawItem {
   Eigen::Vector3d scale = Eigen::Vector3d::Ones();  ///< per-axis scale applied in the item frame
   Material material;
   std::int32_t segment_id = 0;  ///< written into the segmentation image; 0 = background; |id| <= 2^24
+  /// Never moves (the table, the floor): for a camera that renders the same fixed items from the
+  /// same pose again, the renderer keeps their images and depth and draws only the other items
+  /// over them (Renderer::render).
+  bool fixed = false;
 };
 
 /// A directional light with an ambient term.
@@ -80,6 +84,14 @@ class Renderer {
   /// Renders the items as seen by `camera`, in their order (front to back is fastest: the depth test
   /// then rejects hidden pixels before they are shaded; the images do not depend on the order).
   /// The frame's camera and stamp are filled in; `images` says which images are read back.
+  ///
+  /// The fixed items' images are kept: the second render with the same camera, light and fixed
+  /// items draws the fixed items alone into buffers the renderer keeps (colour, depth, ids and the
+  /// depth test's), and that render and every later one copies them and draws only the moving items
+  /// over them (the floor and the table fill most of an image, and llvmpipe shades every pixel on
+  /// the CPU). A camera that moves between renders keeps nothing and costs what it did. The images
+  /// are those of drawing everything but where a moving and a fixed surface have exactly the same
+  /// depth: there the fixed one shows, drawn first. The last four cameras' buffers are kept.
   RenderOutput render(const perception::CameraModel& camera, std::span<const DrawItem> items,
                       const Light& light, double stamp_s = 0.0, RenderImages images = RenderImages::All);
 

@@ -137,12 +137,14 @@ std::vector<DrawItem> WorldView::draw_items(const WorldSnapshot& world) {
   table.T_world_item = T_world_table_;
   table.material.color_rgb = table_color_;
   table.segment_id = segment::kTable;
+  table.fixed = true;
   items.push_back(table);
   DrawItem floor;
   floor.mesh = floor_mesh_;
   floor.T_world_item = Eigen::Translation3d(0, 0, floor_z_m_ - 0.005) * Eigen::Isometry3d::Identity();
   floor.material.color_rgb = {0.45f, 0.47f, 0.5f};
   floor.segment_id = segment::kFloor;
+  floor.fixed = true;
   items.push_back(floor);
   return items;
 }

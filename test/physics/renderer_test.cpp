@@ -432,6 +432,91 @@ TEST_F(RendererTest, ErrorsAndDescription) {
   EXPECT_GT(description.size(), std::string("EGL device / ").size()) << description;
 }
 
+// Number of pixels where two renders differ in any image (colour, depth or segment id)
+int differing_pixels(const RenderOutput& a, const RenderOutput& b) {
+  cv::Mat colour_diff;
+  cv::absdiff(a.frame.rgb, b.frame.rgb, colour_diff);
+  cv::Mat differs = (a.frame.depth_m != b.frame.depth_m) | (a.segmentation != b.segmentation);
+  cv::Mat colour_any;
+  cv::transform(colour_diff, colour_any, cv::Matx13f(1, 1, 1));
+  differs |= colour_any > 0;
+  return cv::countNonZero(differs);
+}
+
+// The floor and a table are fixed, a box over the table and a sphere in the air move: the renders
+// that draw the fixed items from their kept buffers give the images of a renderer that draws
+// everything, as the moving items move, and as the camera or a fixed item moves
+TEST_F(RendererTest, KeptFixedItemsGiveTheImagesOfDrawingEverything) {
+  const std::vector<TriangleMesh> meshes = {make_box({0.8, 0.6, 0.05}), make_box({0.1, 0.06, 0.12}), make_sphere(0.05)};
+  const int table_mesh = renderer_.add_mesh(meshes[0]);
+  const int box_mesh = renderer_.add_mesh(meshes[1]);
+  const int sphere_mesh = renderer_.add_mesh(meshes[2]);
+
+  // Moving items first, front to back, as a world's view orders them
+  const auto scene = [&](double t, const Eigen::Vector3d& table_xy) {
+    std::vector<DrawItem> items(4);
+    items[0].mesh = box_mesh;
+    // 2 mm above the table: a face lying on the table ties with it exactly along the contact
+    // line (OnAnExactDepthTieTheKeptFixedItemShows)
+    items[0].T_world_item = Eigen::Translation3d(0.05 * std::sin(t), 0.03 * t, 0.05 + 0.002 + 0.06) *
+                            Eigen::AngleAxisd(0.7 * t, Eigen::Vector3d::UnitZ());
+    items[0].material.color_rgb = {0.9f, 0.2f, 0.1f};
+    items[0].segment_id = 7;
+    items[1].mesh = sphere_mesh;
+    items[1].T_world_item = Eigen::Translation3d(-0.1 + 0.04 * t, 0.1, 0.35 - 0.03 * t) * Eigen::Isometry3d::Identity();
+    items[1].material.surface = Surface::Reflective;
+    items[1].segment_id = 8;
+    items[2].mesh = table_mesh;
+    items[2].T_world_item = Eigen::Translation3d(table_xy.x(), table_xy.y(), 0.025) * Eigen::Isometry3d::Identity();
+    items[2].material.color_rgb = {0.5f, 0.35f, 0.2f};
+    items[2].segment_id = 1001;
+    items[2].fixed = true;
+    items[3] = plane_item(1000);
+    items[3].fixed = true;
+    return items;
+  };
+  const CameraModel camera = test_camera({0.6, -0.5, 0.8}, {0.0, 0.0, 0.05});
+  const CameraModel moved_camera = test_camera({0.62, -0.5, 0.8}, {0.0, 0.0, 0.05});
+  struct Step {
+    const CameraModel* camera;
+    double t;
+    Eigen::Vector3d table_xy;
+  };
+  const Step steps[] = {{&camera, 0.0, {0.0, 0.0, 0.0}},       {&camera, 0.5, {0.0, 0.0, 0.0}},
+                        {&camera, 1.0, {0.0, 0.0, 0.0}},       {&camera, 1.5, {0.0, 0.0, 0.0}},
+                        {&moved_camera, 2.0, {0.0, 0.0, 0.0}}, {&moved_camera, 2.5, {0.0, 0.0, 0.0}},
+                        {&moved_camera, 3.0, {0.0, 0.0, 0.0}}, {&camera, 3.5, {0.0, 0.0, 0.0}},
+                        {&camera, 4.0, {0.1, 0.0, 0.0}},       {&camera, 4.5, {0.1, 0.0, 0.0}},
+                        {&camera, 5.0, {0.1, 0.0, 0.0}}};
+  for (const Step& step : steps) {
+    const std::vector<DrawItem> items = scene(step.t, step.table_xy);
+    const RenderOutput kept = renderer_.render(*step.camera, items, light_);
+    // A renderer that has never seen this camera draws everything
+    Renderer once;
+    ASSERT_EQ(once.add_mesh(make_box({20.0, 20.0, 0.02})), plane_mesh_);
+    for (const TriangleMesh& mesh : meshes) once.add_mesh(mesh);
+    const RenderOutput drawn = once.render(*step.camera, items, light_);
+    EXPECT_EQ(differing_pixels(kept, drawn), 0) << "t " << step.t;
+    EXPECT_GT(cv::countNonZero(drawn.segmentation == 7), 500) << "the box is in view";
+    EXPECT_GT(cv::countNonZero(drawn.segmentation == 1001), 50000) << "the table is in view";
+  }
+}
+
+// Where a moving and a fixed surface have exactly the same depth (the same mesh at the same
+// pose), drawing everything in order shows the one drawn first, the moving one; once the fixed
+// item is kept (from the second render of the camera on), the fixed one shows
+TEST_F(RendererTest, OnAnExactDepthTieTheKeptFixedItemShows) {
+  DrawItem moving = plane_item(5);
+  DrawItem fixed = plane_item(6);
+  fixed.fixed = true;
+  const DrawItem items[] = {moving, fixed};
+  const CameraModel camera = test_camera({0.0, 0.0, 1.0}, {0.0, 0.0, 0.0});
+  const int pixels = camera.K.width * camera.K.height;
+  EXPECT_EQ(cv::countNonZero(renderer_.render(camera, items, light_).segmentation == 5), pixels);
+  EXPECT_EQ(cv::countNonZero(renderer_.render(camera, items, light_).segmentation == 6), pixels);
+  EXPECT_EQ(cv::countNonZero(renderer_.render(camera, items, light_).segmentation == 6), pixels);
+}
+
 // A device is named in the summary with its kind; a named device that does not exist is refused
 // with the list of those that do, and a malformed index with what was given
 TEST(RendererDevice, TheChosenDeviceIsUsedAndAMissingOneIsRefused) {
