@@ -63,6 +63,49 @@ cv::Rect target_region(const perception::CameraModel& camera, const std::optiona
   return cv::Rect(c0, r0, c1 - c0, r1 - r0) & image;
 }
 
+/// A robot shape's bounding sphere in the camera frame and the pixels its points can be seen at.
+struct SphereInView {
+  Eigen::Vector3d centre_cam;
+  double radius_squared;
+  double z_min, z_max;  ///< camera depths the sphere spans
+  int u_min, u_max;     ///< columns, inclusive
+  int v_min, v_max;     ///< rows, inclusive
+};
+
+/// Every robot shape's bounding sphere (grasp::SelfFilter::bounds) as the camera sees it, a
+/// little larger than the filter's so that rounding never loses a point contains() would take:
+/// its image rectangle is that of the sphere's bounding box, one pixel wider on each side, or the
+/// whole image when the sphere reaches the camera's plane.
+std::vector<SphereInView> spheres_in_view(const std::vector<grasp::SelfFilter>& filters,
+                                          const perception::CameraModel& camera) {
+  constexpr double kSlackM = 1e-6;
+  const perception::CameraIntrinsics& K = camera.K;
+  const Eigen::Isometry3d T_cam_world = camera.T_world_cam.inverse();
+  std::vector<SphereInView> spheres;
+  for (const grasp::SelfFilter& filter : filters) {
+    for (const grasp::SelfFilter::Bound& bound : filter.bounds()) {
+      const Eigen::Vector3d c = T_cam_world * bound.centre_world;
+      const double r = bound.radius_m + kSlackM;
+      SphereInView s{c, r * r, c.z() - r, c.z() + r, 0, K.width - 1, 0, K.height - 1};
+      if (s.z_max <= 0.0) continue;  // behind the camera: no pixel sees it
+      if (s.z_min > kSlackM) {
+        // x / z over the box |x - cx|, |y - cy|, |z - cz| <= r with z > 0 is extreme at its corners
+        const auto extent = [&](double centre, double f, double principal, int size, int& lo, int& hi) {
+          const double a = (centre - r) / s.z_min, b = (centre - r) / s.z_max;
+          const double c1 = (centre + r) / s.z_min, d = (centre + r) / s.z_max;
+          lo = static_cast<int>(std::clamp(std::floor(f * std::min(a, b) + principal) - 1.0, 0.0, size - 1.0));
+          hi = static_cast<int>(std::clamp(std::ceil(f * std::max(c1, d) + principal) + 1.0, -1.0, size - 1.0));
+        };
+        extent(c.x(), K.fx, K.cx, K.width, s.u_min, s.u_max);
+        extent(c.y(), K.fy, K.cy, K.height, s.v_min, s.v_max);
+        if (s.u_max < s.u_min || s.v_max < s.v_min) continue;
+      }
+      spheres.push_back(s);
+    }
+  }
+  return spheres;
+}
+
 }  // namespace
 
 perception::RgbdFrame without_robot_points(const perception::RgbdFrame& frame,
@@ -72,12 +115,28 @@ perception::RgbdFrame without_robot_points(const perception::RgbdFrame& frame,
   out.depth_m = frame.depth_m.clone();
   int n = 0;
   const cv::Rect region = target_region(frame.camera, last);
+  // A point outside every shape's sphere is on no robot: only the pixels whose point lies in one
+  // of them are back-projected into the world and tested shape by shape
+  const perception::CameraIntrinsics& K = frame.camera.K;
+  const std::vector<SphereInView> spheres = spheres_in_view(filters, frame.camera);
+  std::vector<const SphereInView*> in_row;
   for (int v = region.y; v < region.y + region.height; ++v) {
+    in_row.clear();
+    for (const SphereInView& s : spheres) {
+      if (v >= s.v_min && v <= s.v_max && s.u_max >= region.x && s.u_min < region.x + region.width) in_row.push_back(&s);
+    }
+    if (in_row.empty()) continue;
+    const double y_per_z = (v - K.cy) / K.fy;
     float* row = out.depth_m.ptr<float>(v);
     for (int u = region.x; u < region.x + region.width; ++u) {
       const float z = row[u];
       if (!(z > 0.0f) || !std::isfinite(z)) continue;
-      if (!on_a_robot(filters, frame.camera.back_project_world(u, v, z))) continue;
+      const Eigen::Vector3d p_cam((u - K.cx) / K.fx * z, y_per_z * z, z);
+      const bool near_a_sphere = std::any_of(in_row.begin(), in_row.end(), [&](const SphereInView* s) {
+        return u >= s->u_min && u <= s->u_max && z >= s->z_min && z <= s->z_max &&
+               (p_cam - s->centre_cam).squaredNorm() <= s->radius_squared;
+      });
+      if (!near_a_sphere || !on_a_robot(filters, frame.camera.back_project_world(u, v, z))) continue;
       row[u] = 0.0f;
       ++n;
     }

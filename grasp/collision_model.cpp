@@ -641,6 +641,13 @@ void SelfFilter::update(const Kinematics& kin) {
   }
 }
 
+std::vector<SelfFilter::Bound> SelfFilter::bounds() const {
+  std::vector<Bound> out;
+  out.reserve(poses_.size());
+  for (std::size_t i = 0; i < poses_.size(); ++i) out.push_back({poses_[i].translation(), bound_m_[i]});
+  return out;
+}
+
 bool SelfFilter::contains(const Eigen::Vector3d& p_world) const {
   if (!box_.contains(p_world)) return false;
   const std::vector<Shape>& shapes = model_->shapes();

@@ -99,6 +99,15 @@ class SelfFilter {
   void update(const Kinematics& kin);
   bool contains(const Eigen::Vector3d& p_world) const;
 
+  /// A sphere about one shape that holds it with the padding: contains() is false for a point
+  /// outside every shape's sphere.
+  struct Bound {
+    Eigen::Vector3d centre_world;
+    double radius_m;
+  };
+  /// Each shape's sphere at the configuration of the last update().
+  std::vector<Bound> bounds() const;
+
  private:
   const CollisionModel* model_;
   double padding_m_;

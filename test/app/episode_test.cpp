@@ -400,6 +400,79 @@ TEST(Episode, TheRedetectionSeesTheCanAndNotTheHandBesideIt) {
   }
 }
 
+// The tracking camera's self-filter takes exactly the pixels whose points a robot's shapes hold,
+// pixel by pixel as the filters' contains() says, with the hand reaching down beside the can, over
+// it and far from it, over the whole image and over the region about a last tracked box.
+TEST(Episode, TheSelfFilterTakesExactlyThePixelsOnTheRobot) {
+  const Scene scene = load_scene(kScenes / "pringles_push.json");
+  const EpisodeModel model = make_episode_model(scene, {1.0, TrackerKind::ThorGicp, {}, false});
+  physics::World world(model.scene);
+  physics::Renderer renderer;
+  physics::WorldView view(renderer, world);
+  std::mt19937_64 rng(3);
+  const physics::CameraSpec& camera = *model.scene.camera_with_role(physics::CameraSpec::Role::Tracking);
+  const Eigen::Vector3d can = world.object_pose(0).translation();
+  RobotsInView robots = make_robots_in_view(model);
+  const Eigen::VectorXd q_home = world.robot_state(0).q_rad;
+  const Eigen::Isometry3d T_home = world.robot_state(0).T_world_tcp;
+  const std::optional<grasp::TrackedCuboid> last = grasp::TrackedCuboid{world.object_pose(0), Eigen::Vector3d(0.075, 0.075, 0.23)};
+  int taken_total = 0;
+  for (const Eigen::Vector3d& offset : {Eigen::Vector3d(0.0, -0.09, 0.0), Eigen::Vector3d(0.0, 0.0, 0.2),
+                                        Eigen::Vector3d(-0.15, 0.25, 0.15)}) {
+    Eigen::Isometry3d T_hand = T_home;
+    T_hand.translation() = can + offset;
+    const grasp::PoseIkResult ik = grasp::solve_tcp_pose(robots.kinematics[0], q_home, T_hand);
+    ASSERT_LT(ik.position_error_m, 1e-3);
+    world.set_joint_positions(0, ik.q, 0.04);
+    update_robots_in_view(robots, world);
+    std::vector<grasp::SelfFilter> filters = make_tracker_self_filters(model, robots);
+    ASSERT_EQ(filters.size(), 1u);
+    filters[0].update(robots.kinematics[0]);
+    const perception::RgbdFrame frame = view.render(camera, world, rng).frame;
+    // Over the whole image: exactly the robot's pixels
+    int removed = -1;
+    const perception::RgbdFrame filtered = without_robot_points(frame, filters, std::nullopt, &removed);
+    const auto on_robot = [&](int u, int v) {
+      const float z = frame.depth_m.at<float>(v, u);
+      return z > 0.0f && std::isfinite(z) && filters[0].contains(frame.camera.back_project_world(u, v, z));
+    };
+    const auto taken = [&](const perception::RgbdFrame& f, int u, int v) {
+      return f.depth_m.at<float>(v, u) == 0.0f && frame.depth_m.at<float>(v, u) != 0.0f;
+    };
+    int expected = 0, mismatches = 0;
+    for (int v = 0; v < frame.depth_m.rows; ++v) {
+      for (int u = 0; u < frame.depth_m.cols; ++u) {
+        expected += on_robot(u, v) ? 1 : 0;
+        mismatches += taken(filtered, u, v) != on_robot(u, v) ? 1 : 0;
+      }
+    }
+    EXPECT_EQ(mismatches, 0) << offset.transpose();
+    EXPECT_EQ(removed, expected) << offset.transpose();
+    taken_total += removed;
+
+    // About the last box: the robot's pixels over the box's own image all taken, nothing else
+    const perception::RgbdFrame near_box = without_robot_points(frame, filters, last, &removed);
+    cv::Rect box_image;
+    for (int corner = 0; corner < 8; ++corner) {
+      const Eigen::Vector3d sign((corner & 1) ? 0.5 : -0.5, (corner & 2) ? 0.5 : -0.5, (corner & 4) ? 0.5 : -0.5);
+      const Eigen::Vector2d uv = frame.camera.project_world(last->T_world_box * sign.cwiseProduct(last->size_m));
+      box_image |= cv::Rect(static_cast<int>(uv.x()), static_cast<int>(uv.y()), 1, 1);
+    }
+    box_image &= cv::Rect(0, 0, frame.depth_m.cols, frame.depth_m.rows);
+    int wrong = 0, over_box = 0;
+    for (int v = 0; v < frame.depth_m.rows; ++v) {
+      for (int u = 0; u < frame.depth_m.cols; ++u) {
+        if (taken(near_box, u, v) && !on_robot(u, v)) ++wrong;
+        if (box_image.contains(cv::Point(u, v)) && on_robot(u, v)) wrong += taken(near_box, u, v) ? 0 : 1, ++over_box;
+      }
+    }
+    EXPECT_EQ(wrong, 0) << offset.transpose();
+    EXPECT_LE(removed, expected);
+    EXPECT_GE(removed, over_box);
+  }
+  EXPECT_GT(taken_total, 3000) << "the arm is in view";
+}
+
 TEST(Episode, CollateralIsWhatTheRobotMovedNotWhatThePersonMoved) {
   // A scripted Panda lowers its hand onto a neighbour (the robot's doing: collateral, and tipped
   // over it is knocked_over), while a person's hand pushes another neighbour 10 cm (not the

@@ -728,7 +728,8 @@ TEST(SelfFilter, ANearPointIsOneWithinThePaddingOfTheShape) {
 }
 
 // The filter takes a point exactly when a shape of the robot at its configuration is near it, and
-// the points on the links' shapes (their origins) are the robot's at every configuration.
+// the points on the links' shapes (their origins) are the robot's at every configuration; every
+// point it takes lies in one of its bounding spheres.
 TEST_F(PandaCollision, TheSelfFilterTakesThePointsNearTheRobotsShapes) {
   std::mt19937_64 rng(62);
   const double padding_m = 0.02;
@@ -750,6 +751,12 @@ TEST_F(PandaCollision, TheSelfFilterTakesThePointsNearTheRobotsShapes) {
       }
       EXPECT_EQ(filter.contains(p), expected) << p.transpose();
       (expected ? taken : left)++;
+      // A point the filter takes lies in one of its bounding spheres
+      const std::vector<SelfFilter::Bound> bounds = filter.bounds();
+      const bool in_a_bound = std::any_of(bounds.begin(), bounds.end(), [&](const SelfFilter::Bound& b) {
+        return (p - b.centre_world).norm() <= b.radius_m;
+      });
+      if (expected) EXPECT_TRUE(in_a_bound) << p.transpose();
     }
   }
   EXPECT_GT(taken, 100);
