@@ -1,6 +1,7 @@
 #include "physics/camera_noise.hpp"
 
 #include <cmath>
+#include <limits>
 #include <opencv2/core.hpp>
 #include <stdexcept>
 #include <string>
@@ -22,27 +23,36 @@ void check_model(const NoiseModel& noise) {
   }
 }
 
-/// A pixel returns depth when it holds a finite positive value.
-bool valid_depth(float z_m) { return std::isfinite(z_m) && z_m > 0.0f; }
+/// A pixel returns depth when it holds a finite positive value (NaN fails both comparisons; no
+/// branch, so that the loops below vectorize).
+inline bool valid_depth(float z_m) { return (z_m > 0.0f) & (z_m <= std::numeric_limits<float>::max()); }
 
 /// Edge pixels of a clean depth image: valid pixels with a 4-neighbour (inside the image) that is
-/// invalid or differs by more than `threshold_m`.
+/// invalid or differs by more than `threshold_m`. The difference is compared in float with the
+/// largest float not above the threshold, which decides as the comparison in double does.
 cv::Mat edge_mask(const cv::Mat& depth_m, double threshold_m) {
   cv::Mat edges(depth_m.size(), CV_8UC1, cv::Scalar(0));
   const int rows = depth_m.rows;
   const int cols = depth_m.cols;
+  float threshold = static_cast<float>(threshold_m);
+  if (static_cast<double>(threshold) > threshold_m) threshold = std::nextafter(threshold, -std::numeric_limits<float>::infinity());
+  const auto differs = [threshold](float n, float z) { return !valid_depth(n) | (std::abs(n - z) > threshold); };
   for (int v = 0; v < rows; ++v) {
+    // A missing neighbour row (or column) is the pixel's own: a valid pixel does not differ from itself
     const float* row = depth_m.ptr<float>(v);
-    const float* up = v > 0 ? depth_m.ptr<float>(v - 1) : nullptr;
-    const float* down = v + 1 < rows ? depth_m.ptr<float>(v + 1) : nullptr;
+    const float* up = depth_m.ptr<float>(v > 0 ? v - 1 : v);
+    const float* down = depth_m.ptr<float>(v + 1 < rows ? v + 1 : v);
     auto* out = edges.ptr<std::uint8_t>(v);
-    for (int u = 0; u < cols; ++u) {
+    for (int u = 1; u + 1 < cols; ++u) {
       const float z = row[u];
-      if (!valid_depth(z)) continue;
-      const auto differs = [&](float n) { return !valid_depth(n) || std::abs(n - z) > threshold_m; };
-      const bool edge = (u > 0 && differs(row[u - 1])) || (u + 1 < cols && differs(row[u + 1])) ||
-                        (up != nullptr && differs(up[u])) || (down != nullptr && differs(down[u]));
-      out[u] = edge ? 1 : 0;
+      const bool edge = differs(row[u - 1], z) | differs(row[u + 1], z) | differs(up[u], z) | differs(down[u], z);
+      out[u] = static_cast<std::uint8_t>(valid_depth(z) & edge);
+    }
+    for (const int u : {0, cols - 1}) {
+      const float z = row[u];
+      const bool edge = differs(row[u > 0 ? u - 1 : u], z) | differs(row[u + 1 < cols ? u + 1 : u], z) |
+                        differs(up[u], z) | differs(down[u], z);
+      out[u] = static_cast<std::uint8_t>(valid_depth(z) & edge);
     }
   }
   return edges;
@@ -85,23 +95,27 @@ void apply_noise(const NoiseModel& noise, perception::RgbdFrame& frame, const No
   // Depth: edge pixels (found on the clean image) drop out, the others get sigma = k z^2
   if (!frame.depth_m.empty()) {
     if (frame.depth_m.type() != CV_32FC1) throw std::invalid_argument("apply_noise: depth must be CV_32FC1");
+    // Per row: the noise on every valid pixel, then the dropouts of its edge pixels in order (the
+    // dropout draws from rng once per edge pixel, row by row, as the image is read)
     const cv::Mat edges = edge_mask(frame.depth_m, noise.edge_threshold_m);
     const bool add_noise = !fields.depth_unit_normal.empty();
     std::bernoulli_distribution drop(noise.edge_dropout_prob);
     const auto k_per_m = static_cast<float>(noise.depth_sigma_k_per_m);
+    const int cols = frame.depth_m.cols;
     for (int v = 0; v < frame.depth_m.rows; ++v) {
       auto* row = frame.depth_m.ptr<float>(v);
       const auto* edge_row = edges.ptr<std::uint8_t>(v);
-      const auto* normal_row = add_noise ? fields.depth_unit_normal.ptr<float>(v) : nullptr;
-      for (int u = 0; u < frame.depth_m.cols; ++u) {
-        const float z_m = row[u];
-        if (!valid_depth(z_m)) continue;
-        if (edge_row[u] != 0 && drop(rng)) {
-          row[u] = 0.0f;
-        } else if (add_noise) {
+      if (add_noise) {
+        const auto* normal_row = fields.depth_unit_normal.ptr<float>(v);
+        for (int u = 0; u < cols; ++u) {
+          const float z_m = row[u];
           const float noisy_m = z_m + k_per_m * z_m * z_m * normal_row[u];
-          row[u] = noisy_m > 0.0f ? noisy_m : 0.0f;
+          const float clipped_m = noisy_m > 0.0f ? noisy_m : 0.0f;
+          row[u] = valid_depth(z_m) ? clipped_m : z_m;
         }
+      }
+      for (int u = 0; u < cols; ++u) {
+        if (edge_row[u] != 0 && drop(rng)) row[u] = 0.0f;
       }
     }
   }

@@ -4,6 +4,9 @@
 
 #include <cmath>
 #include <cstring>
+#include <limits>
+#include <random>
+#include <utility>
 #include <opencv2/core.hpp>
 
 namespace thorgrasp::physics {
@@ -32,6 +35,76 @@ bool bitwise_equal(const cv::Mat& a, const cv::Mat& b) {
     if (std::memcmp(a.ptr(r), b.ptr(r), a.cols * a.elemSize()) != 0) return false;
   }
   return true;
+}
+
+// The depth noise as its definition reads, one pixel at a time: the edge mask of the clean image
+// (a valid pixel with a 4-neighbour that is invalid or differs by more than the threshold, compared
+// in double), then per valid pixel in row order a dropout draw where it is an edge, else k z^2 noise
+void reference_depth_noise(const NoiseModel& noise, cv::Mat& depth_m, const cv::Mat& unit_normal, std::mt19937_64& rng) {
+  const auto valid = [](float z) { return std::isfinite(z) && z > 0.0f; };
+  const cv::Mat clean = depth_m.clone();
+  std::bernoulli_distribution drop(noise.edge_dropout_prob);
+  for (int v = 0; v < clean.rows; ++v) {
+    for (int u = 0; u < clean.cols; ++u) {
+      const float z = clean.at<float>(v, u);
+      if (!valid(z)) continue;
+      bool edge = false;
+      for (const auto& [dv, du] : {std::pair{0, -1}, std::pair{0, 1}, std::pair{-1, 0}, std::pair{1, 0}}) {
+        if (v + dv < 0 || v + dv >= clean.rows || u + du < 0 || u + du >= clean.cols) continue;
+        const float n = clean.at<float>(v + dv, u + du);
+        edge = edge || !valid(n) || std::abs(n - z) > noise.edge_threshold_m;
+      }
+      if (edge && drop(rng)) {
+        depth_m.at<float>(v, u) = 0.0f;
+      } else if (!unit_normal.empty()) {
+        const float noisy = z + static_cast<float>(noise.depth_sigma_k_per_m) * z * z * unit_normal.at<float>(v, u);
+        depth_m.at<float>(v, u) = noisy > 0.0f ? noisy : 0.0f;
+      }
+    }
+  }
+}
+
+// The noise model's depth is bit for bit that of its definition, pixel by pixel, on images with
+// holes, NaN and infinite depths, steps just below and above the edge threshold (0.02 m is not a
+// float) and noise large enough to push points behind the camera, down to a single column
+TEST(CameraNoise, TheDepthIsThatOfThePlainPixelLoop) {
+  std::mt19937_64 scene_rng(17);
+  std::uniform_real_distribution<float> depth(0.3f, 2.0f);
+  std::uniform_int_distribution<int> kind(0, 19);
+  for (const cv::Size size : {cv::Size(640, 480), cv::Size(37, 23), cv::Size(1, 9), cv::Size(9, 1)}) {
+    for (const double k_per_m : {0.0015, 0.0, 0.8}) {
+      NoiseModel noise;
+      noise.enabled = true;
+      noise.depth_sigma_k_per_m = k_per_m;
+      noise.rgb_sigma = 0.0;
+      perception::RgbdFrame frame;
+      frame.depth_m.create(size, CV_32FC1);
+      for (int v = 0; v < size.height; ++v) {
+        for (int u = 0; u < size.width; ++u) {
+          float z = u > 0 ? frame.depth_m.at<float>(v, u - 1) : depth(scene_rng);
+          switch (kind(scene_rng)) {
+            case 0: z = 0.0f; break;
+            case 1: z = std::numeric_limits<float>::quiet_NaN(); break;
+            case 2: z = std::numeric_limits<float>::infinity(); break;
+            case 3: z = -0.5f; break;
+            case 4: z = depth(scene_rng); break;
+            case 5: z = (std::isfinite(z) && z > 0.0f ? z : 1.0f) + 0.0199999f; break;
+            case 6: z = (std::isfinite(z) && z > 0.0f ? z : 1.0f) + 0.0200001f; break;
+            default: if (!(std::isfinite(z) && z > 0.0f)) z = depth(scene_rng); break;
+          }
+          frame.depth_m.at<float>(v, u) = z;
+        }
+      }
+      const NoiseFields fields = draw_noise_fields(noise, 99, size, cv::Size(), 3);
+      perception::RgbdFrame noisy = deep_copy(frame);
+      std::mt19937_64 rng(5), reference_rng(5);
+      apply_noise(noise, noisy, fields, rng);
+      cv::Mat expected = frame.depth_m.clone();
+      reference_depth_noise(noise, expected, fields.depth_unit_normal, reference_rng);
+      EXPECT_TRUE(bitwise_equal(noisy.depth_m, expected)) << size << " k " << k_per_m;
+      EXPECT_EQ(rng, reference_rng) << "as many dropout draws";
+    }
+  }
 }
 
 // Disabled noise leaves the frame bitwise unchanged and consumes no randomness
