@@ -3,6 +3,7 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <optional>
 
 #include "app/metrics.hpp"
 #include "app/stages.hpp"
@@ -65,6 +66,8 @@ cv::Rect target_region(const perception::CameraModel& camera, const std::optiona
 
 /// A robot shape's bounding sphere in the camera frame and the pixels its points can be seen at.
 struct SphereInView {
+  const grasp::SelfFilter* filter;
+  std::size_t shape;
   Eigen::Vector3d centre_cam;
   double radius_squared;
   double z_min, z_max;  ///< camera depths the sphere spans
@@ -83,10 +86,11 @@ std::vector<SphereInView> spheres_in_view(const std::vector<grasp::SelfFilter>& 
   const Eigen::Isometry3d T_cam_world = camera.T_world_cam.inverse();
   std::vector<SphereInView> spheres;
   for (const grasp::SelfFilter& filter : filters) {
-    for (const grasp::SelfFilter::Bound& bound : filter.bounds()) {
-      const Eigen::Vector3d c = T_cam_world * bound.centre_world;
-      const double r = bound.radius_m + kSlackM;
-      SphereInView s{c, r * r, c.z() - r, c.z() + r, 0, K.width - 1, 0, K.height - 1};
+    const std::vector<grasp::SelfFilter::Bound> bounds = filter.bounds();
+    for (std::size_t shape = 0; shape < bounds.size(); ++shape) {
+      const Eigen::Vector3d c = T_cam_world * bounds[shape].centre_world;
+      const double r = bounds[shape].radius_m + kSlackM;
+      SphereInView s{&filter, shape, c, r * r, c.z() - r, c.z() + r, 0, K.width - 1, 0, K.height - 1};
       if (s.z_max <= 0.0) continue;  // behind the camera: no pixel sees it
       if (s.z_min > kSlackM) {
         // x / z over the box |x - cx|, |y - cy|, |z - cz| <= r with z > 0 is extreme at its corners
@@ -115,8 +119,8 @@ perception::RgbdFrame without_robot_points(const perception::RgbdFrame& frame,
   out.depth_m = frame.depth_m.clone();
   int n = 0;
   const cv::Rect region = target_region(frame.camera, last);
-  // A point outside every shape's sphere is on no robot: only the pixels whose point lies in one
-  // of them are back-projected into the world and tested shape by shape
+  // A point outside every shape's sphere is on no robot: a pixel's point goes into the world only
+  // for the shapes whose sphere holds it, and each of those tests it (on_a_robot asks every shape)
   const perception::CameraIntrinsics& K = frame.camera.K;
   const std::vector<SphereInView> spheres = spheres_in_view(filters, frame.camera);
   std::vector<const SphereInView*> in_row;
@@ -132,13 +136,16 @@ perception::RgbdFrame without_robot_points(const perception::RgbdFrame& frame,
       const float z = row[u];
       if (!(z > 0.0f) || !std::isfinite(z)) continue;
       const Eigen::Vector3d p_cam((u - K.cx) / K.fx * z, y_per_z * z, z);
-      const bool near_a_sphere = std::any_of(in_row.begin(), in_row.end(), [&](const SphereInView* s) {
-        return u >= s->u_min && u <= s->u_max && z >= s->z_min && z <= s->z_max &&
-               (p_cam - s->centre_cam).squaredNorm() <= s->radius_squared;
-      });
-      if (!near_a_sphere || !on_a_robot(filters, frame.camera.back_project_world(u, v, z))) continue;
-      row[u] = 0.0f;
-      ++n;
+      std::optional<Eigen::Vector3d> p_world;
+      for (const SphereInView* s : in_row) {
+        if (u < s->u_min || u > s->u_max || z < s->z_min || z > s->z_max ||
+            (p_cam - s->centre_cam).squaredNorm() > s->radius_squared) continue;
+        if (!p_world) p_world = frame.camera.back_project_world(u, v, z);
+        if (!s->filter->near(s->shape, *p_world)) continue;
+        row[u] = 0.0f;
+        ++n;
+        break;
+      }
     }
   }
   if (removed) *removed = n;

@@ -588,9 +588,10 @@ Eigen::RowVectorXd CollisionModel::gradient(const Kinematics& kin, const Distanc
 }
 
 
-bool near_shape(const Shape& shape, const Eigen::Isometry3d& T_world_shape, const Eigen::Vector3d& p_world,
-                double padding_m) {
-  const Eigen::Vector3d p = T_world_shape.inverse() * p_world;
+namespace {
+
+/// near_shape for a point given in the shape's frame.
+bool near_shape_local(const Shape& shape, const Eigen::Vector3d& p, double padding_m) {
   switch (shape.kind) {
     case Shape::Kind::Sphere: return p.norm() <= shape.radius_m + padding_m;
     case Shape::Kind::Capsule: {
@@ -613,6 +614,13 @@ bool near_shape(const Shape& shape, const Eigen::Isometry3d& T_world_shape, cons
   return false;
 }
 
+}  // namespace
+
+bool near_shape(const Shape& shape, const Eigen::Isometry3d& T_world_shape, const Eigen::Vector3d& p_world,
+                double padding_m) {
+  return near_shape_local(shape, T_world_shape.inverse() * p_world, padding_m);
+}
+
 SelfFilter::SelfFilter(const CollisionModel& model, double padding_m) : model_(&model), padding_m_(padding_m) {
   // A sphere about each shape's origin that holds the padded shape.
   for (const Shape& s : model.shapes()) {
@@ -629,12 +637,14 @@ SelfFilter::SelfFilter(const CollisionModel& model, double padding_m) : model_(&
     bound_m_.push_back(r + padding_m);
   }
   poses_.resize(bound_m_.size());
+  inverses_.resize(bound_m_.size());
 }
 
 void SelfFilter::update(const Kinematics& kin) {
   box_.setEmpty();
   for (std::size_t i = 0; i < poses_.size(); ++i) {
     poses_[i] = model_->shape_pose(kin, static_cast<int>(i));
+    inverses_[i] = poses_[i].inverse();
     const Eigen::Vector3d c = poses_[i].translation();
     box_.extend(c - Eigen::Vector3d::Constant(bound_m_[i]));
     box_.extend(c + Eigen::Vector3d::Constant(bound_m_[i]));
@@ -650,12 +660,15 @@ std::vector<SelfFilter::Bound> SelfFilter::bounds() const {
 
 bool SelfFilter::contains(const Eigen::Vector3d& p_world) const {
   if (!box_.contains(p_world)) return false;
-  const std::vector<Shape>& shapes = model_->shapes();
-  for (std::size_t i = 0; i < shapes.size(); ++i) {
-    if ((p_world - poses_[i].translation()).squaredNorm() > bound_m_[i] * bound_m_[i]) continue;
-    if (near_shape(shapes[i], poses_[i], p_world, padding_m_)) return true;
+  for (std::size_t i = 0; i < poses_.size(); ++i) {
+    if (near(i, p_world)) return true;
   }
   return false;
+}
+
+bool SelfFilter::near(std::size_t shape, const Eigen::Vector3d& p_world) const {
+  if ((p_world - poses_[shape].translation()).squaredNorm() > bound_m_[shape] * bound_m_[shape]) return false;
+  return box_.contains(p_world) && near_shape_local(model_->shapes()[shape], inverses_[shape] * p_world, padding_m_);
 }
 
 }  // namespace thorgrasp::grasp

@@ -98,14 +98,16 @@ class SelfFilter {
   /// The shapes' poses at the kinematics' configuration.
   void update(const Kinematics& kin);
   bool contains(const Eigen::Vector3d& p_world) const;
+  /// Whether shape `shape` takes the point: contains() is true exactly when one shape's near() is.
+  bool near(std::size_t shape, const Eigen::Vector3d& p_world) const;
 
-  /// A sphere about one shape that holds it with the padding: contains() is false for a point
-  /// outside every shape's sphere.
+  /// A sphere about one shape that holds it with the padding: near() is false for a point outside
+  /// the shape's sphere.
   struct Bound {
     Eigen::Vector3d centre_world;
     double radius_m;
   };
-  /// Each shape's sphere at the configuration of the last update().
+  /// Each shape's sphere at the configuration of the last update(), in the model's shape order.
   std::vector<Bound> bounds() const;
 
  private:
@@ -113,6 +115,7 @@ class SelfFilter {
   double padding_m_;
   std::vector<double> bound_m_;               ///< per shape: radius of a sphere about its origin holding it, padded
   std::vector<Eigen::Isometry3d> poses_;      ///< per shape, world
+  std::vector<Eigen::Isometry3d> inverses_;   ///< per shape, the inverse of its pose
   Eigen::AlignedBox3d box_;                   ///< of the padded bounding spheres: the quick reject
 };
 

@@ -729,7 +729,7 @@ TEST(SelfFilter, ANearPointIsOneWithinThePaddingOfTheShape) {
 
 // The filter takes a point exactly when a shape of the robot at its configuration is near it, and
 // the points on the links' shapes (their origins) are the robot's at every configuration; every
-// point it takes lies in one of its bounding spheres.
+// point it takes lies in one of its bounding spheres, and one shape's near() takes it.
 TEST_F(PandaCollision, TheSelfFilterTakesThePointsNearTheRobotsShapes) {
   std::mt19937_64 rng(62);
   const double padding_m = 0.02;
@@ -756,7 +756,12 @@ TEST_F(PandaCollision, TheSelfFilterTakesThePointsNearTheRobotsShapes) {
       const bool in_a_bound = std::any_of(bounds.begin(), bounds.end(), [&](const SelfFilter::Bound& b) {
         return (p - b.centre_world).norm() <= b.radius_m;
       });
-      if (expected) EXPECT_TRUE(in_a_bound) << p.transpose();
+      if (expected) {
+        EXPECT_TRUE(in_a_bound) << p.transpose();
+      }
+      bool near_one = false;
+      for (std::size_t i = 0; i < collision.shapes().size(); ++i) near_one = near_one || filter.near(i, p);
+      EXPECT_EQ(near_one, expected) << p.transpose();
     }
   }
   EXPECT_GT(taken, 100);
