@@ -2,12 +2,14 @@
 
 #include <CLI/CLI.hpp>
 
+#include <algorithm>
 #include <cstdio>
 #include <cstdlib>
 #include <optional>
 #include <string>
 #include <iostream>
 #include <limits>
+#include <thread>
 
 #include "app/bench.hpp"
 #include "app/run.hpp"
@@ -18,10 +20,21 @@
 
 namespace {
 constexpr int kExitBadInput = 2;  // malformed scene, missing file, bad arguments
+
+// llvmpipe, Mesa's software rasterizer, shares each image's tiles among LP_NUM_THREADS threads,
+// one per core by default. Twice as many balance the work better: the few tiles that show the
+// robot cost most (docs/performance.md). A user's own setting stands; a GPU ignores it. Set
+// before any thread starts (setenv is not safe beside another thread's getenv).
+void choose_software_rasterizer_threads() {
+  if (std::getenv("LP_NUM_THREADS") != nullptr) return;
+  const unsigned cores = std::max(1u, std::thread::hardware_concurrency());
+  setenv("LP_NUM_THREADS", std::to_string(std::min(2 * cores, 32u)).c_str(), 0);
 }
+}  // namespace
 
 int main(int argc, char** argv) {
   using namespace thorgrasp;
+  choose_software_rasterizer_threads();
   CLI::App cli{"thorgrasp: a testbed for reactive grasping of unknown objects under human perturbations"};
   cli.require_subcommand(1);
   cli.fallthrough();  // --egl-device may follow the subcommand
