@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include <Eigen/Geometry>
 #include <algorithm>
@@ -190,6 +191,35 @@ TEST(BackProject, DepthImageOfAPlaneGivesPointsOnThePlane) {
       // On the plane (float depth: ~1e-7 relative), and in front of the camera
       EXPECT_NEAR(normal.dot(p), offset_m, 1e-6);
       EXPECT_GT((camera.T_world_cam.inverse() * p).z(), 0.0);
+    }
+  }
+}
+
+// The points are those of every masked pixel with depth on the stride's lattice from pixel (0, 0),
+// row by row, exactly, for masks whose box starts off the lattice, an empty mask and a full one
+TEST(BackProject, EveryMaskedPixelOnTheLatticeInRowOrder) {
+  CameraModel camera;
+  camera.K = {600.0, 580.0, 330.25, 228.75, 640, 480};
+  camera.T_world_cam = look_at({0.4, -0.3, 0.9}, {0.05, 0.1, 0.0});
+  std::mt19937_64 rng(11);
+  std::uniform_real_distribution<float> depth(0.4f, 1.5f);
+  cv::Mat depth_m(camera.K.height, camera.K.width, CV_32FC1);
+  for (int v = 0; v < depth_m.rows; ++v)
+    for (int u = 0; u < depth_m.cols; ++u) depth_m.at<float>(v, u) = (u * 7 + v * 13) % 29 == 0 ? 0.0f : depth(rng);
+  cv::Mat blob(depth_m.size(), CV_8UC1, cv::Scalar(0));
+  cv::ellipse(blob, cv::Point(203, 141), cv::Size(37, 51), 20.0, 0.0, 360.0, cv::Scalar(255), cv::FILLED);
+  blob(cv::Rect(401, 317, 13, 5)).setTo(1);
+  const cv::Mat masks[] = {blob, cv::Mat(depth_m.size(), CV_8UC1, cv::Scalar(0)), cv::Mat(depth_m.size(), CV_8UC1, cv::Scalar(9))};
+  for (const cv::Mat& mask : masks) {
+    for (const int stride : {1, 2, 3, 4}) {
+      PointCloud expected;
+      for (int v = 0; v < depth_m.rows; v += stride) {
+        for (int u = 0; u < depth_m.cols; u += stride) {
+          const float z = depth_m.at<float>(v, u);
+          if (mask.at<std::uint8_t>(v, u) != 0 && z > 0.0f) expected.push_back(camera.back_project_world(u, v, z));
+        }
+      }
+      EXPECT_EQ(back_project(depth_m, mask, camera, stride), expected) << "stride " << stride;
     }
   }
 }
