@@ -36,6 +36,28 @@ namespace thorgrasp::app {
 
 struct RobotsInView;
 
+// ---- noise ----
+
+/// A camera's noise stream: its rng and the Gaussian fields of the next frame. The fields depend on
+/// the stream alone, not on the images, so they are drawn on another thread while the rest of the
+/// tick runs; the frames are those of drawing them in place (physics::apply_noise). The tracking
+/// camera has one, the obstacles stage's detection frames another.
+class CameraNoise {
+ public:
+  CameraNoise() = default;
+  CameraNoise(const CameraNoise&) = delete;
+  CameraNoise& operator=(const CameraNoise&) = delete;
+  ~CameraNoise() { reset(0); }
+  /// The stream from `seed`; fields drawn ahead are dropped.
+  void reset(std::uint64_t seed);
+  /// Adds the noise to a frame of the camera and starts drawing the next frame's fields.
+  void apply(const physics::CameraSpec& camera, perception::RgbdFrame& frame);
+
+ private:
+  std::mt19937_64 rng_;
+  std::future<physics::NoiseFields> next_;  ///< the next frame's fields, when drawn ahead
+};
+
 // ---- obstacles ----
 
 /// What the obstacles stage owns: the map of the other objects on the table and the robots'
@@ -43,7 +65,7 @@ struct RobotsInView;
 struct ObstacleState {
   perception::ObstacleMap map;
   std::vector<grasp::SelfFilter> self_filters;   ///< one per robot (RobotsInView order)
-  std::mt19937_64 rng;                           ///< the detection camera's noise for these frames
+  std::unique_ptr<CameraNoise> noise;            ///< the detection camera's noise for these frames
   double next_s = 0.0;                           ///< the detection camera's next frame
   std::vector<grasp::Cuboid> cuboids;            ///< the map as the controllers see it
   std::uint64_t frames = 0;                      ///< detection frames read
@@ -82,25 +104,6 @@ struct CameraFrame {
 
 /// Whether the tracking camera takes its next frame at time t_s.
 bool camera_due(const EpisodeModel& model, double t_s, std::uint64_t next_frame);
-/// The tracking camera's noise stream: its rng and the Gaussian fields of the next frame. The
-/// fields depend on the stream alone, not on the images, so they are drawn on another thread while
-/// the rest of the tick runs; the frames are those of drawing them in place (physics::apply_noise).
-class CameraNoise {
- public:
-  CameraNoise() = default;
-  CameraNoise(const CameraNoise&) = delete;
-  CameraNoise& operator=(const CameraNoise&) = delete;
-  ~CameraNoise() { reset(0); }
-  /// The stream from `seed`; fields drawn ahead are dropped.
-  void reset(std::uint64_t seed);
-  /// Adds the noise to a frame of the tracking camera and starts drawing the next frame's fields.
-  void apply(const physics::CameraSpec& camera, perception::RgbdFrame& frame);
-
- private:
-  std::mt19937_64 rng_;
-  std::future<physics::NoiseFields> next_;  ///< the next frame's fields, when drawn ahead
-};
-
 /// Renders the tracking camera with its noise model.
 CameraFrame render_camera(const EpisodeModel& model, const physics::World& world, physics::WorldView& view,
                           CameraNoise& noise, std::uint64_t index);
