@@ -97,7 +97,8 @@ std::vector<SphereInView> spheres_in_view(const std::vector<grasp::SelfFilter>& 
         const auto extent = [&](double centre, double f, double principal, int size, int& lo, int& hi) {
           const double a = (centre - r) / s.z_min, b = (centre - r) / s.z_max;
           const double c1 = (centre + r) / s.z_min, d = (centre + r) / s.z_max;
-          lo = static_cast<int>(std::clamp(std::floor(f * std::min(a, b) + principal) - 1.0, 0.0, size - 1.0));
+          // Clamped to one past the image's edge: a sphere off the image has lo > hi
+          lo = static_cast<int>(std::clamp(std::floor(f * std::min(a, b) + principal) - 1.0, 0.0, static_cast<double>(size)));
           hi = static_cast<int>(std::clamp(std::ceil(f * std::max(c1, d) + principal) + 1.0, -1.0, size - 1.0));
         };
         extent(c.x(), K.fx, K.cx, K.width, s.u_min, s.u_max);
