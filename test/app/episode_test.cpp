@@ -352,42 +352,54 @@ TEST(Episode, TheTrackerReadsTheDepthWithoutTheRobotsOwnPoints) {
   EXPECT_EQ(seen.changed, 0);
 }
 
-// The re-detection while the tracker is lost reads the detection camera without the robots' own
-// points. Seen from above, the hand held low 12 cm beside the can joins it in one cluster, not of
-// the can's size; held 20 cm beside it, the hand is an object of about the can's size of its own.
-// With the self-filters the can is detected as with the arm at home, and nothing else is.
-TEST(Episode, TheRedetectionSeesTheCanAndNotTheHandBesideIt) {
-  const Scene scene = load_scene(kScenes / "pringles_push.json");
-  const EpisodeModel model = make_episode_model(scene, {1.0, TrackerKind::ThorGicp, {}, false});
-  const perception::DetectionConfig& config = model.scene.tracker.detection;
-  physics::World world(model.scene);
+// The Pringles scene's world and view with the Panda's hand moved by IK: what the self-filter
+// tests render and filter.
+struct HandNearTheCan {
+  const EpisodeModel model = make_episode_model(load_scene(kScenes / "pringles_push.json"), {1.0, TrackerKind::ThorGicp, {}, false});
+  physics::World world{model.scene};
   physics::Renderer renderer;
-  physics::WorldView view(renderer, world);
-  std::mt19937_64 rng(1);
-  const physics::CameraSpec& camera = *model.scene.camera_with_role(physics::CameraSpec::Role::Detection);
-  const Eigen::Vector3d can = world.object_pose(0).translation();
-  const std::vector<perception::DetectedObject> at_home = detect_without_robots(view.render(camera, world, rng).frame, config, {});
-  ASSERT_EQ(at_home.size(), 1u);
-  // How many detections pass for the can (its size as detected with the arm at home).
-  const auto can_matches = [&](const std::vector<perception::DetectedObject>& detected) {
-    return perception::match_detections(detected, at_home[0].size_m, can, config.match_size_tolerance,
-                                        config.match_size_floor_m).size();
-  };
+  physics::WorldView view{renderer, world};
   RobotsInView robots = make_robots_in_view(model);
+  const Eigen::Vector3d can = world.object_pose(0).translation();
   const Eigen::VectorXd q_home = world.robot_state(0).q_rad;
   const Eigen::Isometry3d T_home = world.robot_state(0).T_world_tcp;  // pointing down
-  // The hand at the can's height, `beside_m` towards -y; the frame's detections without and with the filters.
-  const auto detections = [&](double beside_m) {
+
+  // The TCP at can + offset, pointing down as at home; the tracker's self-filters at the new joints.
+  std::vector<grasp::SelfFilter> hand_at(const Eigen::Vector3d& offset) {
     Eigen::Isometry3d T_hand = T_home;
-    T_hand.translation() = can - Eigen::Vector3d(0.0, beside_m, 0.0);
+    T_hand.translation() = can + offset;
     const grasp::PoseIkResult ik = grasp::solve_tcp_pose(robots.kinematics[0], q_home, T_hand);
-    EXPECT_LT(ik.position_error_m, 1e-3);
+    EXPECT_LT(ik.position_error_m, 1e-3) << offset.transpose();
     world.set_joint_positions(0, ik.q, 0.04);
     update_robots_in_view(robots, world);
     std::vector<grasp::SelfFilter> filters = make_tracker_self_filters(model, robots);
     EXPECT_EQ(filters.size(), 1u);
     for (grasp::SelfFilter& filter : filters) filter.update(robots.kinematics[0]);
-    const perception::RgbdFrame top = view.render(camera, world, rng).frame;
+    return filters;
+  }
+};
+
+// The re-detection while the tracker is lost reads the detection camera without the robots' own
+// points. Seen from above, the hand held low 12 cm beside the can joins it in one cluster, not of
+// the can's size; held 20 cm beside it, the hand is an object of about the can's size of its own.
+// With the self-filters the can is detected as with the arm at home, and nothing else is.
+TEST(Episode, TheRedetectionSeesTheCanAndNotTheHandBesideIt) {
+  HandNearTheCan scene;
+  const perception::DetectionConfig& config = scene.model.scene.tracker.detection;
+  std::mt19937_64 rng(1);
+  const physics::CameraSpec& camera = *scene.model.scene.camera_with_role(physics::CameraSpec::Role::Detection);
+  const std::vector<perception::DetectedObject> at_home =
+      detect_without_robots(scene.view.render(camera, scene.world, rng).frame, config, {});
+  ASSERT_EQ(at_home.size(), 1u);
+  // How many detections pass for the can (its size as detected with the arm at home).
+  const auto can_matches = [&](const std::vector<perception::DetectedObject>& detected) {
+    return perception::match_detections(detected, at_home[0].size_m, scene.can, config.match_size_tolerance,
+                                        config.match_size_floor_m).size();
+  };
+  // The hand at the can's height, `beside_m` towards -y; the frame's detections without and with the filters.
+  const auto detections = [&](double beside_m) {
+    const std::vector<grasp::SelfFilter> filters = scene.hand_at(Eigen::Vector3d(0.0, -beside_m, 0.0));
+    const perception::RgbdFrame top = scene.view.render(camera, scene.world, rng).frame;
     return std::make_pair(detect_without_robots(top, config, {}), detect_without_robots(top, config, filters));
   };
   for (const double beside_m : {0.12, 0.2}) {
@@ -404,31 +416,17 @@ TEST(Episode, TheRedetectionSeesTheCanAndNotTheHandBesideIt) {
 // pixel by pixel as the filters' contains() says, with the hand reaching down beside the can, over
 // it and far from it, over the whole image and over the region about a last tracked box.
 TEST(Episode, TheSelfFilterTakesExactlyThePixelsOnTheRobot) {
-  const Scene scene = load_scene(kScenes / "pringles_push.json");
-  const EpisodeModel model = make_episode_model(scene, {1.0, TrackerKind::ThorGicp, {}, false});
-  physics::World world(model.scene);
-  physics::Renderer renderer;
-  physics::WorldView view(renderer, world);
+  HandNearTheCan scene;
   std::mt19937_64 rng(3);
-  const physics::CameraSpec& camera = *model.scene.camera_with_role(physics::CameraSpec::Role::Tracking);
-  const Eigen::Vector3d can = world.object_pose(0).translation();
-  RobotsInView robots = make_robots_in_view(model);
-  const Eigen::VectorXd q_home = world.robot_state(0).q_rad;
-  const Eigen::Isometry3d T_home = world.robot_state(0).T_world_tcp;
-  const std::optional<grasp::TrackedCuboid> last = grasp::TrackedCuboid{world.object_pose(0), Eigen::Vector3d(0.075, 0.075, 0.23)};
+  const physics::CameraSpec& camera = *scene.model.scene.camera_with_role(physics::CameraSpec::Role::Tracking);
+  const std::optional<grasp::TrackedCuboid> last =
+      grasp::TrackedCuboid{scene.world.object_pose(0), Eigen::Vector3d(0.075, 0.075, 0.23)};
   int taken_total = 0;
   for (const Eigen::Vector3d& offset : {Eigen::Vector3d(0.0, -0.09, 0.0), Eigen::Vector3d(0.0, 0.0, 0.2),
                                         Eigen::Vector3d(-0.15, 0.25, 0.15)}) {
-    Eigen::Isometry3d T_hand = T_home;
-    T_hand.translation() = can + offset;
-    const grasp::PoseIkResult ik = grasp::solve_tcp_pose(robots.kinematics[0], q_home, T_hand);
-    ASSERT_LT(ik.position_error_m, 1e-3);
-    world.set_joint_positions(0, ik.q, 0.04);
-    update_robots_in_view(robots, world);
-    std::vector<grasp::SelfFilter> filters = make_tracker_self_filters(model, robots);
+    const std::vector<grasp::SelfFilter> filters = scene.hand_at(offset);
     ASSERT_EQ(filters.size(), 1u);
-    filters[0].update(robots.kinematics[0]);
-    const perception::RgbdFrame frame = view.render(camera, world, rng).frame;
+    const perception::RgbdFrame frame = scene.view.render(camera, scene.world, rng).frame;
     // Over the whole image: exactly the robot's pixels
     int removed = -1;
     const perception::RgbdFrame filtered = without_robot_points(frame, filters, std::nullopt, &removed);
