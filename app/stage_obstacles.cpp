@@ -18,8 +18,7 @@ ObstacleState make_obstacle_state(const EpisodeModel& model, const RobotsInView&
   state.map = perception::ObstacleMap(model.scene.tracker.obstacles);
   for (const grasp::CollisionModel& collision : robots.collision)
     state.self_filters.emplace_back(collision, model.scene.tracker.obstacles.self_padding_m);
-  state.noise = std::make_unique<CameraNoise>();
-  state.noise->reset(seed * 0x9E3779B97F4A7C15ull + 37);
+  state.noise.reset(seed * 0x9E3779B97F4A7C15ull + 37);
   return state;
 }
 
@@ -32,7 +31,7 @@ void perceive_obstacles(ObstacleState& state, const EpisodeModel& model, const p
   const physics::CameraSpec& camera = *model.scene.camera_with_role(physics::CameraSpec::Role::Detection);
   state.next_s += 1.0 / camera.rate_hz;
   physics::RenderOutput top = view.render_clean(camera.model, world);
-  state.noise->apply(camera, top.frame);
+  state.noise.apply(camera, top.frame);
 
   // The robots' own links as their measured joint angles place them.
   for (std::size_t r = 0; r < state.self_filters.size(); ++r) state.self_filters[r].update(robots.kinematics[r]);

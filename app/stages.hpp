@@ -47,6 +47,8 @@ class CameraNoise {
   CameraNoise() = default;
   CameraNoise(const CameraNoise&) = delete;
   CameraNoise& operator=(const CameraNoise&) = delete;
+  CameraNoise(CameraNoise&&) = default;             ///< the fields being drawn move with the stream
+  CameraNoise& operator=(CameraNoise&&) = default;  ///< (a replaced draw is waited for: std::async's future)
   ~CameraNoise() { reset(0); }
   /// The stream from `seed`; fields drawn ahead are dropped.
   void reset(std::uint64_t seed);
@@ -65,7 +67,7 @@ class CameraNoise {
 struct ObstacleState {
   perception::ObstacleMap map;
   std::vector<grasp::SelfFilter> self_filters;   ///< one per robot (RobotsInView order)
-  std::unique_ptr<CameraNoise> noise;            ///< the detection camera's noise for these frames
+  CameraNoise noise;                             ///< the detection camera's noise for these frames
   double next_s = 0.0;                           ///< the detection camera's next frame
   std::vector<grasp::Cuboid> cuboids;            ///< the map as the controllers see it
   std::uint64_t frames = 0;                      ///< detection frames read
