@@ -661,14 +661,18 @@ std::vector<SelfFilter::Bound> SelfFilter::bounds() const {
 bool SelfFilter::contains(const Eigen::Vector3d& p_world) const {
   if (!box_.contains(p_world)) return false;
   for (std::size_t i = 0; i < poses_.size(); ++i) {
-    if (near(i, p_world)) return true;
+    if (near_in_box(i, p_world)) return true;
   }
   return false;
 }
 
 bool SelfFilter::near(std::size_t shape, const Eigen::Vector3d& p_world) const {
+  return box_.contains(p_world) && near_in_box(shape, p_world);
+}
+
+bool SelfFilter::near_in_box(std::size_t shape, const Eigen::Vector3d& p_world) const {
   if ((p_world - poses_[shape].translation()).squaredNorm() > bound_m_[shape] * bound_m_[shape]) return false;
-  return box_.contains(p_world) && near_shape_local(model_->shapes()[shape], inverses_[shape] * p_world, padding_m_);
+  return near_shape_local(model_->shapes()[shape], inverses_[shape] * p_world, padding_m_);
 }
 
 }  // namespace thorgrasp::grasp

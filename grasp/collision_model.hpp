@@ -111,6 +111,9 @@ class SelfFilter {
   std::vector<Bound> bounds() const;
 
  private:
+  /// near() for a point already known to lie in box_.
+  bool near_in_box(std::size_t shape, const Eigen::Vector3d& p_world) const;
+
   const CollisionModel* model_;
   double padding_m_;
   std::vector<double> bound_m_;               ///< per shape: radius of a sphere about its origin holding it, padded
