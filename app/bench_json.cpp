@@ -170,7 +170,7 @@ int run_bench_json(const fs::path& scene_file, const fs::path& out_file, int rep
 
   // Registration: the project's G-ICP against PCL's on the same clouds
   progress("registration");
-  result["registration"] = registration_comparison(20);
+  result["registration"] = registration_comparison(30, 3);
 
   // Tracking: THOR + G-ICP against the particle filter on the same rendered frames (4 s: the push starts at 2 s)
   progress("track-eval thor-gicp,particle (4 s)");

@@ -4,8 +4,10 @@
 #include <benchmark/benchmark.h>
 
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <memory>
 #include <numbers>
 #include <random>
 
@@ -55,20 +57,29 @@ PointCloud box_view(const Pose& T_world_object, const Eigen::Vector3d& eye_world
   return world;
 }
 
-// The tracking problem of the benchmarks: a template seen at the last pose and a view after the
-// box turned 5 degrees and moved 1 cm, both sampled with noise and voxel-filtered (~1.25k points)
+// A tracking problem of the benchmarks: a template seen at the last pose and a view after the
+// box turned 5 degrees about a random axis and moved 1 cm in a random direction, both sampled with
+// their own noise and voxel-filtered (~1.25k points); `seed` draws the motion and the noise
 struct BoxPair {
   PointCloud template_object;
   PointCloud observed_world;
   Pose T_world_true;
   Pose guess;
 };
-BoxPair box_pair() {
-  std::mt19937_64 rng(1);
+BoxPair box_pair(std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> gauss(0.0, 1.0);
+  const auto random_direction = [&] {
+    Eigen::Vector3d d;
+    do d = Eigen::Vector3d(gauss(rng), gauss(rng), gauss(rng));
+    while (d.norm() < 1e-6);
+    return Eigen::Vector3d(d.normalized());
+  };
   BoxPair pair;
   pair.guess = Eigen::Translation3d(0.45, -0.1, 0.78) * Eigen::AngleAxisd(30.0 * kDeg, Eigen::Vector3d::UnitZ());
-  pair.T_world_true = Eigen::Translation3d(0.006, -0.008, 0.0) * pair.guess *
-                      Eigen::AngleAxisd(5.0 * kDeg, Eigen::Vector3d(1.0, 2.0, 0.5).normalized());
+  const Eigen::Vector3d moved_m = 0.01 * random_direction();
+  const Eigen::Vector3d axis = random_direction();
+  pair.T_world_true = Eigen::Translation3d(moved_m) * pair.guess * Eigen::AngleAxisd(5.0 * kDeg, axis);
   const Eigen::Vector3d eye_world = pair.guess * Eigen::Vector3d(0.45, 0.3, 0.4);
   for (const Eigen::Vector3d& p : perception::voxel_filter(box_view(pair.guess, eye_world, kSpacingM, kNoiseM, rng), kLeafM)) {
     pair.template_object.push_back(pair.guess.inverse() * p);
@@ -79,7 +90,7 @@ BoxPair box_pair() {
 
 // One backend aligning the pair; counters: GICP iterations, errors against the truth, cloud sizes
 void bench_backend(benchmark::State& state, std::unique_ptr<perception::Registration> registration) {
-  const BoxPair pair = box_pair();
+  const BoxPair pair = box_pair(1);
   registration->set_template(pair.template_object);
   perception::RegistrationResult result;
   for (auto _ : state) {
@@ -96,33 +107,55 @@ void bench_backend(benchmark::State& state, std::unique_ptr<perception::Registra
 
 }  // namespace
 
-nlohmann::json registration_comparison(int repetitions) {
-  const BoxPair pair = box_pair();
-  nlohmann::json out;
-  const auto measure = [&](const char* name, std::unique_ptr<perception::Registration> registration) {
-    registration->set_template(pair.template_object);
-    std::vector<double> ms;
+nlohmann::json registration_comparison(int pairs, int repetitions) {
+  // Every backend on the same pairs (seeds 1..pairs): each pair aligned `repetitions` times, the
+  // time of each alignment and the error of the last kept
+  struct Figures {
+    std::vector<double> ms, iterations, error_mm, error_deg;
+  };
+  Figures fast, pcl;
+  std::size_t points = 0, template_points = 0;
+  const auto measure = [&](Figures& f, perception::Registration& registration, const BoxPair& pair) {
+    registration.set_template(pair.template_object);
     perception::RegistrationResult result;
     for (int r = 0; r < repetitions; ++r) {
       const auto start = std::chrono::steady_clock::now();
-      result = registration->align(pair.observed_world, pair.guess);
-      ms.push_back(ms_since(start));
+      result = registration.align(pair.observed_world, pair.guess);
+      f.ms.push_back(ms_since(start));
     }
-    out[name] = {{"ms_median", percentile(ms, 0.5)},
-                 {"iterations", result.iterations},
-                 {"error_mm", 1e3 * (result.T_world_template.translation() - pair.T_world_true.translation()).norm()},
-                 {"error_deg", perception::rotation_angle_rad(result.T_world_template.linear(), pair.T_world_true.linear()) / kDeg}};
+    f.iterations.push_back(result.iterations);
+    f.error_mm.push_back(1e3 * (result.T_world_template.translation() - pair.T_world_true.translation()).norm());
+    f.error_deg.push_back(perception::rotation_angle_rad(result.T_world_template.linear(), pair.T_world_true.linear()) / kDeg);
   };
-  measure("fast_gicp", perception::make_fast_gicp());
-  measure("pcl_gicp", perception::make_pcl_gicp());
-  out["points"] = pair.observed_world.size();
-  out["template_points"] = pair.template_object.size();
+  const std::unique_ptr<perception::Registration> ours = perception::make_fast_gicp();
+  const std::unique_ptr<perception::Registration> reference = perception::make_pcl_gicp();
+  for (int i = 0; i < pairs; ++i) {
+    const BoxPair pair = box_pair(static_cast<std::uint64_t>(i) + 1);
+    points += pair.observed_world.size();
+    template_points += pair.template_object.size();
+    measure(fast, *ours, pair);
+    measure(pcl, *reference, pair);
+  }
+  const auto figures = [](const Figures& f) {
+    return nlohmann::json{{"ms_median", percentile(f.ms, 0.5)},
+                          {"iterations_median", percentile(f.iterations, 0.5)},
+                          {"error_mm", percentile(f.error_mm, 0.5)},
+                          {"error_mm_p95", percentile(f.error_mm, 0.95)},
+                          {"error_deg", percentile(f.error_deg, 0.5)},
+                          {"error_deg_p95", percentile(f.error_deg, 0.95)}};
+  };
+  nlohmann::json out;
+  out["fast_gicp"] = figures(fast);
+  out["pcl_gicp"] = figures(pcl);
+  out["pairs"] = pairs;
+  out["points_mean"] = static_cast<double>(points) / std::max(pairs, 1);
+  out["template_points_mean"] = static_cast<double>(template_points) / std::max(pairs, 1);
   out["speedup"] = out["pcl_gicp"]["ms_median"].get<double>() / out["fast_gicp"]["ms_median"].get<double>();
   return out;
 }
 
 void register_registration_benchmarks() {
-  // The two G-ICP backends on the same ~1.2k-point box view pair (5 deg + 1 cm off)
+  // The two G-ICP backends on the same ~1.2k-point box view pair (5 deg + 1 cm off, seed 1)
   benchmark::RegisterBenchmark("registration/fast_gicp", [](benchmark::State& state) {
     bench_backend(state, perception::make_fast_gicp());
   })->Unit(benchmark::kMillisecond);

@@ -10,6 +10,10 @@ set(THORGRASP_UNIT_TESTS
     camera_noise_test scene_test scene_regressions_test features_test thor_memory_test siamese_tracker_test
     registration_test target_mask_test detection_test obstacle_map_test particle_tracker_test thor_gicp_tracker_test)
 add_custom_target(unit_tests)
+# Tests that drive a real-time window with xdotool on a virtual display: run alone (RUN_SERIAL). Two
+# such viewers, or one beside a test running episodes on both cores, starve each other, and an X
+# request of the script then fails (about one run in three of `ctest -j2` on the 2-core machine).
+set(THORGRASP_SERIAL_TESTS view_window_test)
 
 # thorgrasp_add_test(<name> <source> <libraries...>): one GoogleTest executable registered with ctest.
 function(thorgrasp_add_test name source)
@@ -24,7 +28,11 @@ function(thorgrasp_add_test name source)
   if(TARGET thorgrasp)
     target_compile_definitions(${name} PRIVATE THORGRASP_BINARY="$<TARGET_FILE:thorgrasp>")
   endif()
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 LABELS "${labels}")
+  set(serial FALSE)
+  if(name IN_LIST THORGRASP_SERIAL_TESTS)
+    set(serial TRUE)
+  endif()
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 RUN_SERIAL ${serial} LABELS "${labels}")
 endfunction()
 
 thorgrasp_add_test(robot_model_test grasp/robot_model_test.cpp thorgrasp_grasp)

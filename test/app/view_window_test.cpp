@@ -210,7 +210,7 @@ TEST_F(ViewWindow, DraggingTheCanWithTheMouseMovesItAndTheRobotFollows) {
     return std::string(std::istreambuf_iterator<char>(in), {});
   };
   ASSERT_FALSE(viewer.wait(0.0).has_value()) << "the viewer quit before Esc; its stderr:\n" << viewer_stderr();
-  ASSERT_EQ(xdotool(display, "key --window " + window + " Escape"), 0);
+  ASSERT_EQ(xdotool(display, "key --window " + window + " Escape"), 0) << "the viewer's stderr:\n" << viewer_stderr();
   const std::optional<int> code = viewer.wait(30.0);
   ASSERT_TRUE(code.has_value()) << "the viewer did not quit on Esc";
   EXPECT_EQ(*code, 0) << viewer_stderr();
