@@ -48,16 +48,23 @@ bool way_collides(BacksteppingController& motion, double step_rad, const Eigen::
 
 }  // namespace
 
+double way_to_candidate_rad(const GraspCandidate& candidate, const Eigen::VectorXd& q, double approach_m) {
+  if (candidate.approach_dq_per_m.size() != candidate.q.size()) return (candidate.q - q).norm();
+  const Eigen::VectorXd approach = approach_m * candidate.approach_dq_per_m;
+  return (candidate.q - approach - q).norm() + approach.norm();
+}
+
 int nearest_good_candidate(const std::vector<GraspCandidate>& candidates, int best, const Eigen::VectorXd& q,
-                           double window_m) {
-  const double limit_m = candidates[static_cast<std::size_t>(best)].centre_distance_m + window_m;
+                           double window_m, double approach_m, int min_age) {
+  const GraspCandidate& b = candidates[static_cast<std::size_t>(best)];
+  const double limit_m = b.centre_distance_m + window_m;
   int chosen = best;
-  double chosen_gap = (candidates[static_cast<std::size_t>(best)].q - q).squaredNorm();
+  double chosen_way = b.age >= min_age ? way_to_candidate_rad(b, q, approach_m) : std::numeric_limits<double>::infinity();
   for (int i = 0; i < static_cast<int>(candidates.size()); ++i) {
     const GraspCandidate& c = candidates[static_cast<std::size_t>(i)];
-    if (!c.usable() || c.centre_distance_m > limit_m) continue;
-    const double gap = (c.q - q).squaredNorm();
-    if (gap < chosen_gap) chosen = i, chosen_gap = gap;
+    if (!c.usable() || c.centre_distance_m > limit_m || c.age < min_age) continue;
+    const double way = way_to_candidate_rad(c, q, approach_m);
+    if (way < chosen_way) chosen = i, chosen_way = way;
   }
   return chosen;
 }
@@ -83,15 +90,19 @@ void GraspController::choose_candidate(const GraspObserver& observer, double t_s
                    at(*best).centre_distance_m < at(*approach_.chosen).centre_distance_m - config_.switch_improvement_m) ||
       (!usable(*approach_.chosen) && approach_.unusable_ticks > config_.chosen_patience_ticks / 2)) {
     // Just after a give-up the nearest posture is mostly the given-up grasp again (re-seeded at
-    // the arm): then the best.
-    approach_.chosen = recently_given_up ? *best : nearest_good_candidate(c, *best, q_cmd_, config_.posture_window_m);
+    // the arm, it settles next to it): then the nearest of the settled ones.
+    const int min_age = recently_given_up ? static_cast<int>(std::ceil(config_.observer.alpha_ticks)) : 0;
+    approach_.chosen = nearest_good_candidate(c, *best, q_cmd_, config_.posture_window_m, config_.pregrasp_distance_m,
+                                              min_age);
     approach_.unusable_ticks = 0;
   } else if (phase_ != GraspPhase::PreGrasp && !recently_given_up && usable(*approach_.chosen)) {
     // About as good a grasp in a settled posture much nearer the arm (the arm was dragged away,
     // say): take it, rather than going round to the far posture.
-    const int nearer = nearest_good_candidate(c, *best, q_cmd_, config_.posture_window_m);
+    const double d = config_.pregrasp_distance_m;
+    const int nearer = nearest_good_candidate(c, *best, q_cmd_, config_.posture_window_m, d);
     if (nearer != *approach_.chosen && at(nearer).age >= config_.observer.alpha_ticks &&
-        (at(nearer).q - q_cmd_).norm() < (at(*approach_.chosen).q - q_cmd_).norm() - config_.switch_posture_rad) {
+        way_to_candidate_rad(at(nearer), q_cmd_, d) <
+            way_to_candidate_rad(at(*approach_.chosen), q_cmd_, d) - config_.switch_posture_rad) {
       approach_.chosen = nearer;
       approach_.unusable_ticks = 0;
     }

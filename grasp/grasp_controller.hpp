@@ -77,12 +77,19 @@ struct GraspOutput {
   std::optional<GiveUp> given_up;   ///< a candidate given up this tick
 };
 
+/// The joint-space length of the way from q to the candidate: to its stand-off approach_m back
+/// along the approach axis, then the final approach, both from the linearization at the candidate
+/// (GraspCandidate::approach_dq_per_m). Where the arm is badly conditioned at the grasp the final
+/// approach alone can take radians.
+double way_to_candidate_rad(const GraspCandidate& candidate, const Eigen::VectorXd& q, double approach_m);
+
 /// The candidate to follow when the controller picks a new one: of the usable (feasible and
-/// inside) candidates at most window_m farther from the grasp point than `best`, the one nearest q
-/// in joint space. Another arm posture of about the same grasp can be radians away, and T from
-/// home would send the arm round through home to reach it.
+/// inside) candidates at least `min_age` ticks old and at most window_m farther from the grasp
+/// point than `best`, the one with the shortest way from q (way_to_candidate_rad); `best` when
+/// none is. Another arm posture of about the same grasp can be radians away, and T from home would
+/// send the arm round through home to reach it.
 int nearest_good_candidate(const std::vector<GraspCandidate>& candidates, int best, const Eigen::VectorXd& q,
-                           double window_m);
+                           double window_m, double approach_m, int min_age = 0);
 
 class GraspController;
 /// One control tick of a robot with its observer beside its controller (the sequence above).

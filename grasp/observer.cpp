@@ -308,6 +308,11 @@ void GraspObserver::evaluate(GraspCandidate& c, const TrackedCuboid& object, con
   c.inside = (p_box.cwiseAbs().array() <= 0.5 * object.size_m.array()).all();
   c.centre_distance_m = (grasp_point(object, config_.grasp_height_fraction) - T_tcp.translation()).norm();
   c.home_cost = (c.q - q_home_).squaredNorm();
+  const Eigen::Matrix<double, 6, Eigen::Dynamic> J = kin_.tcp_jacobian();
+  Eigen::Matrix<double, 6, 1> along;
+  along << approach_axis(T_tcp), Eigen::Vector3d::Zero();
+  const Eigen::Matrix<double, 6, 6> JJt = J * J.transpose() + 1e-9 * Eigen::Matrix<double, 6, 6>::Identity();
+  c.approach_dq_per_m = J.transpose() * JJt.ldlt().solve(along);
 
   // The cuboid axis the closing direction is aligned with, and whether the gripper spans it.
   const Eigen::Vector3d e_close = closing_axis(T_tcp);

@@ -62,6 +62,10 @@ struct GraspCandidate {
   double min_distance_m = 0.0;       ///< nearest robot shape to the object, table, obstacles or other robots
   bool clear = false;                ///< every distance clears the backstepping motion's margin
   bool feasible = false;             ///< inside, graspable extent, clear, within limits
+  /// The least-norm joint motion per metre that moves the TCP along its approach axis with its
+  /// orientation held, J^+ [a; 0] at q (rad/m): the final approach near q costs about
+  /// pregrasp distance x its norm in joint space, much more where the arm is badly conditioned.
+  Eigen::VectorXd approach_dq_per_m;
   /// Feasible and TCP inside: the ranking's and the controller's requirement.
   bool usable() const { return feasible && inside; }
 };

@@ -32,14 +32,53 @@ TEST(GraspChoice, ANewChoiceIsTheNearestPostureOfAboutTheBestGrasp) {
                                    candidate(0.025, 0.1),           // nearest, but 2.4 cm worse
                                    candidate(0.002, 0.05, false),   // nearest, infeasible
                                    candidate(0.002, 0.05, true, false)};   // nearest, TCP outside
-  EXPECT_EQ(nearest_good_candidate(c, 0, q, 0.02), 1);
-  EXPECT_EQ(nearest_good_candidate(c, 0, q, 0.03), 2);
+  EXPECT_EQ(nearest_good_candidate(c, 0, q, 0.02, 0.08), 1);
+  EXPECT_EQ(nearest_good_candidate(c, 0, q, 0.03, 0.08), 2);
   // No window: the best, even where a posture of the same quality is nearer.
   c[1].centre_distance_m = 0.0015;
-  EXPECT_EQ(nearest_good_candidate(c, 0, q, 0.0), 0);
+  EXPECT_EQ(nearest_good_candidate(c, 0, q, 0.0, 0.08), 0);
   // The best itself when it is the nearest.
   c[0].q = Eigen::Vector2d(0.01, 0.0);
-  EXPECT_EQ(nearest_good_candidate(c, 0, q, 0.03), 0);
+  EXPECT_EQ(nearest_good_candidate(c, 0, q, 0.03, 0.08), 0);
+}
+
+TEST(GraspChoice, TheWayToACandidateCountsItsFinalApproach) {
+  // Two grasps as good: one 1 rad from the command whose final approach is well conditioned
+  // (2 rad/m), one 0.6 rad away where 8 cm of approach take 20 rad/m x 0.08 m = 1.6 rad.
+  const auto candidate = [](double q0, double rad_per_m) {
+    GraspCandidate c;
+    c.q = Eigen::Vector2d(q0, 0.0);
+    c.approach_dq_per_m = Eigen::Vector2d(0.0, rad_per_m);   // the approach turns the other joint
+    c.centre_distance_m = 0.001, c.feasible = true, c.inside = true;
+    return c;
+  };
+  const Eigen::VectorXd q = Eigen::Vector2d::Zero();
+  const std::vector<GraspCandidate> c = {candidate(0.6, 20.0), candidate(1.0, 2.0)};
+  // To the stand-off (q0, -0.08 r): hypot(q0, 0.08 r), then 0.08 r back.
+  EXPECT_NEAR(way_to_candidate_rad(c[0], q, 0.08), std::hypot(0.6, 1.6) + 1.6, 1e-12);
+  EXPECT_NEAR(way_to_candidate_rad(c[1], q, 0.08), std::hypot(1.0, 0.16) + 0.16, 1e-12);
+  EXPECT_EQ(nearest_good_candidate(c, 0, q, 0.005, 0.08), 1);
+  // Without a final approach the nearer posture is the shorter way.
+  EXPECT_EQ(nearest_good_candidate(c, 1, q, 0.005, 0.0), 0);
+}
+
+TEST(GraspChoice, AMinimumAgeLeavesOutTheYoungCandidates) {
+  // Just after a give-up the re-seeded candidate next to the arm is young: the nearest of the
+  // settled ones is chosen, and the best when none is settled.
+  const auto candidate = [](double q0, int age) {
+    GraspCandidate c;
+    c.q = Eigen::Vector2d(q0, 0.0);
+    c.age = age, c.centre_distance_m = 0.001, c.feasible = true, c.inside = true;
+    return c;
+  };
+  const Eigen::VectorXd q = Eigen::Vector2d::Zero();
+  std::vector<GraspCandidate> c = {candidate(3.0, 300), candidate(0.1, 5), candidate(1.0, 300)};
+  EXPECT_EQ(nearest_good_candidate(c, 0, q, 0.005, 0.08), 1);
+  EXPECT_EQ(nearest_good_candidate(c, 0, q, 0.005, 0.08, 40), 2);
+  c[2].age = 10;
+  EXPECT_EQ(nearest_good_candidate(c, 0, q, 0.005, 0.08, 40), 0);
+  c[0].age = 10;   // the best is the fallback even when it is young itself
+  EXPECT_EQ(nearest_good_candidate(c, 0, q, 0.005, 0.08, 40), 0);
 }
 
 

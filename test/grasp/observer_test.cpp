@@ -69,6 +69,31 @@ TEST(Observer, CandidatesConvergeToFeasibleGraspsOfAStandingBox) {
   EXPECT_GE(feasible, 3);
 }
 
+TEST(Observer, TheApproachRateMovesTheTcpAlongItsApproachAxisWithItsOrientationHeld) {
+  // For every settled candidate: q + h * approach_dq_per_m moves the TCP h along its approach
+  // axis and leaves its orientation (both to second order in h); and it is the least-norm motion,
+  // orthogonal to the Jacobian's null space.
+  const RobotModel model = load_urdf(kPandaUrdf);
+  const ObserverConfig config;
+  const TrackedCuboid box = standing_box(0.5, 0.05, 20.0 * M_PI / 180.0, {0.05, 0.05, 0.15});
+  const GraspObserver observer = settled_observer(model, box, config);
+  Kinematics kin(model, Eigen::Isometry3d::Identity());
+  const double h = 1e-4;   // m
+  for (const GraspCandidate& c : observer.candidates()) {
+    ASSERT_EQ(c.approach_dq_per_m.size(), c.q.size());
+    kin.update(c.q);
+    const Eigen::Isometry3d T0 = kin.tcp_pose();
+    const Eigen::MatrixXd J = kin.tcp_jacobian();
+    kin.update(c.q + h * c.approach_dq_per_m);
+    const Eigen::Isometry3d T1 = kin.tcp_pose();
+    EXPECT_LT((T1.translation() - T0.translation() - h * T0.linear().col(2)).norm(), 1e-3 * h);
+    EXPECT_LT(Eigen::AngleAxisd(T0.linear().transpose() * T1.linear()).angle(), 1e-2 * h);   // rad; held to first order
+    // Least norm: J^+ v lies in the row space of J.
+    const Eigen::MatrixXd P = J.transpose() * (J * J.transpose()).inverse() * J;
+    EXPECT_LT((P * c.approach_dq_per_m - c.approach_dq_per_m).norm(), 1e-6 * c.approach_dq_per_m.norm());
+  }
+}
+
 // A settled feasible candidate that is infeasible for a few ticks (the tracked box too wide to grasp
 // for 3 ticks, as a noisy fit at a limit flickers) is kept through the lapse and feasible again after
 // it; one infeasible for reseed_infeasible_ticks in a row is re-seeded. With 1 (re-seeding at the
