@@ -389,6 +389,13 @@ Pose ThorGicpTracker::hold_free_directions(const RgbdFrame& frame, const PointCl
   const Pose T_cam_world = camera.T_world_cam.inverse();
   const std::vector<int> visible = visible_points(template_object_, T, camera);
   std::vector<Eigen::Vector3d> points, normals;
+  // The part of `points` where the camera measured a depth: the hold below compares its centroid
+  // with the observation's. Where there is no depth (a hole, a dropout, the robot's own pixels
+  // taken out by the self-filter) the observation has no points either, and a centroid over the
+  // whole visible part would reach there: with the hand in front of a box's top, the hold pulled
+  // the box down its sides 3-10 mm a frame until it reached into the table and the fit was lost.
+  Eigen::Vector3d seen_sum = Eigen::Vector3d::Zero();
+  int seen = 0;
   int hidden = 0;
   for (const int i : visible) {
     const Eigen::Vector3d p_world = T * template_object_[static_cast<std::size_t>(i)];
@@ -403,6 +410,7 @@ Pose ThorGicpTracker::hold_free_directions(const RgbdFrame& frame, const PointCl
     }
     points.push_back(p_world);
     normals.push_back(T.linear() * template_normals_[static_cast<std::size_t>(i)]);
+    if (z > 0.0f) seen_sum += p_world, ++seen;
   }
   if (static_cast<int>(points.size()) < config_.min_points) return T;
   const double count = static_cast<double>(points.size());
@@ -410,7 +418,7 @@ Pose ThorGicpTracker::hold_free_directions(const RgbdFrame& frame, const PointCl
   for (const Eigen::Vector3d& p : points) centroid += p;
   centroid /= count;
 
-  // Free translations: directions v with a small mean (n . v)^2. Along each, the visible part's
+  // Free translations: directions v with a small mean (n . v)^2. Along each, the seen part's
   // centroid is moved onto the observation's (bounded); not while the object is partly hidden,
   // because then the visible part is a biased piece of it.
   Eigen::Matrix3d H_translation = Eigen::Matrix3d::Zero();
@@ -427,8 +435,8 @@ Pose ThorGicpTracker::hold_free_directions(const RgbdFrame& frame, const PointCl
     if (translations.eigenvalues()[k] >= config_.free_direction_eigenvalue) continue;
     const Eigen::Vector3d direction = translations.eigenvectors().col(k);
     free_translations.push_back(direction);
-    if (partly_hidden) continue;
-    const double offset = direction.dot(observed_centroid - centroid);
+    if (partly_hidden || seen < config_.min_points) continue;
+    const double offset = direction.dot(observed_centroid - seen_sum / static_cast<double>(seen));
     held.translation() += std::clamp(offset, -config_.max_free_shift_m, config_.max_free_shift_m) * direction;
   }
 

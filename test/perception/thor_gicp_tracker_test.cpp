@@ -6,6 +6,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <fstream>
+#include <nlohmann/json.hpp>
 
 #include "app/scene.hpp"
 #include "perception/detection.hpp"
@@ -271,6 +273,54 @@ TEST(ThorGicpTracker, ATurnThatTheSurfaceDoesNotShowIsNotCarriedOnByThePredictio
   };
   EXPECT_LT(spin_per_frame(ThorGicpConfig{}.unchecked_turn_eigenvalue), 1.0 * M_PI / 180.0);
   EXPECT_GT(spin_per_frame(0.0), 10.0 * M_PI / 180.0);
+}
+
+// The Pringles can seen from the side at its own height (the lid out of view), so that its side
+// surface leaves the move along its axis free and the hold of free directions keeps it: the
+// visible template's centroid is put on the observation's. Every frame the depth of the can's
+// upper half is taken out, as the self-filter takes out the pixels of a hand in front of it
+// (depth 0: no measurement, not a nearer surface). Those template points are not seen; counted
+// as visible they would put the template's centroid above the observation's, and the hold would
+// sink the estimate up to max_free_shift_m (1 cm) a frame until the box reached into the table.
+TEST(ThorGicpTracker, PixelsWithoutDepthAreNeitherSeenNorHiddenForTheHoldOfFreeDirections) {
+  const std::filesystem::path file = kScenes / "pringles_push.json";
+  std::ifstream in(file);
+  nlohmann::json j = nlohmann::json::parse(in);
+  for (nlohmann::json& camera : j.at("cameras")) {
+    if (camera.at("role") != "tracking") continue;
+    camera["look_at"]["eye"] = {0.5, -0.75, 0.115};
+    camera["look_at"]["target"] = {0.5, 0.0, 0.115};
+  }
+  const app::Scene scene = app::parse_scene(j.dump(), file);
+  physics::World world(scene);
+  physics::Renderer renderer;
+  physics::WorldView view(renderer, world);
+  const physics::CameraSpec& camera = *scene.camera_with_role(physics::CameraSpec::Role::Tracking);
+  const DetectedObject object = detect(scene, world, view);
+  ThorGicpTracker tracker(scene.tracker.thor_gicp);
+  std::mt19937_64 rng(1);
+  const double centre_z = world.object_pose(0).translation().z();
+  double worst_m = 0.0;
+  for (int frame = 0; frame < 10; ++frame) {
+    for (int step = 0; step < 8; ++step) world.step();  // the push starts at 2 s
+    physics::RenderOutput out = view.render(camera, world, rng);
+    if (frame == 0) {
+      tracker.initialize(out.frame, object);
+      continue;
+    }
+    // Out with every return above the can's centre (the can's upper half, and the far background)
+    cv::Mat& depth = out.frame.depth_m;
+    for (int v = 0; v < depth.rows; ++v) {
+      for (int u = 0; u < depth.cols; ++u) {
+        float& z = depth.at<float>(v, u);
+        if (z > 0.0f && out.frame.camera.back_project_world(u, v, z).z() > centre_z) z = 0.0f;
+      }
+    }
+    const TrackResult r = tracker.track(out.frame, std::nullopt);
+    EXPECT_FALSE(r.lost) << "frame " << frame;
+    worst_m = std::max(worst_m, std::abs(r.T_world_object.translation().z() - object.T_world_box.translation().z()));
+  }
+  EXPECT_LT(worst_m, 0.004);
 }
 
 TEST(ThorGicpTracker, APredictionOutsideTheImageIsAnUntrustedFrameNotAnError) {
