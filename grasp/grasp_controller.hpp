@@ -80,7 +80,8 @@ struct GraspOutput {
 /// The joint-space length of the way from q to the candidate: to its stand-off approach_m back
 /// along the approach axis, then the final approach, both from the linearization at the candidate
 /// (GraspCandidate::approach_dq_per_m). Where the arm is badly conditioned at the grasp the final
-/// approach alone can take radians.
+/// approach alone can take radians. A candidate without that linearization (never evaluated) counts
+/// its joint-space distance alone.
 double way_to_candidate_rad(const GraspCandidate& candidate, const Eigen::VectorXd& q, double approach_m);
 
 /// The candidate to follow when the controller picks a new one: of the usable (feasible and

@@ -428,6 +428,8 @@ Pose ThorGicpTracker::hold_free_directions(const RgbdFrame& frame, const PointCl
   for (const Eigen::Vector3d& p : observed) observed_centroid += p;
   observed_centroid /= static_cast<double>(observed.size());
   const bool partly_hidden = hidden > config_.max_hidden_for_free_hold * static_cast<double>(visible.size());
+  const bool hold = !partly_hidden && seen >= config_.min_points;
+  const Eigen::Vector3d seen_centroid = hold ? Eigen::Vector3d(seen_sum / static_cast<double>(seen)) : Eigen::Vector3d::Zero();
   Pose held = T;
   std::vector<Eigen::Vector3d> free_translations;
   const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> translations(H_translation);
@@ -435,8 +437,8 @@ Pose ThorGicpTracker::hold_free_directions(const RgbdFrame& frame, const PointCl
     if (translations.eigenvalues()[k] >= config_.free_direction_eigenvalue) continue;
     const Eigen::Vector3d direction = translations.eigenvectors().col(k);
     free_translations.push_back(direction);
-    if (partly_hidden || seen < config_.min_points) continue;
-    const double offset = direction.dot(observed_centroid - seen_sum / static_cast<double>(seen));
+    if (!hold) continue;
+    const double offset = direction.dot(observed_centroid - seen_centroid);
     held.translation() += std::clamp(offset, -config_.max_free_shift_m, config_.max_free_shift_m) * direction;
   }
 
