@@ -105,8 +105,19 @@ Eigen::Vector3d position(const json& pose) {
   return {pose["position"][0].get<double>(), pose["position"][1].get<double>(), pose["position"][2].get<double>()};
 }
 
+// Runs xdotool; its exit code. What it printed is kept in xdotool_said() for a failure message.
+std::string& xdotool_said() {
+  static std::string said;
+  return said;
+}
 int xdotool(const std::string& display, const std::string& args) {
-  return std::system(("DISPLAY=" + display + " xdotool " + args + " > /dev/null 2>&1").c_str());
+  FILE* pipe = popen(("DISPLAY=" + display + " xdotool " + args + " 2>&1").c_str(), "r");
+  if (!pipe) return -1;
+  std::string out;
+  char buffer[256];
+  while (std::fgets(buffer, sizeof buffer, pipe)) out += buffer;
+  xdotool_said() = "xdotool " + args + ": " + out;
+  return pclose(pipe);
 }
 
 std::string xdotool_output(const std::string& display, const std::string& args) {
@@ -210,7 +221,15 @@ TEST_F(ViewWindow, DraggingTheCanWithTheMouseMovesItAndTheRobotFollows) {
     return std::string(std::istreambuf_iterator<char>(in), {});
   };
   ASSERT_FALSE(viewer.wait(0.0).has_value()) << "the viewer quit before Esc; its stderr:\n" << viewer_stderr();
-  ASSERT_EQ(xdotool(display, "key --window " + window + " Escape"), 0) << "the viewer's stderr:\n" << viewer_stderr();
+  // Only the press: the viewer quits on it and destroys its window, so that a key release sent
+  // after it (as `xdotool key` does) may find no window and fail with BadWindow.
+  if (xdotool(display, "keydown --window " + window + " Escape") != 0) {
+    const std::string said = xdotool_said();
+    const std::optional<int> gone = viewer.wait(2.0);
+    FAIL() << said << "\nthe viewer " << (gone ? "exited with " + std::to_string(*gone) : std::string("is running"))
+           << "; windows named thorgrasp view: " << xdotool_output(display, "search --name \"thorgrasp view\"")
+           << "\nits stderr:\n" << viewer_stderr();
+  }
   const std::optional<int> code = viewer.wait(30.0);
   ASSERT_TRUE(code.has_value()) << "the viewer did not quit on Esc";
   EXPECT_EQ(*code, 0) << viewer_stderr();
@@ -258,7 +277,8 @@ TEST_F(ViewWindow, DraggingTheCanWithTheMouseMovesItAndTheRobotFollows) {
     } else if (t <= end_s + 0.5) {
       can_during.push_back(position(line["objects"][0]));
     }
-    if (t > end_s + 0.5 && robot.contains("followed")) followed_after = position(robot["followed"]["tcp"]);
+    // The last candidate followed after the release: a can the pull tipped over may be lost later.
+    if (t > end_s && robot.contains("followed")) followed_after = position(robot["followed"]["tcp"]);
   }
   ASSERT_TRUE(can_before && !can_during.empty());
   // The can trails the mouse by the spring's stretch, at most its force bound over its stiffness
@@ -269,7 +289,9 @@ TEST_F(ViewWindow, DraggingTheCanWithTheMouseMovesItAndTheRobotFollows) {
   double travel_m = 0.0;
   for (const Eigen::Vector3d& p : can_during) travel_m = std::max(travel_m, (p - *can_before).head<2>().norm());
   EXPECT_GT(travel_m, drag_m - max_trail_m - 0.01) << "the can did not follow the mouse";
-  ASSERT_TRUE(followed_before && followed_after) << "no followed grasp candidate before and after the drag";
+  ASSERT_TRUE(followed_before.has_value()) << "no followed grasp candidate before the drag (at " << start_s << " s)";
+  ASSERT_TRUE(followed_after.has_value()) << "no followed grasp candidate after the drag (ended at " << end_s << " s; log to "
+                                          << log.back()["t"].get<double>() << " s)";
   EXPECT_GT((*followed_after - *followed_before).norm(), 0.05) << "the followed candidate did not move with the can";
 
   // The input latency was measured (it is reported, not asserted: a timed figure).
@@ -323,7 +345,7 @@ TEST_F(ViewWindow, AReplayShowsTheLoggedFramesAndScrubsWithTheKeysAndTheBar) {
     EXPECT_EQ(final_status["objects"][0]["position"], line["objects"][0]["position"]);
   }
   EXPECT_TRUE(found) << "no logged frame at t = " << t;
-  xdotool(display_, "key --window " + window + " Escape");
+  xdotool(display_, "keydown --window " + window + " Escape");  // the press only, as above
   const std::optional<int> code = viewer.wait(30.0);
   ASSERT_TRUE(code.has_value());
   EXPECT_EQ(*code, 0);
