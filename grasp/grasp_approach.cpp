@@ -180,13 +180,21 @@ void GraspController::approach(const GraspInput& in, const GraspObserver& observ
                      t - lost_since_s_ < config_.blind_final_approach_s && object_was_still();
   if (!in.object && !blind) {
     approach_.contact_since_s = -1.0;
-    if (t - lost_since_s_ > config_.lost_timeout_s) {
-      failure_ = GraspFailure::TrackingLost;
-      enter(GraspPhase::Failed, t);
-    }
     // Hold still until the tracker has the object again; if that takes long, the hand itself
     // may hide the object from the camera: back off slowly towards home.
-    if (t - lost_since_s_ > config_.lost_backoff_s) {
+    const double lost_s = t - lost_since_s_;
+    if (lost_s > config_.lost_timeout_s) {
+      // Lost this long: what was chosen is stale. Forget it (a retry, once per loss) and go home
+      // at the arm's speed, where the hand hides nothing from the cameras, to wait until the tracker
+      // has the object again (its re-detection may take seconds: a tipped-over can, a person's hand
+      // beside it).
+      if (lost_retried_s_ != lost_since_s_) {
+        lost_retried_s_ = lost_since_s_;
+        retry(GraspFailure::TrackingLost, t);
+        if (phase_ == GraspPhase::Failed) return;
+      }
+      q_cmd_ = motion_.limited_step(q_cmd_, q_home_, dt_s);
+    } else if (lost_s > config_.lost_backoff_s) {
       q_cmd_ = tcp_speed_limited(motion_.limited_step(q_cmd_, q_home_, dt_s), config_.pregrasp_speed_mps, dt_s);
     }
     return;

@@ -131,7 +131,7 @@ struct GraspConfig {
   double slip_width_m = 0.01;              ///< fingers closing this much further after the grasp: slipped
   double drop_distance_m = 0.04;           ///< tracked object this far from the kinematic-map pose: dropped
   double disturbance_rad = 0.08;           ///< measured q this far from the command (any joint): the arm is being moved
-  double lost_timeout_s = 4.0;             ///< tracking lost this long: failure tracking_lost
+  double lost_timeout_s = 4.0;             ///< lost this long while approaching: a retry (tracking_lost), the arm waits at home for the object
   double lost_backoff_s = 1.0;             ///< lost this long while approaching: back off towards home (the hand may be what hides the object)
   double blind_final_approach_s = 1.0;     ///< lost during pre-grasp, the object still before: the final approach goes on this long; 0: freeze
   double still_window_s = 0.5;             ///< the object counts as still when it moved less than retarget_m over this long

@@ -42,7 +42,6 @@ const char* failure_name(GraspFailure failure) {
     case GraspFailure::Collision: return "collision";
     case GraspFailure::Missed: return "missed";
     case GraspFailure::Dropped: return "dropped";
-    case GraspFailure::Disturbed: return "disturbed";
     case GraspFailure::OffGoal: return "off_goal";
     case GraspFailure::Timeout: return "timeout";
   }
@@ -137,8 +136,18 @@ std::optional<TrackedCuboid> GraspController::sense(const GraspInput& in, double
   // The arm is being moved by someone: comply (take the measured configuration as the command).
   const bool disturbed = (in.q - q_cmd_).cwiseAbs().maxCoeff() > config_.disturbance_rad;
   if (disturbed) q_cmd_ = in.q;
-  if (disturbed && (phase_ == GraspPhase::Close || phase_ == GraspPhase::Verify || phase_ == GraspPhase::Lift)) {
-    retry(GraspFailure::Disturbed, t);
+  if (disturbed && (phase_ == GraspPhase::Verify || phase_ == GraspPhase::Lift)) {
+    // Shoved with the fingers closed on the object: keep the grip (opening it drops the object, or
+    // leaves it wedged in the open fingers) and go on raising the hand from where it was left, to
+    // the heights above the grasp it was to reach: the raise takes the hand's measured place and
+    // orientation, its base is the measured TCP height at the grasp (the one the rise test
+    // compares with), and the height reached is where the hand is now. Verify's heights stay those
+    // of the grasp; the slip and drop checks still judge the grip.
+    const double goal_m = phase_ == GraspPhase::Verify ? config_.verify_lift_m : config_.lift_m;
+    kin_.update(in.q);
+    grip_.T_world_tcp = kin_.tcp_pose();
+    grip_.T_world_tcp.translation().z() = grip_.tcp_z_m;
+    grip_.lift_height_m = std::clamp(kin_.tcp_pose().translation().z() - grip_.tcp_z_m, 0.0, goal_m);
   }
 
   // Tracking: how long the object has been lost.

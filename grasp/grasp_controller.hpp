@@ -123,6 +123,13 @@ class GraspController {
   GraspPhase phase() const { return phase_; }
   GraspFailure failure() const { return failure_; }           ///< latched failure (Failed phase)
   GraspFailure last_retry_reason() const { return last_retry_reason_; }
+  /// Approaching with the object lost for longer than `lost_timeout_s` at the last tick: the arm
+  /// backs off towards home and waits for the tracker to find the object again. An episode that
+  /// ends so failed `tracking_lost`.
+  bool waiting_for_lost_object() const {
+    return (phase_ == GraspPhase::Approach || phase_ == GraspPhase::PreGrasp) && lost_since_s_ >= 0.0 &&
+           t_s_ - lost_since_s_ > config_.lost_timeout_s;
+  }
   int retries() const { return retries_; }
   int backsteps() const { return motion_.backsteps(); }
   int detours() const { return approach_.detours; }   ///< stalls and way checks that sent T over the object
@@ -194,6 +201,7 @@ class GraspController {
   std::deque<std::pair<double, Eigen::Vector3d>> recent_object_positions_;  // (t, position) over still_window_s
   std::optional<TrackedCuboid> observation_;   // what sense() asked the observer to observe this tick
   double lost_since_s_ = -1.0;
+  double lost_retried_s_ = -1.0;              // lost_since_s_ of the loss that was last retried for its length
   double last_width_m_ = 0.0;
   double finger_speed_mps_ = 0.0;
 

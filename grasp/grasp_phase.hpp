@@ -35,7 +35,7 @@ std::optional<GraspPhase> parse_phase(std::string_view name);
 
 /// Why a grasp did not succeed (the summary's fixed set of reasons).
 /// OffGoal is judged by the app (held at the end, but not where the task wanted it).
-enum class GraspFailure { None, TrackingLost, NoFeasibleGrasp, Collision, Missed, Dropped, Disturbed, OffGoal, Timeout };
+enum class GraspFailure { None, TrackingLost, NoFeasibleGrasp, Collision, Missed, Dropped, OffGoal, Timeout };
 const char* failure_name(GraspFailure failure);
 
 }  // namespace thorgrasp::grasp

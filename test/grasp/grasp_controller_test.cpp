@@ -357,6 +357,144 @@ TEST(GraspController, AnObjectLostBehindTheHandDuringTheFinalApproachIsGraspedWh
   EXPECT_LT(moving.moved_while_lost_m, 1e-9);
 }
 
+// The box is lost on the way to it for longer than lost_timeout_s (tipped over out of the
+// tracker's sight, say), and found again 3 s later, moved. The controller does not give the grasp
+// up: at the timeout it forgets its candidate (a retry, reason tracking_lost), backs off towards
+// home while it waits, and once the box is tracked again it approaches and closes on it.
+TEST(GraspController, AnObjectLostLongerThanTheTimeoutIsWaitedForAndGraspedWhenFoundAgain) {
+  Rig rig;
+  GraspController& controller = rig.controller;
+  const GraspConfig& config = controller.config();
+  const double dt = 1.0 / config.control_rate_hz;
+  GraspInput in;
+  in.environment = table_environment();
+  in.q = home();
+  in.gripper_width_m = 0.08;
+  const TrackedCuboid before = standing_box(0.5, 0.05, 0.3, {0.05, 0.05, 0.15});
+  const TrackedCuboid after = standing_box(0.45, -0.12, -0.4, {0.05, 0.05, 0.15});
+  const double lost_from_s = 2.0, found_at_s = lost_from_s + config.lost_timeout_s + 3.0;
+  double home_distance_at_timeout = -1.0, home_distance_when_found = -1.0;
+  bool waited = false, closed = false;
+  for (int tick = 0; tick < static_cast<int>((found_at_s + 8.0) / dt) && !closed; ++tick) {
+    in.t_s = tick * dt;
+    in.object = in.t_s < lost_from_s ? std::optional<TrackedCuboid>(before)
+                : in.t_s < found_at_s ? std::nullopt : std::optional<TrackedCuboid>(after);
+    const GraspOutput out = grasp_tick(controller, rig.observer, in, dt);
+    ASSERT_NE(out.phase, GraspPhase::Failed) << "at " << in.t_s << " s";
+    in.q = out.q_target;
+    const double to_home = (out.q_target - home()).norm();
+    if (in.t_s < found_at_s && controller.waiting_for_lost_object()) {
+      if (!waited) home_distance_at_timeout = to_home;
+      waited = true;
+      home_distance_when_found = to_home;
+    }
+    if (in.t_s > lost_from_s + config.lost_timeout_s + dt && in.t_s < found_at_s) {
+      EXPECT_TRUE(controller.waiting_for_lost_object());
+    }
+    if (in.t_s >= found_at_s) {
+      EXPECT_FALSE(controller.waiting_for_lost_object());
+    }
+    closed = out.phase == GraspPhase::Close;
+  }
+  EXPECT_TRUE(waited);
+  EXPECT_EQ(controller.retries(), 1);
+  EXPECT_EQ(controller.last_retry_reason(), GraspFailure::TrackingLost);
+  EXPECT_LT(home_distance_when_found, home_distance_at_timeout - 0.1) << "the arm did not back off towards home: " << home_distance_at_timeout << " rad from it at the timeout, " << home_distance_when_found << " rad when found";
+  ASSERT_TRUE(closed) << "no grasp of the box found again";
+  Kinematics kin(rig.model);
+  kin.update(in.q);
+  // The fingers closed about the box found again: the TCP inside it (1 cm slack across).
+  const Eigen::Vector3d tcp_in_box = after.T_world_box.inverse() * kin.tcp_pose().translation();
+  EXPECT_LT(tcp_in_box.head<2>().cwiseAbs().maxCoeff(), 0.025 + 0.01) << tcp_in_box.transpose();
+  EXPECT_LT(std::abs(tcp_in_box.z()), 0.075) << tcp_in_box.transpose();
+}
+
+// A person shoves the arm while the fingers close on a box or lift it: the base joint turned
+// 0.2 rad in one tick (halfway through the close, or halfway up), the box moving with the hand.
+struct ShoveOutcome {
+  bool shoved = false, held = false;
+  int retries = 0;
+  bool fingers_closed_throughout = true;  // the gripper commanded closed from the shove on
+  double grasp_z_m = 0.0;                 // the TCP's height when the close ended
+  Eigen::Vector3d shoved_tcp = Eigen::Vector3d::Zero(), final_tcp = Eigen::Vector3d::Zero();
+};
+
+ShoveOutcome shove_during(GraspPhase when) {
+  Rig rig;
+  GraspController& controller = rig.controller;
+  const GraspConfig& config = controller.config();
+  const double dt = 1.0 / config.control_rate_hz;
+  Kinematics kin(rig.model);
+  GraspInput in;
+  in.environment = table_environment();
+  in.object = standing_box(0.5, 0.05, 0.3, {0.05, 0.05, 0.15});
+  in.q = home();
+  in.gripper_width_m = 0.08;
+  std::optional<Eigen::Isometry3d> T_tcp_box;  // the box in the hand, from the shove or the end of the close on
+  ShoveOutcome run;
+  bool verified = false;
+  for (int tick = 0; tick < static_cast<int>(20.0 / dt) && !run.held; ++tick) {
+    in.t_s = tick * dt;
+    if (T_tcp_box) {
+      kin.update(in.q);
+      in.object->T_world_box = kin.tcp_pose() * *T_tcp_box;
+    }
+    const GraspOutput out = grasp_tick(controller, rig.observer, in, dt);
+    if (out.phase == GraspPhase::Close) {  // force-limited fingers stop on the box's 5 cm
+      in.gripper_width_m = std::max(0.05, in.gripper_width_m - 0.1 * dt);
+    }
+    if (!verified && out.phase == GraspPhase::Verify) {
+      verified = true;
+      kin.update(in.q);
+      if (!T_tcp_box) T_tcp_box = kin.tcp_pose().inverse() * in.object->T_world_box;
+      run.grasp_z_m = kin.tcp_pose().translation().z();
+    }
+    if (run.shoved) run.fingers_closed_throughout = run.fingers_closed_throughout && out.gripper_width_m == config.gripper_closed_m;
+    in.q = out.q_target;
+    kin.update(in.q);
+    const bool halfway = when == GraspPhase::Close ? in.gripper_width_m < 0.065
+                                                   : kin.tcp_pose().translation().z() > run.grasp_z_m + 0.5 * config.lift_m;
+    if (!run.shoved && out.phase == when && halfway) {
+      run.shoved = true;
+      if (!T_tcp_box) T_tcp_box = kin.tcp_pose().inverse() * in.object->T_world_box;
+      in.q[0] += 0.2;
+      kin.update(in.q);
+      run.shoved_tcp = kin.tcp_pose().translation();
+    }
+    run.held = out.phase == GraspPhase::Hold;
+  }
+  run.retries = controller.retries();
+  kin.update(in.q);
+  run.final_tcp = kin.tcp_pose().translation();
+  return run;
+}
+
+// The controller complies and keeps the grip: no retry, the fingers stay commanded closed, and the
+// lift goes on from where the hand was left, to lift_m above the grasp's height.
+TEST(GraspController, AShoveDuringTheLiftKeepsTheGripAndTheLiftGoesOnFromWhereTheHandWasLeft) {
+  const GraspConfig config;
+  const ShoveOutcome run = shove_during(GraspPhase::Lift);
+  ASSERT_TRUE(run.shoved);
+  ASSERT_TRUE(run.held);
+  EXPECT_EQ(run.retries, 0);
+  EXPECT_TRUE(run.fingers_closed_throughout);
+  EXPECT_NEAR(run.final_tcp.z(), run.grasp_z_m + config.lift_m, 0.01);
+  EXPECT_LT((run.final_tcp - run.shoved_tcp).head<2>().norm(), 0.01) << "the hand did not stay where the shove left it";
+}
+
+// Shoved while closing with the box in the hand: the close goes on, verify finds the box risen
+// with the hand, and it is lifted there.
+TEST(GraspController, AShoveDuringTheCloseKeepsClosingAndTheBoxIsLiftedWhereTheHandWasLeft) {
+  const GraspConfig config;
+  const ShoveOutcome run = shove_during(GraspPhase::Close);
+  ASSERT_TRUE(run.shoved);
+  ASSERT_TRUE(run.held);
+  EXPECT_EQ(run.retries, 0);
+  EXPECT_TRUE(run.fingers_closed_throughout);
+  EXPECT_NEAR(run.final_tcp.z(), run.grasp_z_m + config.lift_m, 0.01);
+  EXPECT_LT((run.final_tcp - run.shoved_tcp).head<2>().norm(), 0.01);
+}
+
 // The final approach of a standing box, the arm held up 4 cm short of the grasp (a finger on the
 // object's rim: the measured joints stop following the command). The controller gives that candidate
 // up once the measured TCP has got no nearer for stall_s, and never closes on it.
