@@ -470,10 +470,10 @@ ShoveOutcome shove_during(GraspPhase when) {
 }
 
 // The controller complies and keeps the grip: no retry, the fingers stay commanded closed, and the
-// lift goes on from where the hand was left, to lift_m above the grasp's height.
-TEST(GraspController, AShoveDuringTheLiftKeepsTheGripAndTheLiftGoesOnFromWhereTheHandWasLeft) {
+// box is lifted where the shove left the hand, to lift_m above the grasp's height.
+void expect_the_grip_kept(GraspPhase when) {
   const GraspConfig config;
-  const ShoveOutcome run = shove_during(GraspPhase::Lift);
+  const ShoveOutcome run = shove_during(when);
   ASSERT_TRUE(run.shoved);
   ASSERT_TRUE(run.held);
   EXPECT_EQ(run.retries, 0);
@@ -482,17 +482,14 @@ TEST(GraspController, AShoveDuringTheLiftKeepsTheGripAndTheLiftGoesOnFromWhereTh
   EXPECT_LT((run.final_tcp - run.shoved_tcp).head<2>().norm(), 0.01) << "the hand did not stay where the shove left it";
 }
 
+TEST(GraspController, AShoveDuringTheLiftKeepsTheGripAndTheLiftGoesOnFromWhereTheHandWasLeft) {
+  expect_the_grip_kept(GraspPhase::Lift);
+}
+
 // Shoved while closing with the box in the hand: the close goes on, verify finds the box risen
 // with the hand, and it is lifted there.
 TEST(GraspController, AShoveDuringTheCloseKeepsClosingAndTheBoxIsLiftedWhereTheHandWasLeft) {
-  const GraspConfig config;
-  const ShoveOutcome run = shove_during(GraspPhase::Close);
-  ASSERT_TRUE(run.shoved);
-  ASSERT_TRUE(run.held);
-  EXPECT_EQ(run.retries, 0);
-  EXPECT_TRUE(run.fingers_closed_throughout);
-  EXPECT_NEAR(run.final_tcp.z(), run.grasp_z_m + config.lift_m, 0.01);
-  EXPECT_LT((run.final_tcp - run.shoved_tcp).head<2>().norm(), 0.01);
+  expect_the_grip_kept(GraspPhase::Close);
 }
 
 // The final approach of a standing box, the arm held up 4 cm short of the grasp (a finger on the
