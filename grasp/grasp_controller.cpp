@@ -134,6 +134,7 @@ std::optional<TrackedCuboid> GraspController::sense(const GraspInput& in, double
   }
 
   // The arm is being moved by someone: comply (take the measured configuration as the command).
+  // A close goes on (a hand shoved off the object closes on nothing: a retry `missed`, as any close).
   const bool disturbed = (in.q - q_cmd_).cwiseAbs().maxCoeff() > config_.disturbance_rad;
   if (disturbed) q_cmd_ = in.q;
   if (disturbed && (phase_ == GraspPhase::Verify || phase_ == GraspPhase::Lift)) {
