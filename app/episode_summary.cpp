@@ -194,21 +194,17 @@ json EpisodeMetrics::summary(const Episode& episode, double wall_s) const {
   const double goal_error_m = goals.empty() ? 0.0 : (world.object_pose(m.target).translation() - goals.back().translation()).norm();
   const bool placed = goals.empty() ? lift_m >= scene.success.lift_m : goal_error_m <= scene.success.goal_tolerance_m;
   const bool success = held && *held == m.target && placed && g.phase() == grasp::GraspPhase::Hold;
-  // A robot still waiting at the end for its lost object failed `tracking_lost`.
-  const auto failure_of = [](const grasp::GraspController& c) {
-    if (c.failure() == grasp::GraspFailure::None && c.waiting_for_lost_object()) return grasp::GraspFailure::TrackingLost;
-    return c.failure();
-  };
   grasp::GraspFailure failure = grasp::GraspFailure::None;
   if (!success) {
     // The reason of the robot that failed: the main one, else a partner that failed first (a
-    // hand-over giver that never picked the object up).
+    // hand-over giver that never picked the object up); a robot still waiting at the end for its
+    // lost object failed `tracking_lost`.
     grasp::GraspFailure partner_failure = grasp::GraspFailure::None;
     for (const ControlledRobotState& r : robots) {
-      if (partner_failure == grasp::GraspFailure::None) partner_failure = failure_of(r.controller);
+      if (partner_failure == grasp::GraspFailure::None) partner_failure = r.controller.standing_failure();
     }
-    if (failure_of(g) != grasp::GraspFailure::None) {
-      failure = failure_of(g);
+    if (g.standing_failure() != grasp::GraspFailure::None) {
+      failure = g.standing_failure();
     } else if (partner_failure != grasp::GraspFailure::None) {
       failure = partner_failure;
     } else if (g.phase() == grasp::GraspPhase::Hold) {
@@ -242,7 +238,7 @@ json EpisodeMetrics::summary(const Episode& episode, double wall_s) const {
     summary["robots"].push_back({{"name", scene.robots[m.controlled[i].robot].name},
                                  {"phase", grasp::phase_name(c.phase())},
                                  {"time_to_grasp_s", optional_json(c.time_lifted_s())},
-                                 {"failure", failure_json(failure_of(c))},
+                                 {"failure", failure_json(c.standing_failure())},
                                  {"retries", c.retries()},
                                  {"backsteps", c.backsteps()},
                                  {"detours", c.detours()},

@@ -64,7 +64,7 @@ void GraspController::hold_object(const GraspInput& in, double dt_s) {
     return;
   }
   if (phase_ == GraspPhase::Hold) return;
-  const double goal_m = phase_ == GraspPhase::Verify ? config_.verify_lift_m : config_.lift_m;
+  const double goal_m = raise_goal_m();
   if (phase_ != GraspPhase::Hold) {
     grip_.lift_height_m = std::min(goal_m, grip_.lift_height_m + config_.lift_speed_mps * dt_s);
     q_cmd_ = lift_target(grip_.lift_height_m);
@@ -84,6 +84,10 @@ void GraspController::hold_object(const GraspInput& in, double dt_s) {
     if (!time_lifted_s_) time_lifted_s_ = t;
     after_lift(in.environment, t);
   }
+}
+
+double GraspController::raise_goal_m() const {
+  return phase_ == GraspPhase::Verify ? config_.verify_lift_m : config_.lift_m;
 }
 
 Eigen::VectorXd GraspController::lift_target(double height_m) {

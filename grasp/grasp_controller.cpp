@@ -144,11 +144,10 @@ std::optional<TrackedCuboid> GraspController::sense(const GraspInput& in, double
     // orientation, its base is the measured TCP height at the grasp (the one the rise test
     // compares with), and the height reached is where the hand is now. Verify's heights stay those
     // of the grasp; the slip and drop checks still judge the grip.
-    const double goal_m = phase_ == GraspPhase::Verify ? config_.verify_lift_m : config_.lift_m;
     kin_.update(in.q);
     grip_.T_world_tcp = kin_.tcp_pose();
     grip_.T_world_tcp.translation().z() = grip_.tcp_z_m;
-    grip_.lift_height_m = std::clamp(kin_.tcp_pose().translation().z() - grip_.tcp_z_m, 0.0, goal_m);
+    grip_.lift_height_m = std::clamp(kin_.tcp_pose().translation().z() - grip_.tcp_z_m, 0.0, raise_goal_m());
   }
 
   // Tracking: how long the object has been lost.

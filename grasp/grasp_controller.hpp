@@ -130,6 +130,12 @@ class GraspController {
     return (phase_ == GraspPhase::Approach || phase_ == GraspPhase::PreGrasp) && lost_since_s_ >= 0.0 &&
            t_s_ - lost_since_s_ > config_.lost_timeout_s;
   }
+  /// The failure as the episode stands now: the latched one, else `tracking_lost` while waiting
+  /// for a lost object, else none.
+  GraspFailure standing_failure() const {
+    if (failure_ == GraspFailure::None && waiting_for_lost_object()) return GraspFailure::TrackingLost;
+    return failure_;
+  }
   int retries() const { return retries_; }
   int backsteps() const { return motion_.backsteps(); }
   int detours() const { return approach_.detours; }   ///< stalls and way checks that sent T over the object
@@ -172,6 +178,7 @@ class GraspController {
   std::vector<Eigen::VectorXd> pregrasp_path(const GraspCandidate& candidate);
   std::vector<Eigen::VectorXd> detour_above(const TrackedCuboid& object);
   Eigen::VectorXd lift_target(double height_m);
+  double raise_goal_m() const;   // the height above the grasp that verify or the lift raises the hand to
   /// The step from the command to q_next, shortened so that the TCP moves at most speed_mps * dt_s.
   Eigen::VectorXd tcp_speed_limited(const Eigen::VectorXd& q_next, double speed_mps, double dt_s);
   // The tracked object moved less than retarget_m over the last still_window_s it was seen.

@@ -22,6 +22,7 @@
 #include <optional>
 #include <string>
 #include <thread>
+#include <utility>
 #include <vector>
 
 extern char** environ;
@@ -105,28 +106,30 @@ Eigen::Vector3d position(const json& pose) {
   return {pose["position"][0].get<double>(), pose["position"][1].get<double>(), pose["position"][2].get<double>()};
 }
 
-// Runs xdotool; its exit code. What it printed is kept in xdotool_said() for a failure message.
+// Runs a shell command: its exit status (as std::system gives it) and what it printed on stdout.
+std::pair<int, std::string> run_command(const std::string& command) {
+  FILE* pipe = popen(command.c_str(), "r");
+  if (!pipe) return {-1, {}};
+  std::string out;
+  char buffer[256];
+  while (std::fgets(buffer, sizeof buffer, pipe)) out += buffer;
+  return {pclose(pipe), out};
+}
+
+// Runs xdotool; its exit status. What it printed is kept in xdotool_said() for a failure message.
 std::string& xdotool_said() {
   static std::string said;
   return said;
 }
 int xdotool(const std::string& display, const std::string& args) {
-  FILE* pipe = popen(("DISPLAY=" + display + " xdotool " + args + " 2>&1").c_str(), "r");
-  if (!pipe) return -1;
-  std::string out;
-  char buffer[256];
-  while (std::fgets(buffer, sizeof buffer, pipe)) out += buffer;
+  const auto [code, out] = run_command("DISPLAY=" + display + " xdotool " + args + " 2>&1");
   xdotool_said() = "xdotool " + args + ": " + out;
-  return pclose(pipe);
+  return code;
 }
 
+// The first line xdotool printed (its own errors left out).
 std::string xdotool_output(const std::string& display, const std::string& args) {
-  FILE* pipe = popen(("DISPLAY=" + display + " xdotool " + args + " 2> /dev/null").c_str(), "r");
-  if (!pipe) return {};
-  std::string out;
-  char buffer[256];
-  while (std::fgets(buffer, sizeof buffer, pipe)) out += buffer;
-  pclose(pipe);
+  const std::string out = run_command("DISPLAY=" + display + " xdotool " + args + " 2> /dev/null").second;
   return out.substr(0, out.find('\n'));
 }
 
