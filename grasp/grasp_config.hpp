@@ -97,7 +97,7 @@ struct GraspConfig {
   PoseIkConfig ik;
   double control_rate_hz = 120.0;          ///< ticks of observer + controller per second
   double pregrasp_distance_m = 0.08;       ///< pre-grasp stand-off of the TCP back along the approach axis
-  double pregrasp_speed_mps = 0.08;        ///< TCP speed limit for pre-grasp -> grasp (and the lost back-off)
+  double pregrasp_speed_mps = 0.08;        ///< TCP speed limit for pre-grasp -> grasp
   int pregrasp_waypoints = 4;              ///< configurations on the TCP's straight line from the stand-off to the grasp
   int max_blocked_approaches = 2;          ///< final approaches ending in a backstep before the candidate is re-seeded
   int max_blocked_candidates = 6;          ///< candidates given up because the way to them collides; more: failure collision
@@ -105,6 +105,8 @@ struct GraspConfig {
   double stall_progress_rad = 0.05;        ///< ... nearer meaning by at least this (joint-space norm)
   double stall_progress_m = 0.01;          ///< ... and the TCP nearer its target by at least this
   double detour_clearance_m = 0.1;         ///< stalled: T goes through the stand-off raised to this far above the object's top
+  double detour_reach_tolerance_m = 0.005; ///< a detour's raised pose counts as reached when the IK lands this near it
+  double detour_reach_tolerance_rad = 0.05;///< ... and this near its orientation; the rise ends below the first pose missed
   double way_check_step_rad = 0.05;        ///< a newly followed candidate whose straight way from the arm to its stand-off
                                            ///< collides (checked at this joint-space spacing) is approached over the
                                            ///< object at once, as after a stall; 0: not checked
@@ -133,6 +135,8 @@ struct GraspConfig {
   double disturbance_rad = 0.08;           ///< measured q this far from the command (any joint): the arm is being moved
   double lost_timeout_s = 4.0;             ///< lost this long while approaching: a retry (tracking_lost), the arm waits at home for the object
   double lost_backoff_s = 1.0;             ///< lost this long while approaching: back off towards home (the hand may be what hides the object)
+  double lost_backoff_speed_mps = 0.08;    ///< TCP speed limit of that back-off; 0: the arm's own (joint speed limits)
+  double lost_regain_s = 0.5;              ///< a loss ends once the object has been tracked this long in a row (shorter regains count as lost)
   double blind_final_approach_s = 1.0;     ///< lost during pre-grasp, the object still before: the final approach goes on this long; 0: freeze
   double still_window_s = 0.5;             ///< the object counts as still when it moved less than retarget_m over this long
   double no_grasp_timeout_s = 8.0;         ///< no feasible candidate this long: failure no_feasible_grasp

@@ -150,14 +150,19 @@ std::optional<TrackedCuboid> GraspController::sense(const GraspInput& in, double
     grip_.lift_height_m = std::clamp(kin_.tcp_pose().translation().z() - grip_.tcp_z_m, 0.0, raise_goal_m());
   }
 
-  // Tracking: how long the object has been lost.
+  // Tracking: how long the object has been lost. A loss ends once the object has been tracked
+  // `lost_regain_s` in a row: a tracker that keeps finding the object and losing it again (the hand
+  // hides it from the camera, a fit on something else that does not hold) stays lost for the
+  // back-off and the timeout.
   if (in.object) {
     last_object_ = in.object;
-    lost_since_s_ = -1.0;
+    if (tracked_since_s_ < 0.0) tracked_since_s_ = t;
+    if (t - tracked_since_s_ >= config_.lost_regain_s) lost_since_s_ = -1.0;
     recent_object_positions_.emplace_back(t, in.object->T_world_box.translation());
     while (recent_object_positions_.front().first < t - config_.still_window_s) recent_object_positions_.pop_front();
-  } else if (lost_since_s_ < 0.0) {
-    lost_since_s_ = t;
+  } else {
+    tracked_since_s_ = -1.0;
+    if (lost_since_s_ < 0.0) lost_since_s_ = t;
   }
   finger_speed_mps_ = std::abs(in.gripper_width_m - last_width_m_) / dt_s;
   last_width_m_ = in.gripper_width_m;

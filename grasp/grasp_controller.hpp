@@ -207,7 +207,8 @@ class GraspController {
   std::optional<TrackedCuboid> last_object_;
   std::deque<std::pair<double, Eigen::Vector3d>> recent_object_positions_;  // (t, position) over still_window_s
   std::optional<TrackedCuboid> observation_;   // what sense() asked the observer to observe this tick
-  double lost_since_s_ = -1.0;
+  double lost_since_s_ = -1.0;               // the loss under way began (-1: none); see sense()
+  double tracked_since_s_ = -1.0;             // the object has been tracked in every tick since (-1: lost now)
   double lost_retried_s_ = -1.0;              // lost_since_s_ of the loss that was last retried for its length
   double last_width_m_ = 0.0;
   double finger_speed_mps_ = 0.0;

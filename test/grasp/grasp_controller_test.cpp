@@ -391,7 +391,7 @@ TEST(GraspController, AnObjectLostLongerThanTheTimeoutIsWaitedForAndGraspedWhenF
     if (in.t_s > lost_from_s + config.lost_timeout_s + dt && in.t_s < found_at_s) {
       EXPECT_TRUE(controller.waiting_for_lost_object());
     }
-    if (in.t_s >= found_at_s) {
+    if (in.t_s >= found_at_s + config.lost_regain_s + dt) {   // the loss ends once tracked lost_regain_s in a row
       EXPECT_FALSE(controller.waiting_for_lost_object());
     }
     closed = out.phase == GraspPhase::Close;
@@ -407,6 +407,65 @@ TEST(GraspController, AnObjectLostLongerThanTheTimeoutIsWaitedForAndGraspedWhenF
   const Eigen::Vector3d tcp_in_box = after.T_world_box.inverse() * kin.tcp_pose().translation();
   EXPECT_LT(tcp_in_box.head<2>().cwiseAbs().maxCoeff(), 0.025 + 0.01) << tcp_in_box.transpose();
   EXPECT_LT(std::abs(tcp_in_box.z()), 0.075) << tcp_in_box.transpose();
+}
+
+// From lost_from_s on the tracker keeps finding the box and losing it again: lost 1.3 s, tracked
+// 0.2 s, for 8 s (the hand hiding the box from the camera, a fit on something else that does not
+// hold). How the controller counts that, with `lost_regain_s` as given.
+struct FlickeringLoss {
+  int retries = 0;
+  GraspFailure last_retry_reason = GraspFailure::None;
+  bool waiting_at_the_end = false;
+  double home_distance_at_loss_rad = 0.0, home_distance_at_the_end_rad = 0.0;
+};
+FlickeringLoss keep_finding_and_losing(double lost_regain_s) {
+  const RobotModel model = load_urdf(kPandaUrdf);
+  GraspConfig config;
+  config.lost_regain_s = lost_regain_s;
+  GraspController controller(model, Eigen::Isometry3d::Identity(), home(), config);
+  GraspObserver observer(model, Eigen::Isometry3d::Identity(), home(), config.observer, config.motion);
+  const double dt = 1.0 / config.control_rate_hz;
+  GraspInput in;
+  in.environment = table_environment();
+  in.q = home();
+  in.gripper_width_m = 0.08;
+  const TrackedCuboid box = standing_box(0.5, 0.05, 0.3, {0.05, 0.05, 0.15});
+  const double lost_from_s = 2.0, flicker_s = 8.0;
+  FlickeringLoss run;
+  for (int tick = 0; tick < static_cast<int>((lost_from_s + flicker_s) / dt); ++tick) {
+    in.t_s = tick * dt;
+    const double into_s = std::fmod(in.t_s - lost_from_s, 1.5);
+    const bool tracked = in.t_s < lost_from_s || into_s >= 1.3;
+    in.object = tracked ? std::optional<TrackedCuboid>(box) : std::nullopt;
+    if (tick == static_cast<int>(lost_from_s / dt)) run.home_distance_at_loss_rad = (in.q - home()).norm();
+    const GraspOutput out = grasp_tick(controller, observer, in, dt);
+    in.q = out.q_target;
+    EXPECT_NE(out.phase, GraspPhase::Failed);
+  }
+  run.retries = controller.retries();
+  run.last_retry_reason = controller.last_retry_reason();
+  run.waiting_at_the_end = controller.waiting_for_lost_object();
+  run.home_distance_at_the_end_rad = (in.q - home()).norm();
+  return run;
+}
+
+TEST(GraspController, ATrackerThatKeepsFindingAndLosingTheObjectCountsAsLost) {
+  // Regains of 0.2 s do not end the loss (lost_regain_s 0.5 s): the arm backs off from 1 s into it
+  // on, and 4 s into it the approach is retried `tracking_lost` and the arm waits at home.
+  const FlickeringLoss counted = keep_finding_and_losing(GraspConfig{}.lost_regain_s);
+  EXPECT_EQ(counted.retries, 1);
+  EXPECT_EQ(counted.last_retry_reason, GraspFailure::TrackingLost);
+  EXPECT_TRUE(counted.waiting_at_the_end);
+  EXPECT_LT(counted.home_distance_at_the_end_rad, 0.05) << "at home";
+  // Every regain ending the loss (lost_regain_s 0): each loss is 1.3 s, short of the timeout; the arm
+  // holds still for 1 s of each, backs off 0.3 s and goes for the box again, and stays out there.
+  const FlickeringLoss reset = keep_finding_and_losing(0.0);
+  EXPECT_EQ(reset.retries, 0);
+  EXPECT_FALSE(reset.waiting_at_the_end);
+  EXPECT_GT(reset.home_distance_at_the_end_rad, 0.5 * reset.home_distance_at_loss_rad)
+      << "at the loss " << reset.home_distance_at_loss_rad << " rad from home";
+  std::printf("from home at the loss %.2f rad; at the end %.2f rad (regain 0.5 s), %.2f rad (every regain ends the loss)\n",
+              counted.home_distance_at_loss_rad, counted.home_distance_at_the_end_rad, reset.home_distance_at_the_end_rad);
 }
 
 // A person shoves the arm while the fingers close on a box or lift it: the base joint turned
