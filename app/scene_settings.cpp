@@ -74,8 +74,6 @@ void read_grasp_settings(const Node& node, grasp::GraspConfig& config) {
                     {"stall_progress_rad", &G::stall_progress_rad, non_negative},
                     {"stall_progress_m", &G::stall_progress_m, non_negative},
                     {"detour_clearance_m", &G::detour_clearance_m, non_negative},
-                    {"detour_reach_tolerance_m", &G::detour_reach_tolerance_m, positive},
-                    {"detour_reach_tolerance_rad", &G::detour_reach_tolerance_rad, positive},
                     {"way_check_step_rad", &G::way_check_step_rad, non_negative},
                     {"no_grasp_timeout_s", &G::no_grasp_timeout_s, positive},
                     {"carry_speed_mps", &G::carry_speed_mps, positive},

@@ -130,29 +130,26 @@ std::vector<Eigen::VectorXd> GraspController::detour_above(const TrackedCuboid& 
   // First the hand straight up from where it stalled (approach_.q_detour_start) until the TCP is
   // detour_clearance_m above the object's highest corner; then the stand-off pose raised as high,
   // and configurations on the vertical line down from there to the stand-off (each solved from the
-  // one below): T then reaches the stand-off from straight above, over whatever blocked the direct
-  // line. Each rise goes only as high as the IK holds the hand's pose: a configuration left short of
-  // its pose is somewhere else, and T through it swings the arm there (a side grasp's stand-off 29 cm
-  // from the base raised 22 cm: the elbow at its limit, the TCP 63 cm up instead of 31 cm).
-  const auto rise = [&](const Eigen::VectorXd& q_from, const Eigen::Isometry3d& T_from, double rise_m) {
-    return solve_vertical_rise(kin_, q_from, T_from, std::max(0.0, rise_m), 0.02, config_.detour_reach_tolerance_m,
-                               config_.detour_reach_tolerance_rad, config_.ik);
-  };
+  // one below): T then reaches the stand-off from straight above, over whatever blocked the direct line.
   Eigen::Isometry3d T = approach_.T_world_tcp_target;
   T.translation() -= config_.pregrasp_distance_m * approach_.T_world_tcp_target.linear().col(2);
   const Eigen::Matrix3d& R = object.T_world_box.linear();
   const double clear_z = object.T_world_box.translation().z() + 0.5 * (R.row(2).cwiseAbs().dot(object.size_m)) +
                          config_.detour_clearance_m;
   const double z_pre = T.translation().z();
-  const std::vector<Eigen::VectorXd> up = rise(approach_.via.front(), T, clear_z - z_pre);
-  // The stand-off raised as high as it goes, then pregrasp_waypoints - 1 configurations of the
-  // rise, evenly spaced, down to the one above the stand-off.
-  const int n = std::min(std::max(1, config_.pregrasp_waypoints - 1), static_cast<int>(up.size()) - 1);
-  std::vector<Eigen::VectorXd> path;
+  const double rise_m = std::max(0.0, clear_z - z_pre);
+  const int n = std::max(1, config_.pregrasp_waypoints - 1);
+  std::vector<Eigen::VectorXd> path(static_cast<std::size_t>(n) + 1);
+  Eigen::VectorXd q = approach_.via.front();
+  for (int i = n - 1; i >= 0; --i) {
+    T.translation().z() = z_pre + rise_m * (n - i) / n;
+    q = solve_tcp_pose(kin_, q, T, config_.ik).q;
+    path[static_cast<std::size_t>(i) + 1] = q;
+  }
   kin_.update(approach_.q_detour_start);
-  const Eigen::Isometry3d T_stalled = kin_.tcp_pose();
-  path.push_back(rise(approach_.q_detour_start, T_stalled, clear_z - T_stalled.translation().z()).back());
-  for (int i = n; i >= 1; --i) path.push_back(up[static_cast<std::size_t>((up.size() - 1) * i / n)]);
+  Eigen::Isometry3d T_lift = kin_.tcp_pose();
+  T_lift.translation().z() = std::max(T_lift.translation().z(), clear_z);
+  path.front() = solve_tcp_pose(kin_, approach_.q_detour_start, T_lift, config_.ik).q;
   return path;
 }
 

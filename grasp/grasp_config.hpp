@@ -105,8 +105,6 @@ struct GraspConfig {
   double stall_progress_rad = 0.05;        ///< ... nearer meaning by at least this (joint-space norm)
   double stall_progress_m = 0.01;          ///< ... and the TCP nearer its target by at least this
   double detour_clearance_m = 0.1;         ///< stalled: T goes through the stand-off raised to this far above the object's top
-  double detour_reach_tolerance_m = 0.005; ///< a detour's raised pose counts as reached when the IK lands this near it
-  double detour_reach_tolerance_rad = 0.05;///< ... and this near its orientation; the rise ends below the first pose missed
   double way_check_step_rad = 0.05;        ///< a newly followed candidate whose straight way from the arm to its stand-off
                                            ///< collides (checked at this joint-space spacing) is approached over the
                                            ///< object at once, as after a stall; 0: not checked

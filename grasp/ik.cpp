@@ -1,6 +1,5 @@
 #include "grasp/ik.hpp"
 
-#include <algorithm>
 #include <cmath>
 
 namespace thorgrasp::grasp {
@@ -42,21 +41,6 @@ PoseIkResult solve_tcp_pose(Kinematics& kin, const Eigen::VectorXd& q_start, con
   kin.update(q);
   const Eigen::Matrix<double, 6, 1> e = pose_error(kin.tcp_pose(), T_target);
   return {q, e.head<3>().norm(), e.tail<3>().norm()};
-}
-
-std::vector<Eigen::VectorXd> solve_vertical_rise(Kinematics& kin, const Eigen::VectorXd& q_from,
-                                                 const Eigen::Isometry3d& T_from, double rise_m, double step_m,
-                                                 double tolerance_m, double tolerance_rad, const PoseIkConfig& config) {
-  const int steps = rise_m > 0.0 ? std::max(1, static_cast<int>(std::ceil(rise_m / step_m))) : 0;
-  std::vector<Eigen::VectorXd> rise = {q_from};
-  Eigen::Isometry3d T = T_from;
-  for (int k = 1; k <= steps; ++k) {
-    T.translation().z() = T_from.translation().z() + rise_m * k / steps;
-    PoseIkResult ik = solve_tcp_pose(kin, rise.back(), T, config);
-    if (ik.position_error_m > tolerance_m || ik.rotation_error_rad > tolerance_rad) break;
-    rise.push_back(std::move(ik.q));
-  }
-  return rise;
 }
 
 }  // namespace thorgrasp::grasp
