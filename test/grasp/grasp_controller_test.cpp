@@ -468,6 +468,45 @@ TEST(GraspController, ATrackerThatKeepsFindingAndLosingTheObjectCountsAsLost) {
               counted.home_distance_at_loss_rad, counted.home_distance_at_the_end_rad, reset.home_distance_at_the_end_rad);
 }
 
+// Lost 2 s into the approach; the fastest TCP speed over the back-off before the timeout (from
+// lost_backoff_s into the loss to lost_timeout_s), with `lost_backoff_speed_mps` as given.
+double fastest_backoff_mps(double lost_backoff_speed_mps) {
+  const RobotModel model = load_urdf(kPandaUrdf);
+  GraspConfig config;
+  config.lost_backoff_speed_mps = lost_backoff_speed_mps;
+  GraspController controller(model, Eigen::Isometry3d::Identity(), home(), config);
+  GraspObserver observer(model, Eigen::Isometry3d::Identity(), home(), config.observer, config.motion);
+  Kinematics kin(model);
+  const double dt = 1.0 / config.control_rate_hz, lost_from_s = 2.0;
+  GraspInput in;
+  in.environment = table_environment();
+  in.q = home();
+  in.gripper_width_m = 0.08;
+  const TrackedCuboid box = standing_box(0.5, 0.05, 0.3, {0.05, 0.05, 0.15});
+  double fastest = 0.0;
+  for (int tick = 0; tick < static_cast<int>((lost_from_s + config.lost_timeout_s) / dt); ++tick) {
+    in.t_s = tick * dt;
+    in.object = in.t_s < lost_from_s ? std::optional<TrackedCuboid>(box) : std::nullopt;
+    kin.update(in.q);
+    const Eigen::Vector3d before = kin.tcp_pose().translation();
+    const GraspOutput out = grasp_tick(controller, observer, in, dt);
+    in.q = out.q_target;
+    kin.update(in.q);
+    if (in.t_s > lost_from_s + config.lost_backoff_s + dt) fastest = std::max(fastest, (kin.tcp_pose().translation() - before).norm() / dt);
+  }
+  return fastest;
+}
+
+TEST(GraspController, TheLostBackOffKeepsItsTcpSpeed) {
+  const double limited = fastest_backoff_mps(GraspConfig{}.lost_backoff_speed_mps);
+  const double own = fastest_backoff_mps(0.0);
+  EXPECT_GT(limited, 0.5 * GraspConfig{}.lost_backoff_speed_mps) << "it backs off";
+  // The limit scales the joint step by the TCP's displacement over it: exact to first order in the step.
+  EXPECT_LT(limited, 1.01 * GraspConfig{}.lost_backoff_speed_mps);
+  EXPECT_GT(own, 1.5 * GraspConfig{}.lost_backoff_speed_mps) << "0: the arm's own speed";
+  std::printf("fastest back-off: %.3f m/s limited, %.3f m/s at the arm's speed\n", limited, own);
+}
+
 // A person shoves the arm while the fingers close on a box or lift it: the base joint turned
 // 0.2 rad in one tick (halfway through the close, or halfway up), the box moving with the hand.
 struct ShoveOutcome {
