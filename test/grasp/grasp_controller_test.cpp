@@ -84,8 +84,9 @@ TEST(GraspChoice, AMinimumAgeLeavesOutTheYoungCandidates) {
 
 // The Panda at home with its controller and the observer beside it, at their default settings.
 struct Rig {
+  explicit Rig(const GraspConfig& config = {}) : controller(model, Eigen::Isometry3d::Identity(), home(), config) {}
   RobotModel model = load_urdf(kPandaUrdf);
-  GraspController controller{model, Eigen::Isometry3d::Identity(), home()};
+  GraspController controller;
   GraspObserver observer{model, Eigen::Isometry3d::Identity(), home(), controller.config().observer,
                          controller.config().motion};
 };
@@ -419,11 +420,10 @@ struct FlickeringLoss {
   double home_distance_at_loss_rad = 0.0, home_distance_at_the_end_rad = 0.0;
 };
 FlickeringLoss keep_finding_and_losing(double lost_regain_s) {
-  const RobotModel model = load_urdf(kPandaUrdf);
   GraspConfig config;
   config.lost_regain_s = lost_regain_s;
-  GraspController controller(model, Eigen::Isometry3d::Identity(), home(), config);
-  GraspObserver observer(model, Eigen::Isometry3d::Identity(), home(), config.observer, config.motion);
+  Rig rig(config);
+  GraspController& controller = rig.controller;
   const double dt = 1.0 / config.control_rate_hz;
   GraspInput in;
   in.environment = table_environment();
@@ -438,7 +438,7 @@ FlickeringLoss keep_finding_and_losing(double lost_regain_s) {
     const bool tracked = in.t_s < lost_from_s || into_s >= 1.3;
     in.object = tracked ? std::optional<TrackedCuboid>(box) : std::nullopt;
     if (tick == static_cast<int>(lost_from_s / dt)) run.home_distance_at_loss_rad = (in.q - home()).norm();
-    const GraspOutput out = grasp_tick(controller, observer, in, dt);
+    const GraspOutput out = grasp_tick(controller, rig.observer, in, dt);
     in.q = out.q_target;
     EXPECT_NE(out.phase, GraspPhase::Failed);
   }
@@ -471,12 +471,10 @@ TEST(GraspController, ATrackerThatKeepsFindingAndLosingTheObjectCountsAsLost) {
 // Lost 2 s into the approach; the fastest TCP speed over the back-off before the timeout (from
 // lost_backoff_s into the loss to lost_timeout_s), with `lost_backoff_speed_mps` as given.
 double fastest_backoff_mps(double lost_backoff_speed_mps) {
-  const RobotModel model = load_urdf(kPandaUrdf);
   GraspConfig config;
   config.lost_backoff_speed_mps = lost_backoff_speed_mps;
-  GraspController controller(model, Eigen::Isometry3d::Identity(), home(), config);
-  GraspObserver observer(model, Eigen::Isometry3d::Identity(), home(), config.observer, config.motion);
-  Kinematics kin(model);
+  Rig rig(config);
+  Kinematics kin(rig.model);
   const double dt = 1.0 / config.control_rate_hz, lost_from_s = 2.0;
   GraspInput in;
   in.environment = table_environment();
@@ -489,7 +487,7 @@ double fastest_backoff_mps(double lost_backoff_speed_mps) {
     in.object = in.t_s < lost_from_s ? std::optional<TrackedCuboid>(box) : std::nullopt;
     kin.update(in.q);
     const Eigen::Vector3d before = kin.tcp_pose().translation();
-    const GraspOutput out = grasp_tick(controller, observer, in, dt);
+    const GraspOutput out = grasp_tick(rig.controller, rig.observer, in, dt);
     in.q = out.q_target;
     kin.update(in.q);
     if (in.t_s > lost_from_s + config.lost_backoff_s + dt) fastest = std::max(fastest, (kin.tcp_pose().translation() - before).norm() / dt);
