@@ -528,7 +528,7 @@ SiameseResult SiameseTracker::redetect(const cv::Mat& bgr) {
   const int pad_right = pad + (stride - (small.cols + 2 * pad) % stride) % stride;
   const int pad_bottom = pad + (stride - (small.rows + 2 * pad) % stride) % stride;
   cv::Mat padded;
-  cv::copyMakeBorder(small, padded, pad, pad_bottom, pad, pad_right, cv::BORDER_CONSTANT, cv::mean(small));
+  cv::copyMakeBorder(small, padded, pad, pad_bottom, pad, pad_right, cv::BORDER_REFLECT_101);
 
   // Features of the whole frame and its statistics for the template size
   const cv::Mat features = features_->extract(padded);

@@ -495,7 +495,7 @@ ThorGicpTracker::Attempt ThorGicpTracker::recover(const RgbdFrame& frame, const 
   // Region: the 2D box (alone after a whole-image re-detection) and the prediction's projection.
   const cv::Rect2d predicted_box = project_bounds(template_min_, template_max_, prior, camera);
   const bool box_ok = score >= config_.min_score_2d && box.area() > 0.0;
-  const cv::Rect2d search = box_ok ? (lost_ ? box : (box | predicted_box)) : predicted_box;
+  const cv::Rect2d search = box_ok ? (box | predicted_box) : predicted_box;
   const cv::Rect region = to_int(inflate(search, config_.recovery_region_inflation), frame.depth_m.size());
   if (region.area() == 0) return best;
 

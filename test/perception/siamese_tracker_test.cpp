@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 #include <memory>
 #include <opencv2/imgproc.hpp>
 
@@ -157,6 +158,48 @@ TEST(SiameseTracker, RedetectFindsTargetAfterJump) {
     const SiameseResult r = tracker.track(scene.render(centre));
     EXPECT_LE(distance_px(centre_of(r.box), centre), 2.0) << "frame " << frame;
   }
+}
+
+// A table scene as the tracking camera sees one: a brown table with a grey wall along the top, and the target, an orange can-like bar, standing on it.
+cv::Mat table_frame(cv::Point2d can_centre_px, bool with_can, cv::RNG& rng) {
+  cv::Mat frame(480, 640, CV_8UC3, cv::Scalar(60, 90, 130));                         // table (BGR)
+  cv::rectangle(frame, cv::Rect(0, 0, 640, 110), cv::Scalar(120, 120, 120), cv::FILLED);   // wall
+  if (with_can) {
+    // A cylinder's shading: darker towards both sides
+    const cv::Rect can(static_cast<int>(can_centre_px.x) - 20, static_cast<int>(can_centre_px.y) - 60, 40, 120);
+    for (int x = 0; x < can.width; ++x) {
+      const double shade = 0.55 + 0.45 * std::sin(M_PI * (x + 0.5) / can.width);
+      cv::line(frame, {can.x + x, can.y}, {can.x + x, can.y + can.height - 1},
+               cv::Scalar(30 * shade, 120 * shade, 230 * shade));
+    }
+  }
+  cv::Mat noise(frame.size(), CV_16SC3), noisy;
+  rng.fill(noise, cv::RNG::NORMAL, 0.0, 3.0);
+  frame.convertTo(noisy, CV_16SC3);
+  noisy += noise;
+  noisy.convertTo(frame, CV_8UC3);
+  return frame;
+}
+
+// The whole-image re-detection pads the frame so that a target at the border fits a template. The
+// padding must not look like anything: a border of one colour put a step edge along the image's
+// edges, which matched the can's side as well as the can (scores of 0.6-0.9 at the border in
+// stress_pringles episodes, the can in full view). Without the can the frame holds no match;
+// with the can elsewhere, the re-detection finds it.
+TEST(SiameseTracker, RedetectTakesNothingAtTheImageBorderForTheTarget) {
+  cv::RNG rng(7);
+  SiameseTracker tracker = make_tracker();
+  const cv::Point2d start(300.0, 250.0);
+  const cv::Rect2d box(start.x - 20.0, start.y - 60.0, 40.0, 120.0);
+  tracker.initialize(table_frame(start, true, rng), box);
+  const SiameseResult empty = tracker.redetect(table_frame(start, false, rng));
+  EXPECT_LT(empty.score, tracker.config().score_threshold) << "matched at " << centre_of(empty.box);
+  const cv::Point2d moved(420.0, 300.0);
+  const SiameseResult found = tracker.redetect(table_frame(moved, true, rng));
+  EXPECT_GE(found.score, tracker.config().score_threshold);
+  EXPECT_LE(distance_px(centre_of(found.box), moved), 4.0);
+  std::printf("without the can: %.2f at (%.0f, %.0f); the can: %.2f\n", empty.score, centre_of(empty.box).x,
+              centre_of(empty.box).y, found.score);
 }
 
 // Removing the target drops the score below the threshold, and the box is held

@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <fstream>
 #include <nlohmann/json.hpp>
 
@@ -223,6 +224,60 @@ TEST(ThorGicpTracker, ReacquiresFromANewDetectionOfTheBoxLyingElsewhere) {
     held += good ? 1 : 0;
   }
   EXPECT_GE(held, 3) << held << " of 4 noise seeds re-acquired from the detection and held for 10 frames";
+}
+
+// The box is lost (out of view for eight frames), and comes back 4 cm from where it was lost and
+// turned 35 degrees: too far for a fit from the last pose. A yellow plate of the box's front face
+// now stands 18 cm away: the 2D whole-image search may take it for the box (it shows the box's first
+// view better than the turned box does), but no fit of the box holds on it. The recovery searches
+// where the box was lost as well as where the 2D search points, and finds the box there.
+TEST(ThorGicpTracker, ALostObjectIsSearchedForWhereItWasLostAsWellAsWhereTheImageSearchPoints) {
+  app::Scene standing = app::load_scene(kScenes / "occlusion.json");
+  standing.perturbations.clear();
+  physics::ObjectSpec plate = standing.objects[0];
+  plate.name = "plate";
+  plate.shape.size_m.y() = 0.004;
+  plate.T_world_object.translation() += Eigen::Vector3d(-0.18, 0.02, 0.0);
+  app::Scene gone = standing, back = standing;
+  gone.objects[0].T_world_object.translation() = Eigen::Vector3d(2.0, 2.0, 0.2);  // off the table, out of view
+  back.objects[0].T_world_object.linear() =
+      Eigen::AngleAxisd(35.0 * M_PI / 180.0, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  back.objects[0].T_world_object.translation() += Eigen::Vector3d(0.04, 0.0, 0.0);
+  back.objects.push_back(plate);
+
+  physics::World world_standing(standing), world_gone(gone), world_back(back);
+  physics::Renderer renderer;
+  physics::WorldView view_standing(renderer, world_standing), view_gone(renderer, world_gone), view_back(renderer, world_back);
+  const physics::CameraSpec& camera = *standing.camera_with_role(physics::CameraSpec::Role::Tracking);
+  const DetectedObject object = detect(standing, world_standing, view_standing);
+  const Pose T_detected_true = object.T_world_box.inverse() * world_standing.object_pose(0);
+  const Pose T_true = world_back.object_pose(0);
+
+  int found = 0;
+  for (std::uint64_t seed = 1; seed <= 4; ++seed) {
+    ThorGicpTracker tracker;
+    std::mt19937_64 rng(seed);
+    tracker.initialize(view_standing.render(camera, world_standing, rng).frame, object);
+    for (int frame = 0; frame < 5; ++frame) tracker.track(view_standing.render(camera, world_standing, rng).frame, std::nullopt);
+    bool lost = false;
+    for (int frame = 0; frame < 8; ++frame) lost = tracker.track(view_gone.render(camera, world_gone, rng).frame, std::nullopt).lost;
+    ASSERT_TRUE(lost) << "seed " << seed;
+    bool good = false;
+    for (int frame = 0; frame < 10; ++frame) {
+      const TrackResult r = tracker.track(view_back.render(camera, world_back, rng).frame, std::nullopt);
+      const Pose T_estimate = r.T_world_object * T_detected_true;
+      const double angle_rad = Eigen::AngleAxisd(T_estimate.linear().transpose() * T_true.linear()).angle();
+      // The box's 90-degree turns about its vertical axis look alike from the front: any of them
+      const double yaw_rad = std::abs(std::remainder(angle_rad, M_PI / 2));
+      good = !r.lost && (T_estimate.translation() - T_true.translation()).norm() < 0.005 && yaw_rad < 3.0 * M_PI / 180.0;
+      if (frame == 9) {
+        std::printf("seed %d, the tenth frame: %s, %.1f mm, %.1f deg\n", static_cast<int>(seed), r.lost ? "lost" : "tracked",
+                    1e3 * (T_estimate.translation() - T_true.translation()).norm(), yaw_rad * 180.0 / M_PI);
+      }
+    }
+    found += good ? 1 : 0;
+  }
+  EXPECT_GE(found, 3) << found << " of 4 noise seeds found the box again within 10 frames";
 }
 
 // The Pringles can standing still; one frame's fit is handed a pose turned 20 degrees about the
