@@ -94,7 +94,8 @@ void read_grasp_settings(const Node& node, grasp::GraspConfig& config) {
                     {"max_blocked_approaches", &G::max_blocked_approaches, 1, 1000},
                     {"max_blocked_candidates", &G::max_blocked_candidates, 0, 100000},
                     {"carry_replans", &G::carry_replans, 0, 100}},
-                   {"observer", "motion", "ik"});
+                   {"observer", "motion", "ik", "verify_by_grip_when_lost"});
+  node.read("verify_by_grip_when_lost", config.verify_by_grip_when_lost);
   // gripper_closed_m against an explicit gripper_open_m; against the gripper's own opening (the
   // default) the scene loader checks it with the robots.
   if (config.gripper_closed_m > config.gripper_open_m) {

@@ -73,9 +73,16 @@ void GraspController::hold_object(const GraspInput& in, double dt_s) {
   const double tcp_rise_m = kin_.tcp_pose().translation().z() - grip_.tcp_z_m;
   if (grip_.lift_height_m < goal_m || tcp_rise_m < config_.lift_rise_fraction * goal_m) return;
   if (phase_ == GraspPhase::Verify) {
-    // The object must have come along.
-    const double object_rise_m = last_object_ ? last_object_->T_world_box.translation().z() - grip_.object_z_m : 0.0;
-    if (!in.object || object_rise_m < config_.verify_follow_fraction * tcp_rise_m) {
+    // The object must have come along: the tracked pose rose with the hand. With the object lost
+    // (the closed hand hides much of it), the fingers held their width through the lift (the slip
+    // check above, every tick): something of the object's extent is between them.
+    if (in.object) {
+      const double object_rise_m = in.object->T_world_box.translation().z() - grip_.object_z_m;
+      if (object_rise_m < config_.verify_follow_fraction * tcp_rise_m) {
+        retry(GraspFailure::Missed, t);
+        return;
+      }
+    } else if (!config_.verify_by_grip_when_lost) {
       retry(GraspFailure::Missed, t);
       return;
     }

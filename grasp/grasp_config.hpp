@@ -125,6 +125,10 @@ struct GraspConfig {
   double grip_width_slack_m = 0.015;       ///< closed this much narrower than the tracked extent: missed it
   double verify_lift_m = 0.03;             ///< lifted this far to check that the object follows
   double verify_follow_fraction = 0.6;     ///< the tracked object must rise by this share of the hand's rise
+  /// Verify ending with the object lost (the closed hand hides much of it from the camera): the
+  /// fingers' width decides. They stayed where they closed on it through the verify lift (a slip
+  /// narrows them: `slip_width_m`), so the object came along: lift. false: lost at the end = missed.
+  bool verify_by_grip_when_lost = true;
   double lift_m = 0.12;                    ///< final lift above the grasp pose
   double lift_speed_mps = 0.08;            ///< TCP speed while lifting
   double lift_rise_fraction = 0.8;         ///< a verify or lift step is done once the measured TCP rose this share of it

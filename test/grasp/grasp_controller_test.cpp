@@ -588,6 +588,70 @@ TEST(GraspController, AShoveDuringTheCloseKeepsClosingAndTheBoxIsLiftedWhereTheH
   expect_the_grip_kept(GraspPhase::Close);
 }
 
+// A standing box grasped, then lost by the tracker from the end of the close on (the closed hand
+// hides it from the camera), the box in the hand. `slips`: from halfway up the verify lift the
+// fingers close on (the box slid out of them). Ends at hold, at the first retry, or after 20 s.
+struct LostInTheHand {
+  GraspPhase reached = GraspPhase::Approach;   // the furthest phase of the grasp reached
+  int retries = 0;
+  GraspFailure reason = GraspFailure::None;
+};
+
+LostInTheHand lose_the_box_in_the_hand(bool verify_by_grip_when_lost, bool slips) {
+  GraspConfig config;
+  config.verify_by_grip_when_lost = verify_by_grip_when_lost;
+  Rig rig(config);
+  GraspController& controller = rig.controller;
+  const double dt = 1.0 / config.control_rate_hz;
+  Kinematics kin(rig.model);
+  const std::optional<TrackedCuboid> box = standing_box(0.5, 0.05, 0.3, {0.05, 0.05, 0.15});
+  GraspInput in;
+  in.environment = table_environment();
+  in.object = box;
+  in.q = home();
+  in.gripper_width_m = 0.08;
+  double grasp_z_m = 0.0;
+  LostInTheHand run;
+  for (int tick = 0; tick < static_cast<int>(20.0 / dt); ++tick) {
+    in.t_s = tick * dt;
+    const GraspOutput out = grasp_tick(controller, rig.observer, in, dt);
+    if (controller.retries() > 0) break;
+    if (out.phase == GraspPhase::Close) in.gripper_width_m = std::max(0.05, in.gripper_width_m - 0.1 * dt);
+    if (out.phase == GraspPhase::Verify && run.reached != GraspPhase::Verify) {
+      kin.update(in.q);
+      grasp_z_m = kin.tcp_pose().translation().z();
+      in.object.reset();   // lost from here on
+    }
+    if (out.phase == GraspPhase::Verify || out.phase == GraspPhase::Lift || out.phase == GraspPhase::Hold) run.reached = out.phase;
+    in.q = out.q_target;
+    kin.update(in.q);
+    if (slips && out.phase == GraspPhase::Verify && kin.tcp_pose().translation().z() > grasp_z_m + 0.5 * config.verify_lift_m) {
+      in.gripper_width_m = std::max(0.0, in.gripper_width_m - 0.1 * dt);
+    }
+    if (out.phase == GraspPhase::Hold) break;
+  }
+  run.retries = controller.retries();
+  run.reason = controller.last_retry_reason();
+  return run;
+}
+
+// Verify ends with the box lost in the closed hand: the fingers held their width through the lift,
+// so it is lifted; with the setting off it is missed; fingers that closed on during the lift are a
+// slip whatever the tracker says.
+TEST(GraspController, ABoxLostInTheClosedHandIsLiftedWhileTheFingersHoldItsWidth) {
+  const LostInTheHand held = lose_the_box_in_the_hand(true, false);
+  EXPECT_EQ(held.reached, GraspPhase::Hold);
+  EXPECT_EQ(held.retries, 0);
+  const LostInTheHand tracker_only = lose_the_box_in_the_hand(false, false);
+  EXPECT_EQ(tracker_only.reached, GraspPhase::Verify);
+  EXPECT_EQ(tracker_only.retries, 1);
+  EXPECT_EQ(tracker_only.reason, GraspFailure::Missed);
+  const LostInTheHand slipped = lose_the_box_in_the_hand(true, true);
+  EXPECT_EQ(slipped.reached, GraspPhase::Verify);
+  EXPECT_EQ(slipped.retries, 1);
+  EXPECT_EQ(slipped.reason, GraspFailure::Dropped);
+}
+
 // The final approach of a standing box, the arm held up 4 cm short of the grasp (a finger on the
 // object's rim: the measured joints stop following the command). The controller gives that candidate
 // up once the measured TCP has got no nearer for stall_s, and never closes on it.
