@@ -242,6 +242,7 @@ json EpisodeMetrics::summary(const Episode& episode, double wall_s) const {
                                  {"retries", c.retries()},
                                  {"backsteps", c.backsteps()},
                                  {"detours", c.detours()},
+                                 {"carried_closes", c.carried_closes()},
                                  {"last_retry_reason", grasp::failure_name(c.last_retry_reason())}});
   }
   return summary;

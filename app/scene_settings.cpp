@@ -70,6 +70,7 @@ void read_grasp_settings(const Node& node, grasp::GraspConfig& config) {
                     {"lost_backoff_speed_mps", &G::lost_backoff_speed_mps, non_negative},
                     {"blind_final_approach_s", &G::blind_final_approach_s, non_negative},
                     {"still_window_s", &G::still_window_s, positive},
+                    {"carried_motion_m", &G::carried_motion_m, non_negative},
                     {"stall_s", &G::stall_s, positive},
                     {"stall_progress_rad", &G::stall_progress_rad, non_negative},
                     {"stall_progress_m", &G::stall_progress_m, non_negative},

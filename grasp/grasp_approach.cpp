@@ -163,6 +163,31 @@ Eigen::VectorXd GraspController::tcp_speed_limited(const Eigen::VectorXd& q_next
   return moved_m > max_m ? Eigen::VectorXd(q_cmd_ + (max_m / moved_m) * (q_next - q_cmd_)) : q_next;
 }
 
+bool GraspController::carried_by_open_hand(const GraspInput& in) {
+  if (!in.object) {
+    recent_in_hand_.clear();
+    return false;
+  }
+  kin_.update(in.q);
+  const Eigen::Isometry3d T_world_tcp = kin_.tcp_pose();
+  recent_in_hand_.push_back({in.t_s, T_world_tcp.inverse() * in.object->T_world_box.translation(), T_world_tcp.translation()});
+  while (recent_in_hand_.front().t_s < in.t_s - config_.still_window_s) recent_in_hand_.pop_front();
+  if (!(config_.carried_motion_m > 0.0)) return false;
+  // A whole window of ticks (the deque keeps those within still_window_s of now)
+  const InHand& now = recent_in_hand_.back();
+  const InHand& first = recent_in_hand_.front();
+  const double dt_s = 1.0 / config_.control_rate_hz;
+  if (now.t_s - first.t_s < config_.still_window_s - 1.5 * dt_s) return false;
+  if ((now.tcp_world - first.tcp_world).norm() < config_.carried_motion_m) return false;
+  const bool steady = std::all_of(recent_in_hand_.begin(), recent_in_hand_.end(), [&](const InHand& h) {
+    return (h.object_in_tcp - now.object_in_tcp).norm() < config_.retarget_m;
+  });
+  if (!steady) return false;
+  // The TCP (between the fingertips) inside the box, grown by the grasp's position tolerance
+  const Eigen::Vector3d tcp_in_box = in.object->T_world_box.inverse() * now.tcp_world;
+  return (tcp_in_box.cwiseAbs().array() <= (0.5 * in.object->size_m).array() + config_.grasp_position_tolerance_m).all();
+}
+
 bool GraspController::object_was_still() const {
   if (recent_object_positions_.empty()) return false;
   const Eigen::Vector3d& last = recent_object_positions_.back().second;
@@ -198,6 +223,16 @@ void GraspController::approach(const GraspInput& in, const GraspObserver& observ
       const Eigen::VectorXd q_next = motion_.limited_step(q_cmd_, q_home_, dt_s);
       q_cmd_ = config_.lost_backoff_speed_mps > 0.0 ? tcp_speed_limited(q_next, config_.lost_backoff_speed_mps, dt_s) : q_next;
     }
+    return;
+  }
+  // Stuck in the open hand and carried along by it (a push shoved the object between the fingers):
+  // no candidate can be reached, each moves with the hand. Close on it where it is.
+  if (carried_by_open_hand(in)) {
+    grip_.extent_m = in.object->size_m.minCoeff();
+    gripper_cmd_m_ = config_.gripper_closed_m;
+    grip_.stopped_since_s = -1.0;
+    ++carried_closes_;
+    enter(GraspPhase::Close, t);
     return;
   }
   // Follow the chosen one of the candidates the observer stepped towards `observed` this tick.

@@ -141,6 +141,10 @@ struct GraspConfig {
   double lost_regain_s = 0.5;              ///< a loss ends once the object has been tracked this long in a row (shorter regains count as lost)
   double blind_final_approach_s = 1.0;     ///< lost during pre-grasp, the object still before: the final approach goes on this long; 0: freeze
   double still_window_s = 0.5;             ///< the object counts as still when it moved less than retarget_m over this long
+  /// Approaching, the tracked object stayed put in the TCP frame (within retarget_m) over still_window_s
+  /// while the TCP moved this far, the TCP inside its box: it is stuck in the open hand (a push shoved it
+  /// between the fingers) and moves with it. Close on it there. 0: never.
+  double carried_motion_m = 0.03;
   double no_grasp_timeout_s = 8.0;         ///< no feasible candidate this long: failure no_feasible_grasp
   double carry_speed_mps = 0.15;           ///< the object's speed while carried through the plan's poses
   double carry_turn_rate_rad_s = 1.0;      ///< the object's turn rate while carried

@@ -139,6 +139,7 @@ class GraspController {
   int retries() const { return retries_; }
   int backsteps() const { return motion_.backsteps(); }
   int detours() const { return approach_.detours; }   ///< stalls and way checks that sent T over the object
+  int carried_closes() const { return carried_closes_; }   ///< closes on an object stuck in the open hand (carried_motion_m)
   std::optional<double> time_lifted_s() const { return time_lifted_s_; }   ///< first time the lift completed
   const std::vector<double>& carry_plan_ms() const { return carry_.plan_ms; }   ///< wall time of each carry plan
   std::optional<int> chosen() const { return approach_.chosen; }       ///< the candidate being followed
@@ -171,6 +172,9 @@ class GraspController {
     bool holding = false;     ///< giver: the taker has closed on the object
   };
   static PartnerSignals partner_signals(const GraspInput& in);
+  /// Approach: records the tracked object in the TCP frame; whether it is stuck in the open hand
+  /// (carried_motion_m).
+  bool carried_by_open_hand(const GraspInput& in);
   /// Hand-over taker while the giver still moves the object: only as far as the stand-off.
   static bool waits_at_standoff(const GraspPlan& plan, const GraspInput& in);
   void choose_candidate(const GraspObserver& observer, double t_s);
@@ -198,6 +202,7 @@ class GraspController {
   GraspFailure failure_ = GraspFailure::None;
   GraspFailure last_retry_reason_ = GraspFailure::None;
   int retries_ = 0;
+  int carried_closes_ = 0;
   std::optional<double> time_lifted_s_;
 
   // What sense() measured this tick.
@@ -206,6 +211,12 @@ class GraspController {
   double t_s_ = 0.0;                         // time of the last tick
   std::optional<TrackedCuboid> last_object_;
   std::deque<std::pair<double, Eigen::Vector3d>> recent_object_positions_;  // (t, position) over still_window_s
+  struct InHand {
+    double t_s;
+    Eigen::Vector3d object_in_tcp;   // the tracked box's centre in the measured TCP frame
+    Eigen::Vector3d tcp_world;       // the measured TCP
+  };
+  std::deque<InHand> recent_in_hand_;   // approach and pre-grasp ticks with the object tracked, over still_window_s
   std::optional<TrackedCuboid> observation_;   // what sense() asked the observer to observe this tick
   double lost_since_s_ = -1.0;               // the loss under way began (-1: none); see sense()
   double tracked_since_s_ = -1.0;             // the object has been tracked in every tick since (-1: lost now)

@@ -406,6 +406,8 @@ std::vector<BadScene> bad_scenes() {
        "/grasp/max_retries", "expected an integer in [0, 1000], got -1"},
       {"FollowFractionAboveOne", R"([{"op": "add", "path": "/grasp", "value": {"verify_follow_fraction": 1.5}}])",
        "/grasp/verify_follow_fraction", "expected a number in [0, 1], got 1.5"},
+      {"NegativeCarriedMotion", R"([{"op": "add", "path": "/grasp", "value": {"carried_motion_m": -0.01}}])",
+       "/grasp/carried_motion_m", "expected a number >= 0, got -0.01"},
       {"VerifyByGripNotABoolean", R"([{"op": "add", "path": "/grasp", "value": {"verify_by_grip_when_lost": 1}}])",
        "/grasp/verify_by_grip_when_lost", "expected a boolean, got a number"},
       {"GripperClosedWiderThanOpen",
@@ -836,7 +838,7 @@ TEST_F(SceneFiles, GraspSettingsFromJsonReachTheScene) {
     "carry_turn_rate_rad_s": 0.5, "symmetry_tolerance_m": 0.0, "carry_turn_tolerance_rad": 0.1,
     "release_gap_m": 0.02, "switch_posture_rad": 0.5, "posture_window_m": 0.0,
     "pregrasp_speed_mps": 0.05, "carry_plan_s": 0.1, "carry_replans": 0,
-    "blind_final_approach_s": 0.0, "still_window_s": 0.25, "verify_by_grip_when_lost": false,
+    "blind_final_approach_s": 0.0, "still_window_s": 0.25, "verify_by_grip_when_lost": false, "carried_motion_m": 0.05,
     "observer": {"candidates": 4, "alpha_ticks": 20, "lambda_random": 5, "margin_hand_m": -0.001,
                  "reseed_age_ticks": 100, "reseed_infeasible_ticks": 1, "min_approach_down": 0.5},
     "motion": {"tau_rad": 0.03, "speed_radps": 0.4, "margin_table_m": 0.0},
@@ -866,6 +868,7 @@ TEST_F(SceneFiles, GraspSettingsFromJsonReachTheScene) {
   EXPECT_DOUBLE_EQ(scene.grasp.carry_plan_s, 0.1);
   EXPECT_EQ(scene.grasp.carry_replans, 0);
   EXPECT_FALSE(scene.grasp.verify_by_grip_when_lost);
+  EXPECT_DOUBLE_EQ(scene.grasp.carried_motion_m, 0.05);
   EXPECT_TRUE(defaults.verify_by_grip_when_lost);
   EXPECT_DOUBLE_EQ(scene.grasp.carry_tolerance_m, defaults.carry_tolerance_m);
   EXPECT_DOUBLE_EQ(scene.grasp.pregrasp_distance_m, defaults.pregrasp_distance_m);

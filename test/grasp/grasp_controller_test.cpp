@@ -652,6 +652,49 @@ TEST(GraspController, ABoxLostInTheClosedHandIsLiftedWhileTheFingersHoldItsWidth
   EXPECT_EQ(slipped.reason, GraspFailure::Dropped);
 }
 
+// A push shoves the box into the open hand, where it sticks tilted 30 degrees, 4 cm along its long
+// axis from its centre: from 1 s on it moves with the hand. Every candidate's grasp moves with the
+// hand too, so the arm chases them. Returns when the controller closed (its time), or nullopt after
+// `seconds`.
+std::optional<double> close_on_a_box_stuck_in_the_hand(double carried_motion_m, double seconds) {
+  GraspConfig config;
+  config.carried_motion_m = carried_motion_m;
+  Rig rig(config);
+  GraspController& controller = rig.controller;
+  const double dt = 1.0 / config.control_rate_hz;
+  Kinematics kin(rig.model);
+  GraspInput in;
+  in.environment = table_environment();
+  in.object = standing_box(0.5, 0.05, 0.3, {0.05, 0.05, 0.15});
+  in.q = home();
+  in.gripper_width_m = 0.08;
+  Eigen::Isometry3d T_tcp_box = Eigen::Isometry3d::Identity();
+  T_tcp_box.linear() = Eigen::AngleAxisd(30.0 * M_PI / 180.0, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  T_tcp_box.translation() = T_tcp_box.linear() * Eigen::Vector3d(0.0, 0.0, -0.04);   // the TCP 4 cm off-centre
+  for (int tick = 0; tick < static_cast<int>(seconds / dt); ++tick) {
+    in.t_s = tick * dt;
+    if (in.t_s >= 1.0) {
+      kin.update(in.q);
+      in.object->T_world_box = kin.tcp_pose() * T_tcp_box;
+    }
+    const GraspOutput out = grasp_tick(controller, rig.observer, in, dt);
+    if (out.phase == GraspPhase::Close) return in.t_s;
+    in.q = out.q_target;
+  }
+  return std::nullopt;
+}
+
+// The controller closes on the stuck box once it has moved with the hand for still_window_s (0.5 s)
+// and the TCP travelled carried_motion_m (3 cm); with the rule off it chases the moving grasps.
+TEST(GraspController, ABoxStuckInTheOpenHandIsClosedOnWhereItIs) {
+  const std::optional<double> closed = close_on_a_box_stuck_in_the_hand(GraspConfig{}.carried_motion_m, 6.0);
+  ASSERT_TRUE(closed.has_value());
+  EXPECT_GE(*closed, 1.0 + GraspConfig{}.still_window_s);
+  EXPECT_LT(*closed, 3.0);
+  EXPECT_FALSE(close_on_a_box_stuck_in_the_hand(0.0, 6.0).has_value()) << "0: never";
+  std::printf("closed on the stuck box at %.2f s\n", *closed);
+}
+
 // The final approach of a standing box, the arm held up 4 cm short of the grasp (a finger on the
 // object's rim: the measured joints stop following the command). The controller gives that candidate
 // up once the measured TCP has got no nearer for stall_s, and never closes on it.
