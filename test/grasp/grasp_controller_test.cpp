@@ -505,6 +505,16 @@ TEST(GraspController, TheLostBackOffKeepsItsTcpSpeed) {
   std::printf("fastest back-off: %.3f m/s limited, %.3f m/s at the arm's speed\n", limited, own);
 }
 
+// A standing 5 x 5 x 15 cm box on the table in front of the arm at home, the gripper open.
+GraspInput box_on_the_table() {
+  GraspInput in;
+  in.environment = table_environment();
+  in.object = standing_box(0.5, 0.05, 0.3, {0.05, 0.05, 0.15});
+  in.q = home();
+  in.gripper_width_m = 0.08;
+  return in;
+}
+
 // A person shoves the arm while the fingers close on a box or lift it: the base joint turned
 // 0.2 rad in one tick (halfway through the close, or halfway up), the box moving with the hand.
 struct ShoveOutcome {
@@ -521,11 +531,7 @@ ShoveOutcome shove_during(GraspPhase when) {
   const GraspConfig& config = controller.config();
   const double dt = 1.0 / config.control_rate_hz;
   Kinematics kin(rig.model);
-  GraspInput in;
-  in.environment = table_environment();
-  in.object = standing_box(0.5, 0.05, 0.3, {0.05, 0.05, 0.15});
-  in.q = home();
-  in.gripper_width_m = 0.08;
+  GraspInput in = box_on_the_table();
   std::optional<Eigen::Isometry3d> T_tcp_box;  // the box in the hand, from the shove or the end of the close on
   ShoveOutcome run;
   bool verified = false;
@@ -604,12 +610,7 @@ LostInTheHand lose_the_box_in_the_hand(bool verify_by_grip_when_lost, bool slips
   GraspController& controller = rig.controller;
   const double dt = 1.0 / config.control_rate_hz;
   Kinematics kin(rig.model);
-  const std::optional<TrackedCuboid> box = standing_box(0.5, 0.05, 0.3, {0.05, 0.05, 0.15});
-  GraspInput in;
-  in.environment = table_environment();
-  in.object = box;
-  in.q = home();
-  in.gripper_width_m = 0.08;
+  GraspInput in = box_on_the_table();
   double grasp_z_m = 0.0;
   LostInTheHand run;
   for (int tick = 0; tick < static_cast<int>(20.0 / dt); ++tick) {
@@ -663,11 +664,7 @@ std::optional<double> close_on_a_box_stuck_in_the_hand(double carried_motion_m, 
   GraspController& controller = rig.controller;
   const double dt = 1.0 / config.control_rate_hz;
   Kinematics kin(rig.model);
-  GraspInput in;
-  in.environment = table_environment();
-  in.object = standing_box(0.5, 0.05, 0.3, {0.05, 0.05, 0.15});
-  in.q = home();
-  in.gripper_width_m = 0.08;
+  GraspInput in = box_on_the_table();
   Eigen::Isometry3d T_tcp_box = Eigen::Isometry3d::Identity();
   T_tcp_box.linear() = Eigen::AngleAxisd(30.0 * M_PI / 180.0, Eigen::Vector3d::UnitY()).toRotationMatrix();
   T_tcp_box.translation() = T_tcp_box.linear() * Eigen::Vector3d(0.0, 0.0, -0.04);   // the TCP 4 cm off-centre
