@@ -89,6 +89,8 @@ bool GraspController::holding() const {
 }
 
 void GraspController::enter(GraspPhase phase, double t_s) {
+  // What the open hand carried is judged over approach and pre-grasp ticks only
+  if (phase != GraspPhase::Approach && phase != GraspPhase::PreGrasp) recent_in_hand_.clear();
   phase_ = phase;
   phase_start_s_ = t_s;
 }
