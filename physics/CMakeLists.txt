@@ -3,6 +3,7 @@
 # header includes it (world_impl.hpp is private to physics/). It knows nothing of grasp/.
 add_library(thorgrasp_physics
   camera_noise.cpp
+  normal_stream.cpp
   mesh.cpp
   perturbation.cpp
   renderer.cpp

@@ -6,6 +6,8 @@
 #include <stdexcept>
 #include <string>
 
+#include "physics/normal_stream.hpp"
+
 namespace thorgrasp::physics {
 
 namespace {
@@ -64,15 +66,17 @@ NoiseFields draw_noise_fields(const NoiseModel& noise, std::uint64_t seed, cv::S
                               int rgb_channels) {
   check_model(noise);
   NoiseFields fields{depth_size, rgb_size, rgb_channels, {}, {}};
-  // Depth first, then colour, from one generator: the order is part of the result
-  cv::RNG gaussian(seed);
+  // Depth first, then colour, from one generator: the order is part of the result. The numbers
+  // are those of cv::RNG(seed).fill(NORMAL), drawn faster (physics/normal_stream.hpp)
+  NormalStream gaussian(seed);
   if (!depth_size.empty() && noise.depth_sigma_k_per_m > 0.0) {
     fields.depth_unit_normal.create(depth_size, CV_32FC1);
-    gaussian.fill(fields.depth_unit_normal, cv::RNG::NORMAL, 0.0, 1.0);
+    gaussian.fill(fields.depth_unit_normal.ptr<float>(), fields.depth_unit_normal.total(), 1.0f);
   }
   if (!rgb_size.empty() && noise.rgb_sigma > 0.0) {
     fields.rgb_noise.create(rgb_size, CV_MAKETYPE(CV_32F, rgb_channels));
-    gaussian.fill(fields.rgb_noise, cv::RNG::NORMAL, 0.0, noise.rgb_sigma);
+    gaussian.fill(fields.rgb_noise.ptr<float>(), fields.rgb_noise.total() * static_cast<std::size_t>(rgb_channels),
+                  static_cast<float>(noise.rgb_sigma));
   }
   return fields;
 }

@@ -27,7 +27,8 @@ struct NoiseFields {
   cv::Mat rgb_noise;              ///< CV_32FC(rgb_channels) N(0, rgb_sigma); empty without colour noise
 };
 
-/// Draws the fields for images of these shapes from `seed` (OpenCV's ziggurat generator).
+/// Draws the fields for images of these shapes from `seed`: the numbers of cv::RNG(seed)'s Gaussian
+/// fill (its generator and ziggurat; physics/normal_stream.hpp), depth first.
 NoiseFields draw_noise_fields(const NoiseModel& noise, std::uint64_t seed, cv::Size depth_size, cv::Size rgb_size,
                               int rgb_channels);
 

@@ -7,7 +7,7 @@ include(GoogleTest)
 set(THORGRASP_UNIT_TESTS
     robot_model_test kinematics_test observer_test ik_test backstepping_test carry_plan_test grasp_controller_test
     collision_model_test convex_hull_test world_test robot_description_test camera_model_test mesh_test renderer_test
-    camera_noise_test scene_test scene_regressions_test features_test thor_memory_test siamese_tracker_test
+    camera_noise_test normal_stream_test scene_test scene_regressions_test features_test thor_memory_test siamese_tracker_test
     registration_test target_mask_test detection_test obstacle_map_test particle_tracker_test thor_gicp_tracker_test)
 add_custom_target(unit_tests)
 # Tests that drive a real-time window with xdotool on a virtual display: run alone (RUN_SERIAL). Two
@@ -57,6 +57,7 @@ thorgrasp_add_test(camera_model_test perception/camera_model_test.cpp thorgrasp_
 thorgrasp_add_test(mesh_test physics/mesh_test.cpp thorgrasp_physics)
 thorgrasp_add_test(renderer_test physics/renderer_test.cpp thorgrasp_physics opencv_imgproc)
 thorgrasp_add_test(camera_noise_test physics/camera_noise_test.cpp thorgrasp_physics opencv_imgproc)
+thorgrasp_add_test(normal_stream_test physics/normal_stream_test.cpp thorgrasp_physics opencv_core)
 thorgrasp_add_test(scene_test app/scene_test.cpp thorgrasp_scene nlohmann_json::nlohmann_json)
 thorgrasp_add_test(scene_regressions_test app/scene_regressions_test.cpp thorgrasp_scene)
 thorgrasp_add_test(features_test perception/features_test.cpp thorgrasp_perception opencv_imgproc)
