@@ -11,7 +11,9 @@ Episode::Episode(const EpisodeModel& model)
   reset();
 }
 
-Episode::~Episode() = default;
+Episode::~Episode() {
+  if (obstacles_update_.valid()) obstacles_update_.wait();  // an update's failure goes with it
+}
 
 double Episode::time() const { return world_->time_s(); }
 
@@ -24,6 +26,7 @@ void Episode::reset() { reset(model_->scene.seed); }
 
 void Episode::reset(std::uint64_t seed) {
   const EpisodeModel& m = *model_;
+  settle_obstacles();
   seed_ = seed;
 
   // The world as the scene describes it; the renderer's meshes depend on the scene alone and are
@@ -77,6 +80,7 @@ void Episode::step() {
     tick.physics_us.push_back(step_physics(*world_));
     ++step_;
   }
+  settle_obstacles();
   tick_ = std::move(tick);
   ++tick_index_;
   for (EpisodeSubscriber* s : subscribers_) s->on_tick(*this, tick_);
@@ -100,18 +104,32 @@ void Episode::sense(TickOutput& tick) {
     target_lost_ = !tracked_;
     if (tracked_) last_target_ = perception::OrientedBox{tracked_->T_world_box, tracked_->size_m};
   }
+  settle_obstacles();
   for (EpisodeSubscriber* s : subscribers_) s->on_frame(*this, frame);
   tick.frames.push_back(std::move(frame));
   ++frame_;
 }
 
 void Episode::perceive(double t_s) {
-  // The detection camera's frame with the robots where their joint sensors say they are.
+  // The detection camera's frame with the robots where their joint sensors say they are. The
+  // detection and the map's update run on another thread beside the rest of the tick (the
+  // tracking camera's frame) and are waited for before anything reads the map: the controllers,
+  // the subscribers, the next step. Their inputs are this moment's, so the map is what it would be
+  // in line.
   update_robots_in_view(robots_in_view_, *world_);
-  perceive_obstacles(*obstacles_, *model_, *world_, *view_, robots_in_view_, last_target_, target_lost_, t_s);
+  perception::RgbdFrame frame = capture_obstacle_frame(*obstacles_, *model_, *world_, *view_, robots_in_view_);
+  obstacles_update_ = std::async(std::launch::async, [this, frame = std::move(frame), target = last_target_,
+                                                      lost = target_lost_, t_s] {
+    update_obstacle_map(*obstacles_, *model_, frame, target, lost, t_s);
+  });
+}
+
+void Episode::settle_obstacles() {
+  if (obstacles_update_.valid()) obstacles_update_.get();
 }
 
 void Episode::observe_and_control(TickOutput& tick, double t_s) {
+  settle_obstacles();
   // Robot by robot, in scene order: each reads its partners' latest messages, so a hand-over taker
   // hears what the giver published this tick and the giver what the taker published the last.
   update_robots_in_view(robots_in_view_, *world_);

@@ -9,6 +9,7 @@
 // `run`, `track-eval` and `stress` (through `run`) drive this one Episode; docs/design.md,
 // "Anatomy of a tick", lists the stages (app/stages.hpp) and where each lives.
 
+#include <future>
 #include <memory>
 #include <optional>
 #include <random>
@@ -101,7 +102,7 @@ class Episode {
   /// What the controllers see now: the tracked cuboid, nullopt while lost (or without a tracker).
   const std::optional<grasp::TrackedCuboid>& tracked() const { return tracked_; }
   /// The obstacle map (the other objects on the table as the robots believe them); nullopt when
-  /// the scene keeps none (keeps_obstacles).
+  /// the scene keeps none (keeps_obstacles). Complete between steps and in every callback.
   const std::optional<ObstacleState>& obstacles() const { return obstacles_; }
   const std::vector<ControlledRobotState>& robots() const { return robots_; }
   /// What the last step() produced.
@@ -112,6 +113,8 @@ class Episode {
  private:
   void sense(TickOutput& tick);
   void perceive(double t_s);
+  /// Waits for the obstacle map's update that perceive() started, if one is running.
+  void settle_obstacles();
   void observe_and_control(TickOutput& tick, double t_s);
 
   const EpisodeModel* model_;
@@ -125,6 +128,7 @@ class Episode {
   std::optional<grasp::TrackedCuboid> tracked_;
   RobotsInView robots_in_view_;
   std::optional<ObstacleState> obstacles_;
+  std::future<void> obstacles_update_;   ///< the detection frame's map update, while it runs beside the tick
   std::optional<perception::OrientedBox> last_target_;   ///< the target's box as last tracked (or detected)
   bool target_lost_ = false;                             ///< the tracker has lost the target since
   std::vector<ControlledRobotState> robots_;

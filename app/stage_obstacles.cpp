@@ -24,20 +24,23 @@ ObstacleState make_obstacle_state(const EpisodeModel& model, const RobotsInView&
 
 bool obstacles_due(const ObstacleState& state, double t_s) { return t_s >= state.next_s - 1e-9; }
 
-void perceive_obstacles(ObstacleState& state, const EpisodeModel& model, const physics::World& world,
-                        physics::WorldView& view, const RobotsInView& robots,
-                        const std::optional<perception::OrientedBox>& target, bool target_lost, double t_s) {
-  const auto start = std::chrono::steady_clock::now();
+perception::RgbdFrame capture_obstacle_frame(ObstacleState& state, const EpisodeModel& model, const physics::World& world,
+                                             physics::WorldView& view, const RobotsInView& robots) {
+  state.started = std::chrono::steady_clock::now();
   const physics::CameraSpec& camera = *model.scene.camera_with_role(physics::CameraSpec::Role::Detection);
   state.next_s += 1.0 / camera.rate_hz;
   physics::RenderOutput top = view.render_clean(camera.model, world);
   state.noise.apply(camera, top.frame);
-
   // The robots' own links as their measured joint angles place them.
   for (std::size_t r = 0; r < state.self_filters.size(); ++r) state.self_filters[r].update(robots.kinematics[r]);
+  return std::move(top.frame);
+}
+
+void update_obstacle_map(ObstacleState& state, const EpisodeModel& model, const perception::RgbdFrame& frame,
+                         const std::optional<perception::OrientedBox>& target, bool target_lost, double t_s) {
   const std::vector<perception::DetectedObject> detected =
-      detect_without_robots(top.frame, model.scene.tracker.detection, state.self_filters);
-  state.map.update(top.frame, detected, target, t_s, target_lost);
+      detect_without_robots(frame, model.scene.tracker.detection, state.self_filters);
+  state.map.update(frame, detected, target, t_s, target_lost);
   if (state.frames == 0) {
     for (const perception::DetectedObject& d : detected) state.first_detections.push_back({d.T_world_box, d.size_m});
   }
@@ -46,7 +49,7 @@ void perceive_obstacles(ObstacleState& state, const EpisodeModel& model, const p
   for (const perception::Obstacle& o : state.map.obstacles())
     state.cuboids.push_back({o.box.T_world_box, 0.5 * o.box.size_m});
   ++state.frames;
-  state.ms = ms_since(start);
+  state.ms = ms_since(state.started);
 }
 
 nlohmann::json obstacles_json(const perception::ObstacleMap& map) {

@@ -13,6 +13,7 @@
 //
 // app/episode.cpp calls them in this order and publishes what each produced to the subscribers.
 
+#include <chrono>
 #include <cstdint>
 #include <future>
 #include <nlohmann/json_fwd.hpp>
@@ -72,7 +73,8 @@ struct ObstacleState {
   std::vector<grasp::Cuboid> cuboids;            ///< the map as the controllers see it
   std::uint64_t frames = 0;                      ///< detection frames read
   std::vector<perception::OrientedBox> first_detections;   ///< the first frame's detections (the target's too), for scoring
-  double ms = 0.0;                               ///< wall time of the last frame's render, detection and update
+  double ms = 0.0;  ///< wall time of the last frame, from its render to the map's update
+  std::chrono::steady_clock::time_point started;  ///< when the last frame's render began
 };
 
 /// Whether the scene keeps an obstacle map: a detection camera, obstacles enabled, a controlled robot.
@@ -82,13 +84,17 @@ bool keeps_obstacles(const EpisodeModel& model);
 ObstacleState make_obstacle_state(const EpisodeModel& model, const RobotsInView& robots, std::uint64_t seed);
 /// Whether the detection camera's next frame is due at time t_s.
 bool obstacles_due(const ObstacleState& state, double t_s);
-/// One detection frame: rendered with its noise, the robots' own points (at their measured
-/// configurations, `robots` updated) filtered out, the objects detected, the map updated with the
-/// target's box as the tracker last had it (`target_lost`: the tracker has lost it since). No
-/// ground truth.
-void perceive_obstacles(ObstacleState& state, const EpisodeModel& model, const physics::World& world,
-                        physics::WorldView& view, const RobotsInView& robots,
-                        const std::optional<perception::OrientedBox>& target, bool target_lost, double t_s);
+/// One detection frame, in two halves. The first, on the episode's thread (it renders): the frame
+/// with its noise, and the self-filters moved to the robots' measured configurations (`robots`
+/// updated).
+perception::RgbdFrame capture_obstacle_frame(ObstacleState& state, const EpisodeModel& model, const physics::World& world,
+                                             physics::WorldView& view, const RobotsInView& robots);
+/// The second: the robots' own points filtered out, the objects detected, the map updated with the
+/// target's box as the tracker last had it (`target_lost`: the tracker has lost it since). It reads
+/// the frame, the model and the state and writes the state alone, so it may run on another thread
+/// while the episode's thread goes on, until something reads the map. No ground truth.
+void update_obstacle_map(ObstacleState& state, const EpisodeModel& model, const perception::RgbdFrame& frame,
+                         const std::optional<perception::OrientedBox>& target, bool target_lost, double t_s);
 /// The obstacle map as the robots believe it: per obstacle its id, box (centre, orientation, edge
 /// lengths) and the times it was first and last seen. For the summary and the log.
 nlohmann::json obstacles_json(const perception::ObstacleMap& map);
