@@ -1,6 +1,7 @@
 #include "physics/camera_noise.hpp"
 
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <opencv2/core.hpp>
 #include <stdexcept>
@@ -118,8 +119,12 @@ void apply_noise(const NoiseModel& noise, perception::RgbdFrame& frame, const No
           row[u] = valid_depth(z_m) ? clipped_m : z_m;
         }
       }
-      for (int u = 0; u < cols; ++u) {
-        if (edge_row[u] != 0 && drop(rng)) row[u] = 0.0f;
+      // Edge pixels are few: each found with memchr (the mask holds 0 and 1), in order
+      const std::uint8_t* const end = edge_row + cols;
+      for (const std::uint8_t* e = edge_row; e < end; ++e) {
+        e = static_cast<const std::uint8_t*>(std::memchr(e, 1, static_cast<std::size_t>(end - e)));
+        if (e == nullptr) break;
+        if (drop(rng)) row[e - edge_row] = 0.0f;
       }
     }
   }
