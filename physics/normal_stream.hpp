@@ -4,12 +4,13 @@
 // cv::RNG is Marsaglia's multiply-with-carry generator, s' = a (s mod 2^32) + floor(s / 2^32) with
 // a = 4164903690, and its Gaussian fill turns the generator's 32-bit outputs into N(0, 1) with the
 // ziggurat of Marsaglia & Tsang (2000, "The Ziggurat Method for Generating Random Variables"),
-// 128 strips. One step of the generator is one dependent 64-bit multiply and add, and that chain
-// is what a fill's time goes to. The generator is a multiplicative congruential one in disguise:
-// s' = a s (mod p) with p = a 2^32 - 1, so the state k steps on is a^k s mod p. NormalStream uses
-// that to compute blocks of states in eight independent lanes, then runs the ziggurat over them in
-// order. The numbers, their order and the generator's state after them are cv::RNG's
-// (tested bit for bit against it): the camera images stay what they were.
+// 128 strips. One step of the generator is a dependent 64-bit multiply and add: in cv::RNG a fill
+// is one long chain of them beside the ziggurat's tests. The generator is a multiplicative
+// congruential one in disguise: s' = a s (mod p) with p = a 2^32 - 1, so the state k steps on is
+// a^k s mod p. NormalStream uses that to compute blocks of states in eight independent lanes, then
+// runs the ziggurat over them in order (about 20 % faster than cv::RNG here: docs/performance.md,
+// session 24). The numbers, their order and the generator's state after them are cv::RNG's (tested
+// bit for bit against it): the camera images stay what they were.
 
 #include <array>
 #include <cstddef>
