@@ -12,6 +12,7 @@
 #include "physics/world_view.hpp"
 #include "app/target_detection.hpp"
 #include "perception/thor_gicp_tracker.hpp"
+#include <opencv2/core.hpp>
 #include <opencv2/core/utility.hpp>
 
 namespace thorgrasp::app {
@@ -54,6 +55,24 @@ int run_bench(const std::filesystem::path& scene_file, const std::vector<std::st
       physics::apply_noise(tracking->noise, frame, rng);
     }
   })->Unit(benchmark::kMillisecond)->UseRealTime();
+
+  // The noise model's Gaussian fields of one tracking frame (depth, then colour), as the episode
+  // draws them (physics::NormalStream) and as cv::RNG's fill draws the same numbers.
+  const cv::Size image_size(tracking->model.K.width, tracking->model.K.height);
+  benchmark::RegisterBenchmark("camera/noise_fields", [&, image_size](benchmark::State& state) {
+    std::uint64_t seed = 1;
+    for (auto _ : state) benchmark::DoNotOptimize(physics::draw_noise_fields(tracking->noise, seed++, image_size, image_size, 3));
+  })->Unit(benchmark::kMillisecond);
+  benchmark::RegisterBenchmark("camera/noise_fields_opencv", [&, image_size](benchmark::State& state) {
+    cv::Mat depth(image_size, CV_32FC1), rgb(image_size, CV_32FC3);
+    std::uint64_t seed = 1;
+    for (auto _ : state) {
+      cv::RNG rng(seed++);
+      rng.fill(depth, cv::RNG::NORMAL, 0.0, 1.0);
+      rng.fill(rgb, cv::RNG::NORMAL, 0.0, tracking->noise.rgb_sigma);
+      benchmark::DoNotOptimize(rgb.data);
+    }
+  })->Unit(benchmark::kMillisecond);
 
   // One simulated second of the episode as `run` steps it (camera, tracker, observer, controller,
   // physics; no video, log or metrics), started again when the scene's duration is over.
