@@ -1,5 +1,6 @@
 #include "physics/normal_stream.hpp"
 
+#include <algorithm>
 #include <cfloat>
 #include <cmath>
 
@@ -111,18 +112,28 @@ void NormalStream::fill(float* out, std::size_t n, float scale) {
     // accept one, the wedge two); the tail, and a test across the block's end, take the whole
     // way (rejected_draw)
     std::size_t p = position_;
-    while (i < n && p + 1 < kBlock) {
+    for (;;) {
+      // A run of quick accepts (inside the strip's rectangle: most draws end there), one counter
+      if (p + 1 >= kBlock) break;
+      const std::size_t m = std::min(n - i, kBlock - 1 - p);
+      const std::uint64_t* states = &states_[p];
+      float* run = out + i;
+      std::size_t k = 0;
+      for (; k < m; ++k) {
+        const auto hz = static_cast<std::int32_t>(states[k]);
+        const int iz = hz & 127;
+        const std::uint32_t magnitude = hz < 0 ? 0u - static_cast<std::uint32_t>(hz) : static_cast<std::uint32_t>(hz);
+        if (magnitude >= z.kn[iz]) break;
+        run[k] = static_cast<float>(hz) * z.wn[iz] * scale + 0.0f;
+      }
+      i += k;
+      p += k;
+      if (k == m) break;  // the fill is done or the block nearly used
+      // The wedge of strip iz: accepted under the density, else the sample begins again
       const auto hz = static_cast<std::int32_t>(states_[p]);
       const int iz = hz & 127;
-      const std::uint32_t magnitude = hz < 0 ? 0u - static_cast<std::uint32_t>(hz) : static_cast<std::uint32_t>(hz);
-      const float x = static_cast<float>(hz) * z.wn[iz];
-      if (magnitude < z.kn[iz]) {  // inside the strip's rectangle: most draws end here
-        out[i++] = x * scale + 0.0f;
-        ++p;
-        continue;
-      }
       if (iz == 0) break;
-      // The wedge of strip iz: accepted under the density, else the sample begins again
+      const float x = static_cast<float>(hz) * z.wn[iz];
       const float y = static_cast<float>(static_cast<std::uint32_t>(states_[p + 1])) * kInverse32;
       p += 2;
       if (z.fn[iz] + y * (z.fn[iz - 1] - z.fn[iz]) < std::exp(-0.5 * x * x)) out[i++] = x * scale + 0.0f;
