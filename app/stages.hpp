@@ -86,7 +86,7 @@ ObstacleState make_obstacle_state(const EpisodeModel& model, const RobotsInView&
 bool obstacles_due(const ObstacleState& state, double t_s);
 /// One detection frame, in two halves. The first, on the episode's thread (it renders): the frame
 /// with its noise, and the self-filters moved to the robots' measured configurations (`robots`
-/// updated).
+/// already at this moment's joint readings).
 perception::RgbdFrame capture_obstacle_frame(ObstacleState& state, const EpisodeModel& model, const physics::World& world,
                                              physics::WorldView& view, const RobotsInView& robots);
 /// The second: the robots' own points filtered out, the objects detected, the map updated with the
