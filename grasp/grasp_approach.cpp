@@ -163,13 +163,11 @@ Eigen::VectorXd GraspController::tcp_speed_limited(const Eigen::VectorXd& q_next
   return moved_m > max_m ? Eigen::VectorXd(q_cmd_ + (max_m / moved_m) * (q_next - q_cmd_)) : q_next;
 }
 
-bool GraspController::carried_by_open_hand(const GraspInput& in) {
+bool GraspController::carried_by_open_hand(const GraspInput& in, const Eigen::Isometry3d& T_world_tcp) {
   if (!in.object) {
     recent_in_hand_.clear();
     return false;
   }
-  kin_.update(in.q);
-  const Eigen::Isometry3d T_world_tcp = kin_.tcp_pose();
   recent_in_hand_.push_back({in.t_s, T_world_tcp.inverse() * in.object->T_world_box.translation(), T_world_tcp.translation()});
   while (recent_in_hand_.front().t_s < in.t_s - config_.still_window_s) recent_in_hand_.pop_front();
   if (!(config_.carried_motion_m > 0.0)) return false;
@@ -225,9 +223,12 @@ void GraspController::approach(const GraspInput& in, const GraspObserver& observ
     }
     return;
   }
+  // The measured TCP (at the joint sensors' q), for the stuck-in-hand test and the close test below.
+  kin_.update(in.q);
+  const Eigen::Isometry3d T_world_tcp_measured = kin_.tcp_pose();
   // Stuck in the open hand and carried along by it (a push shoved the object between the fingers):
   // no candidate can be reached, each moves with the hand. Close on it where it is.
-  if (carried_by_open_hand(in)) {
+  if (carried_by_open_hand(in, T_world_tcp_measured)) {
     grip_.extent_m = in.object->size_m.minCoeff();
     gripper_cmd_m_ = config_.gripper_closed_m;
     grip_.stopped_since_s = -1.0;
@@ -344,8 +345,7 @@ void GraspController::approach(const GraspInput& in, const GraspObserver& observ
   if (now != phase_) enter(now, t);
 
   // At the grasp configuration, with the measured TCP there too: close.
-  kin_.update(in.q);
-  const double tcp_error_m = (kin_.tcp_pose().translation() - approach_.T_world_tcp_target.translation()).norm();
+  const double tcp_error_m = (T_world_tcp_measured.translation() - approach_.T_world_tcp_target.translation()).norm();
   // A final approach the hand does not follow: a finger sits on the object's rim (the motion lets the
   // fingers 6 mm into the tracked box, the object itself does not), and the measured TCP gets no
   // nearer for stall_s. That candidate cannot be executed either.

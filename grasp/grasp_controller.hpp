@@ -172,9 +172,9 @@ class GraspController {
     bool holding = false;     ///< giver: the taker has closed on the object
   };
   static PartnerSignals partner_signals(const GraspInput& in);
-  /// Approach: records the tracked object in the TCP frame; whether it is stuck in the open hand
-  /// (carried_motion_m).
-  bool carried_by_open_hand(const GraspInput& in);
+  /// Approach: records the tracked object in the frame of the measured TCP `T_world_tcp`; whether
+  /// it is stuck in the open hand (carried_motion_m).
+  bool carried_by_open_hand(const GraspInput& in, const Eigen::Isometry3d& T_world_tcp);
   /// Hand-over taker while the giver still moves the object: only as far as the stand-off.
   static bool waits_at_standoff(const GraspPlan& plan, const GraspInput& in);
   void choose_candidate(const GraspObserver& observer, double t_s);
