@@ -239,7 +239,9 @@ std::pair<double, double> wilson95(int successes, int trials) {
   const double z = 1.959963984540054, n = trials, p = successes / n;
   const double centre = (p + z * z / (2 * n)) / (1 + z * z / n);
   const double half = z * std::sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n);
-  return {std::max(0.0, centre - half), std::min(1.0, centre + half)};
+  // No success (or no failure): the bound is exactly 0 (or 1); in floating point centre - half
+  // leaves a rounding residue such as 5.6e-17
+  return {successes == 0 ? 0.0 : std::max(0.0, centre - half), successes == trials ? 1.0 : std::min(1.0, centre + half)};
 }
 
 json campaign_identity(const fs::path& scene_file, const StressOptions& options) {

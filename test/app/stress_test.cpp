@@ -260,6 +260,9 @@ TEST(StressWilson, IntervalsOfKnownRates) {
   const auto [low_all, high_all] = thorgrasp::app::wilson95(10, 10);
   EXPECT_NEAR(low_all, 0.7225, 1e-4);
   EXPECT_DOUBLE_EQ(high_all, 1.0);
+  const auto [low_zero, high_zero] = thorgrasp::app::wilson95(0, 3);
+  EXPECT_EQ(low_zero, 0.0);
+  EXPECT_NEAR(high_zero, 0.5615, 1e-4);
   const auto [low_none, high_none] = thorgrasp::app::wilson95(0, 0);
   EXPECT_EQ(low_none, 0.0);
   EXPECT_EQ(high_none, 1.0);
