@@ -51,8 +51,10 @@ std::vector<SampledValue> apply_random(json& document, const Context& context, s
     const std::string mode = entry.exactly_one_of({"uniform", "add_uniform", "choice", "count"});
     // An entry inside an element a count dropped has nothing left to draw (it still draws, so that
     // the other entries' values do not depend on the count).
+    // (a named copy of the binding: clang before 16 does not let a lambda capture a structured binding)
+    const std::string& pointer = target_pointer;
     const bool dropped = std::any_of(removed.begin(), removed.end(), [&](const std::string& r) {
-      return target_pointer == r || target_pointer.starts_with(r + "/");
+      return pointer == r || pointer.starts_with(r + "/");
     });
     const double u = sample_uniform(rng, 0.0, 1.0);
     if (dropped) {
