@@ -20,6 +20,7 @@
 #include <optional>
 #include <map>
 #include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
 #include <stdexcept>
 #include <string>
 #include <utility>
@@ -330,6 +331,7 @@ struct Renderer::Impl {
   std::map<std::pair<int, int>, Framebuffer> framebuffers;  ///< by (width, height)
   std::deque<KeptBackground> backgrounds;                   ///< the latest cameras' fixed items, newest last
   static constexpr std::size_t kKeptBackgrounds = 4;
+  cv::Mat readback_rgba;  ///< the colour buffer as read back, before its reordering to BGR
 
   // Releases GL objects and the context. The display is not terminated: EGL hands every Renderer
   // of the process the same display, and eglTerminate would destroy their contexts too.
@@ -773,13 +775,18 @@ RenderOutput Renderer::render(const perception::CameraModel& camera, std::span<c
   }
   glBindVertexArray(0);
 
-  // Read back what was asked for, straight into the images: colour in BGR order, metric depth, ids
+  // Read back what was asked for: colour in BGR order, metric depth and ids straight into the
+  // images. The colour comes as the buffer holds it, RGBA, and is reordered here: the same bytes,
+  // in half the time of asking the driver for BGR (its per-pixel conversion, on llvmpipe).
   RenderOutput out;
   glPixelStorei(GL_PACK_ALIGNMENT, 1);
   if (has(images, RenderImages::Colour)) {
-    out.frame.rgb.create(K.height, K.width, CV_8UC3);
+    cv::Mat& rgba = impl_->readback_rgba;
+    rgba.create(K.height, K.width, CV_8UC4);
     glReadBuffer(GL_COLOR_ATTACHMENT0);
-    glReadPixels(0, 0, K.width, K.height, GL_BGR, GL_UNSIGNED_BYTE, out.frame.rgb.data);
+    glReadPixels(0, 0, K.width, K.height, GL_RGBA, GL_UNSIGNED_BYTE, rgba.data);
+    out.frame.rgb.create(K.height, K.width, CV_8UC3);
+    cv::cvtColor(rgba, out.frame.rgb, cv::COLOR_RGBA2BGR);
   }
   if (has(images, RenderImages::Depth)) {
     out.frame.depth_m.create(K.height, K.width, CV_32FC1);
