@@ -1,7 +1,9 @@
 #include "physics/camera_noise.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <emmintrin.h>
 #include <limits>
 #include <opencv2/core.hpp>
 #include <stdexcept>
@@ -61,6 +63,34 @@ cv::Mat edge_mask(const cv::Mat& depth_m, double threshold_m) {
   return edges;
 }
 
+/// pixels[i] = saturate(pixels[i] + round(noise[i])), the noise rounded to the nearest integer
+/// (ties to even) and the sum saturated to 0..255: what cv::add of an 8-bit and a float image into
+/// an 8-bit one computes (it rounds the float operand to int first), sixteen values at a time.
+void add_rounded_noise(std::uint8_t* pixels, const float* noise, std::size_t n) {
+  std::size_t i = 0;
+  const __m128i zero = _mm_setzero_si128();
+  for (; i + 16 <= n; i += 16) {
+    // cvtps rounds as the MXCSR says: to nearest, ties to even (the default, as cvRound assumes)
+    const __m128i n0 = _mm_cvtps_epi32(_mm_loadu_ps(noise + i));
+    const __m128i n1 = _mm_cvtps_epi32(_mm_loadu_ps(noise + i + 4));
+    const __m128i n2 = _mm_cvtps_epi32(_mm_loadu_ps(noise + i + 8));
+    const __m128i n3 = _mm_cvtps_epi32(_mm_loadu_ps(noise + i + 12));
+    const __m128i p = _mm_loadu_si128(reinterpret_cast<const __m128i*>(pixels + i));
+    const __m128i lo = _mm_unpacklo_epi8(p, zero), hi = _mm_unpackhi_epi8(p, zero);
+    const __m128i s0 = _mm_add_epi32(_mm_unpacklo_epi16(lo, zero), n0);
+    const __m128i s1 = _mm_add_epi32(_mm_unpackhi_epi16(lo, zero), n1);
+    const __m128i s2 = _mm_add_epi32(_mm_unpacklo_epi16(hi, zero), n2);
+    const __m128i s3 = _mm_add_epi32(_mm_unpackhi_epi16(hi, zero), n3);
+    // Saturating packs: int32 -> int16 -> uint8 clamps each sum to 0..255
+    const __m128i out = _mm_packus_epi16(_mm_packs_epi32(s0, s1), _mm_packs_epi32(s2, s3));
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(pixels + i), out);
+  }
+  for (; i < n; ++i) {
+    const int sum = static_cast<int>(pixels[i]) + _mm_cvtss_si32(_mm_set_ss(noise[i]));
+    pixels[i] = static_cast<std::uint8_t>(std::clamp(sum, 0, 255));
+  }
+}
+
 }  // namespace
 
 NoiseFields draw_noise_fields(const NoiseModel& noise, std::uint64_t seed, cv::Size depth_size, cv::Size rgb_size,
@@ -91,49 +121,64 @@ void apply_noise(const NoiseModel& noise, perception::RgbdFrame& frame, std::mt1
 
 void apply_noise(const NoiseModel& noise, perception::RgbdFrame& frame, const NoiseFields& fields, std::mt19937_64& rng) {
   if (!noise.enabled) return;
-  check_model(noise);
+  // Both shapes checked before either image changes
   if (fields.depth_size != frame.depth_m.size() || fields.rgb_size != frame.rgb.size() ||
       (!frame.rgb.empty() && fields.rgb_channels != frame.rgb.channels())) {
     throw std::invalid_argument("apply_noise: the noise fields were drawn for images of another shape");
   }
+  apply_depth_noise(noise, frame.depth_m, fields, rng);
+  apply_colour_noise(noise, frame.rgb, fields);
+}
 
-  // Depth: edge pixels (found on the clean image) drop out, the others get sigma = k z^2
-  if (!frame.depth_m.empty()) {
-    if (frame.depth_m.type() != CV_32FC1) throw std::invalid_argument("apply_noise: depth must be CV_32FC1");
-    // Per row: the noise on every valid pixel, then the dropouts of its edge pixels in order (the
-    // dropout draws from rng once per edge pixel, row by row, as the image is read)
-    const cv::Mat edges = edge_mask(frame.depth_m, noise.edge_threshold_m);
-    const bool add_noise = !fields.depth_unit_normal.empty();
-    std::bernoulli_distribution drop(noise.edge_dropout_prob);
-    const auto k_per_m = static_cast<float>(noise.depth_sigma_k_per_m);
-    const int cols = frame.depth_m.cols;
-    for (int v = 0; v < frame.depth_m.rows; ++v) {
-      auto* row = frame.depth_m.ptr<float>(v);
-      const auto* edge_row = edges.ptr<std::uint8_t>(v);
-      if (add_noise) {
-        const auto* normal_row = fields.depth_unit_normal.ptr<float>(v);
-        for (int u = 0; u < cols; ++u) {
-          const float z_m = row[u];
-          const float noisy_m = z_m + k_per_m * z_m * z_m * normal_row[u];
-          const float clipped_m = noisy_m > 0.0f ? noisy_m : 0.0f;
-          row[u] = valid_depth(z_m) ? clipped_m : z_m;
-        }
-      }
-      // Edge pixels are few: each found with memchr (the mask holds 0 and 1), in order
-      const std::uint8_t* const end = edge_row + cols;
-      for (const std::uint8_t* e = edge_row; e < end; ++e) {
-        e = static_cast<const std::uint8_t*>(std::memchr(e, 1, static_cast<std::size_t>(end - e)));
-        if (e == nullptr) break;
-        if (drop(rng)) row[e - edge_row] = 0.0f;
+void apply_depth_noise(const NoiseModel& noise, cv::Mat& depth_m, const NoiseFields& fields, std::mt19937_64& rng) {
+  if (!noise.enabled) return;
+  check_model(noise);
+  if (fields.depth_size != depth_m.size()) {
+    throw std::invalid_argument("apply_noise: the noise fields were drawn for images of another shape");
+  }
+  if (depth_m.empty()) return;
+  if (depth_m.type() != CV_32FC1) throw std::invalid_argument("apply_noise: depth must be CV_32FC1");
+
+  // Edge pixels (found on the clean image) drop out, the others get sigma = k z^2. Per row: the
+  // noise on every valid pixel, then the dropouts of its edge pixels in order (the dropout draws
+  // from rng once per edge pixel, row by row, as the image is read)
+  const cv::Mat edges = edge_mask(depth_m, noise.edge_threshold_m);
+  const bool add_noise = !fields.depth_unit_normal.empty();
+  std::bernoulli_distribution drop(noise.edge_dropout_prob);
+  const auto k_per_m = static_cast<float>(noise.depth_sigma_k_per_m);
+  const int cols = depth_m.cols;
+  for (int v = 0; v < depth_m.rows; ++v) {
+    auto* row = depth_m.ptr<float>(v);
+    const auto* edge_row = edges.ptr<std::uint8_t>(v);
+    if (add_noise) {
+      const auto* normal_row = fields.depth_unit_normal.ptr<float>(v);
+      for (int u = 0; u < cols; ++u) {
+        const float z_m = row[u];
+        const float noisy_m = z_m + k_per_m * z_m * z_m * normal_row[u];
+        const float clipped_m = noisy_m > 0.0f ? noisy_m : 0.0f;
+        row[u] = valid_depth(z_m) ? clipped_m : z_m;
       }
     }
+    // Edge pixels are few: each found with memchr (the mask holds 0 and 1), in order
+    const std::uint8_t* const end = edge_row + cols;
+    for (const std::uint8_t* e = edge_row; e < end; ++e) {
+      e = static_cast<const std::uint8_t*>(std::memchr(e, 1, static_cast<std::size_t>(end - e)));
+      if (e == nullptr) break;
+      if (drop(rng)) row[e - edge_row] = 0.0f;
+    }
   }
+}
 
-  // Colour: independent Gaussian noise per channel, rounded and saturated to 0..255
-  if (!fields.rgb_noise.empty()) {
-    if (frame.rgb.depth() != CV_8U) throw std::invalid_argument("apply_noise: colour must be 8-bit");
-    cv::add(frame.rgb, fields.rgb_noise, frame.rgb, cv::noArray(), frame.rgb.type());
+void apply_colour_noise(const NoiseModel& noise, cv::Mat& rgb, const NoiseFields& fields) {
+  if (!noise.enabled) return;
+  check_model(noise);
+  if (fields.rgb_size != rgb.size() || (!rgb.empty() && fields.rgb_channels != rgb.channels())) {
+    throw std::invalid_argument("apply_noise: the noise fields were drawn for images of another shape");
   }
+  if (fields.rgb_noise.empty()) return;
+  if (rgb.depth() != CV_8U) throw std::invalid_argument("apply_noise: colour must be 8-bit");
+  const std::size_t per_row = static_cast<std::size_t>(rgb.cols) * static_cast<std::size_t>(rgb.channels());
+  for (int v = 0; v < rgb.rows; ++v) add_rounded_noise(rgb.ptr<std::uint8_t>(v), fields.rgb_noise.ptr<float>(v), per_row);
 }
 
 }  // namespace thorgrasp::physics

@@ -33,8 +33,18 @@ NoiseFields draw_noise_fields(const NoiseModel& noise, std::uint64_t seed, cv::S
                               int rgb_channels);
 
 /// Adds the noise in place with fields drawn for this frame's shapes (std::invalid_argument when
-/// they were drawn for others); the depth-edge dropout draws from `rng`.
+/// they were drawn for others); the depth-edge dropout draws from `rng`. The same as
+/// apply_depth_noise, then apply_colour_noise.
 void apply_noise(const NoiseModel& noise, perception::RgbdFrame& frame, const NoiseFields& fields, std::mt19937_64& rng);
+
+/// The depth half of apply_noise: the Gaussian depth noise and the edge dropout (the only draws
+/// from `rng`). It reads and writes `depth_m` alone, so it may run beside apply_colour_noise.
+void apply_depth_noise(const NoiseModel& noise, cv::Mat& depth_m, const NoiseFields& fields, std::mt19937_64& rng);
+
+/// The colour half of apply_noise: the Gaussian colour noise, each value rounded to the nearest
+/// integer (ties to even) and added, the sum saturated to 0..255 (as cv::add of the two images into
+/// an 8-bit one). It reads and writes `rgb` alone.
+void apply_colour_noise(const NoiseModel& noise, cv::Mat& rgb, const NoiseFields& fields);
 
 /// Adds the noise in place; deterministic for a given rng state: the fields are drawn from seed
 /// rng(), then the dropout draws from rng.

@@ -234,6 +234,40 @@ TEST(CameraNoise, ColourNoiseStdAndSaturation) {
   EXPECT_GT(min_value, 200.0);
 }
 
+// The colour noise is what cv::add of the image and the float field into an 8-bit image makes
+// (the field rounded to int, ties to even, then a saturated sum), byte for byte: on random
+// colours with the extremes 0 and 255, fields holding exact halves (the ties), values far beyond
+// the range, and rows whose length is no multiple of the sixteen values done at once, also in an
+// image that is a view into a wider one
+TEST(CameraNoise, TheColourIsThatOfOpenCvsAdd) {
+  NoiseModel noise;
+  noise.enabled = true;
+  std::mt19937_64 rng(5);
+  for (const auto& [width, height] : {std::pair{640, 480}, std::pair{37, 5}, std::pair{1, 3}, std::pair{5, 1}}) {
+    for (const double sigma : {2.0, 40.0, 1e6}) {
+      cv::Mat wide(height, width + 3, CV_8UC3);
+      cv::randu(wide, 0, 256);
+      for (int v = 0; v < height; ++v) wide.ptr<std::uint8_t>(v)[0] = v % 2 ? 255 : 0;
+      const cv::Mat image = wide.colRange(1, width + 1);  // rows not contiguous
+      NoiseFields fields{{width, height}, image.size(), 3, {}, cv::Mat(height, width, CV_32FC3)};
+      std::normal_distribution<float> gaussian(0.0f, static_cast<float>(sigma));
+      auto* f = fields.rgb_noise.ptr<float>();
+      for (std::size_t i = 0; i < fields.rgb_noise.total() * 3; ++i) {
+        // every fifth value an exact half (the ties), the others Gaussian
+        f[i] = i % 5 == 0 ? static_cast<float>(static_cast<int>(i % 11) - 5) + 0.5f : gaussian(rng);
+      }
+      cv::Mat expected;
+      cv::add(image, fields.rgb_noise, expected, cv::noArray(), CV_8UC3);
+      cv::Mat noisy = image.clone();
+      cv::Mat in_place = wide.clone().colRange(1, width + 1);
+      apply_colour_noise(noise, noisy, fields);
+      apply_colour_noise(noise, in_place, fields);
+      EXPECT_TRUE(bitwise_equal(noisy, expected)) << width << " x " << height << ", sigma " << sigma;
+      EXPECT_TRUE(bitwise_equal(in_place, expected)) << width << " x " << height << ", sigma " << sigma << " (a view)";
+    }
+  }
+}
+
 // Same seed, same noise; another seed, other noise
 TEST(CameraNoise, DeterministicForAGivenRng) {
   NoiseModel noise;
