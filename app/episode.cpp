@@ -1,5 +1,10 @@
 #include "app/episode.hpp"
 
+#include <chrono>
+#include <future>
+
+#include "app/metrics.hpp"
+
 namespace thorgrasp::app {
 
 namespace {
@@ -87,23 +92,60 @@ void Episode::step() {
 }
 
 void Episode::sense(TickOutput& tick) {
-  // The camera stage, then the track stage: while a robot holds the target, the kinematic map
-  // T_world_tcp(q_t) * T_tcp_object is the tracker's initial guess.
+  using Clock = std::chrono::steady_clock;
+  const physics::CameraSpec& camera = model_->tracking();
   SensedFrame frame;
-  frame.camera = render_camera(*model_, *world_, *view_, camera_noise_, frame_);
+  frame.camera = render_camera(*model_, *world_, *view_, frame_);
+  perception::RgbdFrame& image = frame.camera.render.frame;
+  // While a robot holds the target, the kinematic map T_world_tcp(q_t) * T_tcp_object is the
+  // tracker's initial guess.
   std::optional<perception::Pose> guess;
   for (std::size_t i = 0; i < robots_.size(); ++i) {
     if (!guess) guess = robots_[i].controller.kinematic_map(world_->robot_state(model_->controlled[i].robot).q_rad);
   }
-  if (tracker_.tracker) {
-    // The robots where their joint sensors say they are, for the self-filter.
+  const bool tracking = tracker_.tracker != nullptr;
+  if (tracking) {
+    // The robots where their joint sensors say they are, for the self-filter; the tracker's input
+    // is this frame, its depth as the depth half below leaves it.
     if (!tracker_.self_filters.empty()) update_robots_in_view(robots_in_view_, *world_);
-    frame.track = track(tracker_, frame.camera, guess, robots_in_view_, tracked_);
+    tracker_.input = image;
+  }
+
+  // The noise in two halves: the depth's (with the stream's draws) and the robots' points out of
+  // it on another thread, the colour's here and then the tracker's search of the colour image,
+  // which waits for the depth before it reads it. Each half writes its own image, so the frame is
+  // that of doing them in turn.
+  camera_noise_.begin(camera);
+  double depth_noise_ms = 0.0;
+  SelfFiltered filtered;
+  std::future<void> depth_half = std::async(std::launch::async, [&] {
+    const auto start = Clock::now();
+    camera_noise_.apply_depth(camera, image.depth_m);
+    depth_noise_ms = ms_since(start);
+    if (tracking) filtered = filter_robot_points(tracker_, image, robots_in_view_, tracked_);
+    camera_noise_.finish(camera);  // the next frame's fields, seeded after this frame's draws
+  });
+  const auto depth_ready = [&depth_half] {
+    if (depth_half.valid()) depth_half.get();
+  };
+  const auto colour_start = Clock::now();
+  camera_noise_.apply_colour(camera, image.rgb);
+  const double colour_noise_ms = ms_since(colour_start);
+
+  if (tracking) {
+    frame.track = track(tracker_, frame.camera, guess, depth_ready);
+    depth_ready();
+    frame.track->robot_points = filtered.robot_points;
+    frame.track->self_filter_ms = filtered.ms;
+    if (frame.camera.index > 0) frame.track->ms += filtered.ms;  // the tracker's work a frame (0 on frame 0)
     redetect(tracker_, *model_, *world_, *view_, frame.camera, *frame.track);
     tracked_ = frame.track->cuboid;
     target_lost_ = !tracked_;
     if (tracked_) last_target_ = perception::OrientedBox{tracked_->T_world_box, tracked_->size_m};
   }
+  depth_ready();
+  frame.camera.noise_ms = depth_noise_ms + colour_noise_ms;
+  frame.camera.render_ms += frame.camera.noise_ms;
   settle_obstacles();
   for (EpisodeSubscriber* s : subscribers_) s->on_frame(*this, frame);
   tick.frames.push_back(std::move(frame));

@@ -86,8 +86,9 @@ void EpisodeMetrics::on_frame(const Episode& episode, const SensedFrame& frame) 
     const perception::TrackResult& r = frame.track->result;
     stages_.add("tracker_2d", r.ms_2d);
     stages_.add("registration", r.ms_registration);
-    stages_.add("tracker_mask_cloud", std::max(0.0, r.ms_total - r.ms_2d - r.ms_registration));
+    stages_.add("tracker_mask_cloud", std::max(0.0, r.ms_total - r.ms_2d - r.ms_registration - r.ms_depth_wait));
     stages_.add("tracker_self_filter", frame.track->self_filter_ms);
+    stages_.add("tracker_depth_wait", r.ms_depth_wait);
     const PoseError e = pose_error(frame.track->result.T_world_object * episode.tracker().detection->T_detected_true,
                                    episode.world().object_pose(m.target), m.scene.objects[m.target].symmetry);
     position_errors_.push_back(e.position_m);

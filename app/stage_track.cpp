@@ -153,25 +153,33 @@ perception::RgbdFrame without_robot_points(const perception::RgbdFrame& frame,
   return out;
 }
 
+SelfFiltered filter_robot_points(TrackerState& state, const perception::RgbdFrame& frame, const RobotsInView& robots,
+                                 const std::optional<grasp::TrackedCuboid>& last) {
+  SelfFiltered out;
+  if (state.self_filters.empty()) {
+    state.input.depth_m = frame.depth_m;
+    return out;
+  }
+  const auto start = std::chrono::steady_clock::now();
+  for (std::size_t r = 0; r < state.self_filters.size(); ++r) state.self_filters[r].update(robots.kinematics[r]);
+  state.input.depth_m = without_robot_points(frame, state.self_filters, last, &out.robot_points).depth_m;
+  out.ms = ms_since(start);
+  return out;
+}
+
 TrackOutput track(TrackerState& state, const CameraFrame& frame, const std::optional<perception::Pose>& guess,
-                  const RobotsInView& robots, const std::optional<grasp::TrackedCuboid>& last) {
+                  const std::function<void()>& depth_ready) {
   TrackOutput out;
   const auto start = std::chrono::steady_clock::now();
-  if (state.self_filters.empty()) {
-    state.input = frame.render.frame;
-  } else {
-    for (std::size_t r = 0; r < state.self_filters.size(); ++r) state.self_filters[r].update(robots.kinematics[r]);
-    state.input = without_robot_points(frame.render.frame, state.self_filters, last, &out.robot_points);
-    out.self_filter_ms = ms_since(start);
-  }
   if (frame.index == 0) {
     // The first frame: the tracker takes the detected box as its template.
+    depth_ready();
     state.tracker->initialize(state.input, state.detection->object);
     out.result.T_world_object = state.detection->object.T_world_box;
   } else {
     out.guess = guess;
-    out.result = state.tracker->track(state.input, guess);
-    out.ms = ms_since(start);
+    out.result = state.tracker->track_as_depth_arrives(state.input, guess, depth_ready);
+    out.ms = ms_since(start) - out.result.ms_depth_wait;
   }
   // What the controllers see: the tracked cuboid with the detected size, nothing while lost.
   if (!out.result.lost) out.cuboid = grasp::TrackedCuboid{out.result.T_world_object, state.detection->object.size_m};

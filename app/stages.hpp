@@ -15,6 +15,7 @@
 
 #include <chrono>
 #include <cstdint>
+#include <functional>
 #include <future>
 #include <nlohmann/json_fwd.hpp>
 #include <memory>
@@ -56,9 +57,19 @@ class CameraNoise {
   /// Adds the noise to a frame of the camera and starts drawing the next frame's fields.
   void apply(const physics::CameraSpec& camera, perception::RgbdFrame& frame);
 
+  /// apply() in parts, for the depth and the colour on two threads: begin() takes this frame's
+  /// fields; then apply_depth() (the only draws from the stream) and apply_colour() may run at the
+  /// same time, each writing its own image; finish(), after both, starts drawing the next frame's
+  /// fields. The frame is the one apply() makes.
+  void begin(const physics::CameraSpec& camera);
+  void apply_depth(const physics::CameraSpec& camera, cv::Mat& depth_m);
+  void apply_colour(const physics::CameraSpec& camera, cv::Mat& rgb) const;
+  void finish(const physics::CameraSpec& camera);
+
  private:
   std::mt19937_64 rng_;
   std::future<physics::NoiseFields> next_;  ///< the next frame's fields, when drawn ahead
+  physics::NoiseFields current_;            ///< this frame's, between begin() and finish()
 };
 
 // ---- obstacles ----
@@ -112,9 +123,9 @@ struct CameraFrame {
 
 /// Whether the tracking camera takes its next frame at time t_s.
 bool camera_due(const EpisodeModel& model, double t_s, std::uint64_t next_frame);
-/// Renders the tracking camera with its noise model.
+/// Renders the tracking camera, without its noise (CameraNoise adds it).
 CameraFrame render_camera(const EpisodeModel& model, const physics::World& world, physics::WorldView& view,
-                          CameraNoise& noise, std::uint64_t index);
+                          std::uint64_t index);
 
 // ---- track ----
 
@@ -149,12 +160,23 @@ std::vector<grasp::SelfFilter> make_tracker_self_filters(const EpisodeModel& mod
 perception::RgbdFrame without_robot_points(const perception::RgbdFrame& frame,
                                            const std::vector<grasp::SelfFilter>& filters,
                                            const std::optional<grasp::TrackedCuboid>& last, int* removed);
+/// The track stage's depth half: the tracker's input depth (state.input.depth_m) is the frame's
+/// without the robots' points (state.self_filters moved to `robots`' measured configurations,
+/// around `last`, the cuboid tracked in the frame before), or the frame's own with no self-filter.
+/// It writes state.input.depth_m and the self-filters alone, so it may run on another thread
+/// beside track()'s search of the colour image, until track() calls its depth_ready().
+struct SelfFiltered {
+  int robot_points = 0;  ///< depth points taken out as the robots' own
+  double ms = 0.0;       ///< wall time of taking them out (0 with no self-filter)
+};
+SelfFiltered filter_robot_points(TrackerState& state, const perception::RgbdFrame& frame, const RobotsInView& robots,
+                                 const std::optional<grasp::TrackedCuboid>& last);
 /// Frame 0 initializes the tracker from the detection; later frames track from the guess. The
-/// tracker reads the frame without the robots' points (state.self_filters, moved to `robots`'
-/// measured configurations, around `last`, the cuboid tracked in the frame before).
+/// tracker reads state.input: its colour image and camera set by the caller, its depth once
+/// `depth_ready()` has returned (filter_robot_points done). TrackOutput::ms leaves the wait out.
 /// Precondition: state.tracker and state.detection are set.
 TrackOutput track(TrackerState& state, const CameraFrame& frame, const std::optional<perception::Pose>& guess,
-                  const RobotsInView& robots, const std::optional<grasp::TrackedCuboid>& last);
+                  const std::function<void()>& depth_ready);
 /// The objects of a detection camera's frame without the points inside the robots' self-filters
 /// (moved to the measured configurations by the caller): a hand over the table is no object.
 /// With no filters, every object.

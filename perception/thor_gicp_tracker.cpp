@@ -191,6 +191,11 @@ void ThorGicpTracker::initialize(const RgbdFrame& frame, const DetectedObject& o
 }
 
 TrackResult ThorGicpTracker::track(const RgbdFrame& frame, const std::optional<Pose>& guess) {
+  return track_as_depth_arrives(frame, guess, [] {});
+}
+
+TrackResult ThorGicpTracker::track_as_depth_arrives(const RgbdFrame& frame, const std::optional<Pose>& guess,
+                                                    const std::function<void()>& depth_ready) {
   const auto t0 = Clock::now();
   const CameraModel& camera = frame.camera;
 
@@ -220,6 +225,9 @@ TrackResult ThorGicpTracker::track(const RgbdFrame& frame, const std::optional<P
   const auto t_2d = Clock::now();
   const SiameseResult found = lost_ ? siamese_->redetect(frame.rgb) : siamese_->track(frame.rgb, prior_box);
   const double ms_2d = ms_since(t_2d);
+  const auto t_wait = Clock::now();
+  depth_ready();  // the depth is read from here on
+  const double ms_depth_wait = ms_since(t_wait);
 
   // 6-DoF from the prediction. The alternatives below run only when that fit is not trusted; a
   // trusted fit beats an untrusted one, and among equals the lower cost wins.
@@ -268,6 +276,7 @@ TrackResult ThorGicpTracker::track(const RgbdFrame& frame, const std::optional<P
   attempt.result.lost = lost_;
   attempt.result.ms_total = ms_since(t0);
   attempt.result.ms_2d = ms_2d;
+  attempt.result.ms_depth_wait = ms_depth_wait;
   return attempt.result;
 }
 

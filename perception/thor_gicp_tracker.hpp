@@ -32,6 +32,9 @@ class ThorGicpTracker final : public ObjectTracker {
   ~ThorGicpTracker() override;
   void initialize(const RgbdFrame& frame, const DetectedObject& object) override;
   TrackResult track(const RgbdFrame& frame, const std::optional<Pose>& guess) override;
+  /// The prediction and the 2D search of the colour image, then (the depth ready) the registration.
+  TrackResult track_as_depth_arrives(const RgbdFrame& frame, const std::optional<Pose>& guess,
+                                     const std::function<void()>& depth_ready) override;
   /// The hypotheses of the lost-track recovery around the detected box, confirmed in the tracking frame.
   std::optional<Pose> reacquire(const RgbdFrame& frame, const DetectedObject& object) override;
   std::string name() const override { return "thor-gicp"; }

@@ -34,6 +34,7 @@ struct TrackResult {
   double ms_total = 0.0;                   ///< wall time of track()
   double ms_registration = 0.0;            ///< of which registration
   double ms_2d = 0.0;                      ///< of which the 2D tracker (THOR: Siamese matching and the template memory)
+  double ms_depth_wait = 0.0;              ///< of which waiting for the depth (track_as_depth_arrives)
 };
 
 /// A 6-DoF tracker of one unknown object, fed camera frames.
@@ -45,6 +46,16 @@ class ObjectTracker {
   /// Tracks into the next frame. `guess`: the pose predicted by the kinematic map while the robot
   /// holds the object (T_world_tcp(q) * T_tcp_object), nullopt otherwise.
   virtual TrackResult track(const RgbdFrame& frame, const std::optional<Pose>& guess) = 0;
+  /// track() into a frame whose depth is still being made ready (by another thread: a driver's
+  /// depth processing, a filter) while its colour image already is: `frame.rgb` and `frame.camera`
+  /// may be read at once, `frame.depth_m` only once `depth_ready()` has returned, which the tracker
+  /// calls once. The result is track()'s on the finished frame. The default waits for the depth
+  /// first; THOR + G-ICP searches the colour image meanwhile.
+  virtual TrackResult track_as_depth_arrives(const RgbdFrame& frame, const std::optional<Pose>& guess,
+                                             const std::function<void()>& depth_ready) {
+    depth_ready();
+    return track(frame, guess);
+  }
   /// While lost: a new detection of the target (from the detection camera, matched to it by
   /// match_detections) to start again from. Returns the pose and clears `lost` when the tracking
   /// frame confirms it; nullopt leaves the tracker as it was. The default cannot re-acquire.

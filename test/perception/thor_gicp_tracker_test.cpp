@@ -123,6 +123,47 @@ TEST(ThorGicpTracker, FollowsACuboidThatIsPushedOverAndTumbles) {
   EXPECT_LT(run.worst_rotation_rad, 6.0 * M_PI / 180.0);
 }
 
+// Tracking into a frame whose depth arrives after its colour (the episode's depth half on another
+// thread) is tracking the finished frame: the same pose, box and verdict in every frame of a push
+// and tumble, with the depth asked for once a frame and never read before it came (it is absent
+// until then: a read would find no points)
+TEST(ThorGicpTracker, TrackingAsTheDepthArrivesIsTrackingTheFinishedFrame) {
+  const app::Scene scene = app::load_scene(kScenes / "push_tumble.json");
+  physics::World world(scene);
+  physics::Renderer renderer;
+  physics::WorldView view(renderer, world);
+  const physics::CameraSpec& camera = *scene.camera_with_role(physics::CameraSpec::Role::Tracking);
+  const DetectedObject object = detect(scene, world, view);
+  ThorGicpTracker whole(scene.tracker.thor_gicp), arriving(scene.tracker.thor_gicp);
+  std::mt19937_64 rng(1);
+  int frames = 0;
+  for (int step = 0; world.time_s() < 1.5; ++step) {
+    if (step % 8 == 0) {
+      const physics::RenderOutput out = view.render(camera, world, rng);
+      if (frames++ == 0) {
+        whole.initialize(out.frame, object);
+        arriving.initialize(out.frame, object);
+      } else {
+        RgbdFrame partial = out.frame;
+        partial.depth_m = cv::Mat();
+        int asked = 0;
+        const TrackResult a = whole.track(out.frame, std::nullopt);
+        const TrackResult b = arriving.track_as_depth_arrives(partial, std::nullopt, [&] {
+          ++asked;
+          partial.depth_m = out.frame.depth_m;
+        });
+        EXPECT_EQ(asked, 1) << "frame " << frames;
+        EXPECT_TRUE(a.T_world_object.matrix() == b.T_world_object.matrix()) << "frame " << frames;
+        EXPECT_EQ(a.lost, b.lost) << "frame " << frames;
+        EXPECT_EQ(a.box, b.box) << "frame " << frames;
+        EXPECT_EQ(a.observed_points, b.observed_points) << "frame " << frames;
+      }
+    }
+    world.step();
+  }
+  EXPECT_GT(frames, 40);
+}
+
 TEST(ThorGicpTracker, ReacquiresAnObjectThatWasPutDownElsewhereOnItsSide) {
   // The tracker starts on the standing box; then the frames show it lying on its side, turned by
   // 20 degrees about the vertical and moved: no local start reaches that, the hypotheses must.
