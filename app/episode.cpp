@@ -161,7 +161,7 @@ void Episode::perceive(double t_s) {
   update_robots_in_view(robots_in_view_, *world_);
   perception::RgbdFrame frame = capture_obstacle_frame(*obstacles_, *model_, *world_, *view_, robots_in_view_);
   obstacles_update_ = std::async(std::launch::async, [this, frame = std::move(frame), target = last_target_,
-                                                      lost = target_lost_, t_s] {
+                                                      lost = target_lost_, t_s]() mutable {
     update_obstacle_map(*obstacles_, *model_, frame, target, lost, t_s);
   });
 }

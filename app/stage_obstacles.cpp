@@ -30,14 +30,14 @@ perception::RgbdFrame capture_obstacle_frame(ObstacleState& state, const Episode
   const physics::CameraSpec& camera = *model.scene.camera_with_role(physics::CameraSpec::Role::Detection);
   state.next_s += 1.0 / camera.rate_hz;
   physics::RenderOutput top = view.render_clean(camera.model, world);
-  state.noise.apply(camera, top.frame);
   // The robots' own links as their measured joint angles place them.
   for (std::size_t r = 0; r < state.self_filters.size(); ++r) state.self_filters[r].update(robots.kinematics[r]);
   return std::move(top.frame);
 }
 
-void update_obstacle_map(ObstacleState& state, const EpisodeModel& model, const perception::RgbdFrame& frame,
+void update_obstacle_map(ObstacleState& state, const EpisodeModel& model, perception::RgbdFrame& frame,
                          const std::optional<perception::OrientedBox>& target, bool target_lost, double t_s) {
+  state.noise.apply(*model.scene.camera_with_role(physics::CameraSpec::Role::Detection), frame);
   const std::vector<perception::DetectedObject> detected =
       detect_without_robots(frame, model.scene.tracker.detection, state.self_filters);
   state.map.update(frame, detected, target, t_s, target_lost);

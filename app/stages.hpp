@@ -95,16 +95,17 @@ bool keeps_obstacles(const EpisodeModel& model);
 ObstacleState make_obstacle_state(const EpisodeModel& model, const RobotsInView& robots, std::uint64_t seed);
 /// Whether the detection camera's next frame is due at time t_s.
 bool obstacles_due(const ObstacleState& state, double t_s);
-/// One detection frame, in two halves. The first, on the episode's thread (it renders): the frame
-/// with its noise, and the self-filters moved to the robots' measured configurations (`robots`
-/// already at this moment's joint readings).
+/// One detection frame, in two halves. The first, on the episode's thread (it renders): the clean
+/// frame, and the self-filters moved to the robots' measured configurations (`robots` already at
+/// this moment's joint readings).
 perception::RgbdFrame capture_obstacle_frame(ObstacleState& state, const EpisodeModel& model, const physics::World& world,
                                              physics::WorldView& view, const RobotsInView& robots);
-/// The second: the robots' own points filtered out, the objects detected, the map updated with the
-/// target's box as the tracker last had it (`target_lost`: the tracker has lost it since). It reads
-/// the frame, the model and the state and writes the state alone, so it may run on another thread
-/// while the episode's thread goes on, until something reads the map. No ground truth.
-void update_obstacle_map(ObstacleState& state, const EpisodeModel& model, const perception::RgbdFrame& frame,
+/// The second: the frame's noise (the state's stream), the robots' own points filtered out, the
+/// objects detected, the map updated with the target's box as the tracker last had it
+/// (`target_lost`: the tracker has lost it since). It reads the model and writes the frame and the
+/// state alone, so it may run on another thread while the episode's thread goes on, until
+/// something reads the map. No ground truth.
+void update_obstacle_map(ObstacleState& state, const EpisodeModel& model, perception::RgbdFrame& frame,
                          const std::optional<perception::OrientedBox>& target, bool target_lost, double t_s);
 /// The obstacle map as the robots believe it: per obstacle its id, box (centre, orientation, edge
 /// lengths) and the times it was first and last seen. For the summary and the log.
