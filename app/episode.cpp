@@ -4,6 +4,7 @@
 #include <future>
 
 #include "app/metrics.hpp"
+#include "perception/features.hpp"
 
 namespace thorgrasp::app {
 
@@ -11,9 +12,14 @@ namespace {
 const std::vector<grasp::Cuboid> kNoObstacles;
 }  // namespace
 
-Episode::Episode(const EpisodeModel& model)
-    : model_(&model), renderer_(std::make_unique<physics::Renderer>()), renderer_description_(renderer_->description()) {
+Episode::Episode(const EpisodeModel& model) : model_(&model) {
+  // OpenCV's colour tables, which the tracker's first features would build, are built beside the
+  // start of the renderer and the first world (nothing there converts colours to Lab).
+  std::future<void> colour_tables = std::async(std::launch::async, perception::prepare_colour_conversion);
+  renderer_ = std::make_unique<physics::Renderer>();
+  renderer_description_ = renderer_->description();
   reset();
+  colour_tables.get();
 }
 
 Episode::~Episode() {

@@ -46,6 +46,13 @@ GradientColourFeatures::GradientColourFeatures(GradientColourConfig config) : co
   }
 }
 
+void prepare_colour_conversion() {
+  // The conversion extract() makes, on one pixel
+  const cv::Mat bgr(1, 1, CV_32FC3, cv::Scalar::all(0.5));
+  cv::Mat lab;
+  cv::cvtColor(bgr, lab, cv::COLOR_BGR2Lab);
+}
+
 cv::Mat GradientColourFeatures::extract(const cv::Mat& bgr_patch) const {
   if (bgr_patch.type() != CV_8UC3) throw std::invalid_argument("GradientColourFeatures: patch must be CV_8UC3");
   const int cell = config_.cell_size_px;

@@ -43,6 +43,12 @@ class GradientColourFeatures final : public FeatureExtractor {
   GradientColourConfig config_;
 };
 
+/// Builds what the first conversion of GradientColourFeatures::extract would otherwise build: OpenCV
+/// makes its BGR-to-Lab tables at the first such conversion of the process (about 0.1 s here). A
+/// caller may run this ahead, on another thread, to have that done while it starts up; not at the
+/// same time as an extract (the tables are made without a lock).
+void prepare_colour_conversion();
+
 /// Settings of an ONNX backbone.
 struct OnnxBackboneConfig {
   std::filesystem::path model_file;          ///< the .onnx network (input NCHW, output NCHW)
