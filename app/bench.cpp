@@ -56,6 +56,31 @@ int run_bench(const std::filesystem::path& scene_file, const std::vector<std::st
     }
   })->Unit(benchmark::kMillisecond)->UseRealTime();
 
+  // Its two halves as the episode runs them (the fields drawn ahead): the depth's (noise, edge
+  // dropout) on one thread, the colour's on another.
+  for (const bool depth_half : {true, false}) {
+    benchmark::RegisterBenchmark(depth_half ? "camera/noise_depth_half" : "camera/noise_colour_half", [&, depth_half](benchmark::State& state) {
+      physics::World world(scene);
+      physics::Renderer renderer;
+      physics::WorldView view(renderer, world);
+      const perception::RgbdFrame clean = view.render_clean(tracking->model, world).frame;
+      const physics::NoiseFields fields =
+          physics::draw_noise_fields(tracking->noise, 1, clean.depth_m.size(), clean.rgb.size(), clean.rgb.channels());
+      std::mt19937_64 rng(1);
+      cv::Mat image;
+      for (auto _ : state) {
+        state.PauseTiming();
+        (depth_half ? clean.depth_m : clean.rgb).copyTo(image);
+        state.ResumeTiming();
+        if (depth_half) {
+          physics::apply_depth_noise(tracking->noise, image, fields, rng);
+        } else {
+          physics::apply_colour_noise(tracking->noise, image, fields);
+        }
+      }
+    })->Unit(benchmark::kMillisecond)->UseRealTime();
+  }
+
   // The noise model's Gaussian fields of one tracking frame (depth, then colour), as the episode
   // draws them (physics::NormalStream) and as cv::RNG's fill draws the same numbers.
   const cv::Size image_size(tracking->model.K.width, tracking->model.K.height);

@@ -1,6 +1,7 @@
 #include "physics/camera_noise.hpp"
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <cstring>
 #include <emmintrin.h>
@@ -93,6 +94,44 @@ void add_rounded_noise(std::uint8_t* pixels, const float* noise, std::size_t n) 
 
 }  // namespace
 
+DropoutDraw::DropoutDraw(double p) : distribution_(p) {
+  // A generator that returns the same draw every time, counting its calls
+  struct Fixed {
+    using result_type = std::uint64_t;
+    static constexpr result_type min() { return std::mt19937_64::min(); }
+    static constexpr result_type max() { return std::mt19937_64::max(); }
+    result_type value;
+    int calls = 0;
+    result_type operator()() {
+      ++calls;
+      return value;
+    }
+  };
+  bool one_draw = true;
+  const auto says_true = [&](std::uint64_t u) {
+    Fixed fixed{u};
+    const bool drop = distribution_(fixed);
+    one_draw = one_draw && fixed.calls == 1;
+    return drop;
+  };
+  const bool low = says_true(std::mt19937_64::min()), high = says_true(std::mt19937_64::max());
+  if (!one_draw || (!low && high)) return;  // not one draw a call, or not growing with the draw
+  exact_ = true;
+  if (high) {
+    always_ = true;
+    return;
+  }
+  if (!low) return;  // threshold 0: no draw says true
+  // The smallest draw that says false lies in (lo, hi]
+  std::uint64_t lo = std::mt19937_64::min(), hi = std::mt19937_64::max();
+  while (hi - lo > 1) {
+    const std::uint64_t mid = lo + (hi - lo) / 2;
+    (says_true(mid) ? lo : hi) = mid;
+  }
+  exact_ = one_draw;
+  threshold_ = hi;
+}
+
 NoiseFields draw_noise_fields(const NoiseModel& noise, std::uint64_t seed, cv::Size depth_size, cv::Size rgb_size,
                               int rgb_channels) {
   check_model(noise);
@@ -144,7 +183,7 @@ void apply_depth_noise(const NoiseModel& noise, cv::Mat& depth_m, const NoiseFie
   // from rng once per edge pixel, row by row, as the image is read)
   const cv::Mat edges = edge_mask(depth_m, noise.edge_threshold_m);
   const bool add_noise = !fields.depth_unit_normal.empty();
-  std::bernoulli_distribution drop(noise.edge_dropout_prob);
+  DropoutDraw drop(noise.edge_dropout_prob);
   const auto k_per_m = static_cast<float>(noise.depth_sigma_k_per_m);
   const int cols = depth_m.cols;
   for (int v = 0; v < depth_m.rows; ++v) {
@@ -159,12 +198,27 @@ void apply_depth_noise(const NoiseModel& noise, cv::Mat& depth_m, const NoiseFie
         row[u] = valid_depth(z_m) ? clipped_m : z_m;
       }
     }
-    // Edge pixels are few: each found with memchr (the mask holds 0 and 1), in order
-    const std::uint8_t* const end = edge_row + cols;
-    for (const std::uint8_t* e = edge_row; e < end; ++e) {
-      e = static_cast<const std::uint8_t*>(std::memchr(e, 1, static_cast<std::size_t>(end - e)));
-      if (e == nullptr) break;
-      if (drop(rng)) row[e - edge_row] = 0.0f;
+    // Edge pixels are few and come in runs: the mask (0 or 1 a byte) read eight bytes at a time,
+    // each edge pixel in order, and dropped without a branch (half of them drop): the depth's bits
+    // kept or cleared to +0
+    const auto drop_pixel = [&](int u) {
+      std::uint32_t bits;
+      std::memcpy(&bits, &row[u], sizeof bits);
+      bits &= drop(rng) ? 0u : ~0u;
+      std::memcpy(&row[u], &bits, sizeof bits);
+    };
+    static_assert(std::endian::native == std::endian::little, "the mask's words are read lowest byte first");
+    int u = 0;
+    for (; u + 8 <= cols; u += 8) {
+      std::uint64_t word;
+      std::memcpy(&word, edge_row + u, sizeof word);
+      while (word != 0) {
+        drop_pixel(u + (std::countr_zero(word) >> 3));  // little-endian: the lowest byte first
+        word &= word - 1;
+      }
+    }
+    for (; u < cols; ++u) {
+      if (edge_row[u] != 0) drop_pixel(u);
     }
   }
 }

@@ -27,6 +27,34 @@ struct NoiseFields {
   cv::Mat rgb_noise;              ///< CV_32FC(rgb_channels) N(0, rgb_sigma); empty without colour noise
 };
 
+/// std::bernoulli_distribution(p) on std::mt19937_64, drawn as an integer comparison (the depth
+/// edges' dropout draws one per edge pixel, half of them true: a branch each would be mispredicted
+/// half the time). The distribution turns one 64-bit draw u into a double in [0, 1) that never
+/// decreases as u grows and says true when it is below p, so the draws that say true are those
+/// below one threshold. The threshold is found by bisection on the distribution itself, fed one
+/// fixed draw at a time, so that the outcomes are the standard library's whatever its arithmetic;
+/// where the distribution takes other than one draw a call, or does not grow with the draw, the
+/// comparison is not used and the distribution draws.
+class DropoutDraw {
+ public:
+  explicit DropoutDraw(double p);
+  /// The next outcome, and the rng's state after it, as distribution(rng) would give them.
+  bool operator()(std::mt19937_64& rng) {
+    if (!exact_) return distribution_(rng);
+    return always_ | (rng() < threshold_);
+  }
+  /// Whether the comparison is used; the first draw that says false (0: none says true, unless always).
+  bool exact() const { return exact_; }
+  std::uint64_t threshold() const { return threshold_; }
+  bool always() const { return always_; }
+
+ private:
+  std::bernoulli_distribution distribution_;
+  bool exact_ = false;           ///< the comparison below is the distribution's
+  bool always_ = false;          ///< every draw says true (p >= 1)
+  std::uint64_t threshold_ = 0;  ///< draws below it say true
+};
+
 /// Draws the fields for images of these shapes from `seed`: the numbers of cv::RNG(seed)'s Gaussian
 /// fill (its generator and ziggurat; physics/normal_stream.hpp), depth first.
 NoiseFields draw_noise_fields(const NoiseModel& noise, std::uint64_t seed, cv::Size depth_size, cv::Size rgb_size,

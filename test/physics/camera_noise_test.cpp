@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <limits>
@@ -66,15 +67,20 @@ void reference_depth_noise(const NoiseModel& noise, cv::Mat& depth_m, const cv::
 
 // The noise model's depth is bit for bit that of its definition, pixel by pixel, on images with
 // holes, NaN and infinite depths, steps just below and above the edge threshold (0.02 m is not a
-// float) and noise large enough to push points behind the camera, down to a single column
+// float) and noise large enough to push points behind the camera, down to a single column, with
+// dropout probabilities from 0 to 1
 TEST(CameraNoise, TheDepthIsThatOfThePlainPixelLoop) {
   std::mt19937_64 scene_rng(17);
   std::uniform_real_distribution<float> depth(0.3f, 2.0f);
   std::uniform_int_distribution<int> kind(0, 19);
   for (const cv::Size size : {cv::Size(640, 480), cv::Size(37, 23), cv::Size(1, 9), cv::Size(9, 1)}) {
-    for (const double k_per_m : {0.0015, 0.0, 0.8}) {
+    // The dropout's probabilities: the default, the extremes and their neighbours, others
+    for (const auto& [k_per_m, dropout] : {std::pair{0.0015, 0.5}, std::pair{0.0, 0.5}, std::pair{0.8, 0.5}, std::pair{0.0015, 0.0},
+                                           std::pair{0.0015, 1.0}, std::pair{0.0015, 1e-12}, std::pair{0.0015, 1.0 - 1e-12},
+                                           std::pair{0.0015, 0.3}, std::pair{0.0015, 0.999}}) {
       NoiseModel noise;
       noise.enabled = true;
+      noise.edge_dropout_prob = dropout;
       noise.depth_sigma_k_per_m = k_per_m;
       noise.rgb_sigma = 0.0;
       perception::RgbdFrame frame;
@@ -101,9 +107,49 @@ TEST(CameraNoise, TheDepthIsThatOfThePlainPixelLoop) {
       apply_noise(noise, noisy, fields, rng);
       cv::Mat expected = frame.depth_m.clone();
       reference_depth_noise(noise, expected, fields.depth_unit_normal, reference_rng);
-      EXPECT_TRUE(bitwise_equal(noisy.depth_m, expected)) << size << " k " << k_per_m;
+      EXPECT_TRUE(bitwise_equal(noisy.depth_m, expected)) << size << " k " << k_per_m << " dropout " << dropout;
       EXPECT_EQ(rng, reference_rng) << "as many dropout draws";
     }
+  }
+}
+
+// A generator that returns one fixed draw
+struct FixedDraw {
+  using result_type = std::uint64_t;
+  static constexpr result_type min() { return std::mt19937_64::min(); }
+  static constexpr result_type max() { return std::mt19937_64::max(); }
+  result_type value;
+  result_type operator()() const { return value; }
+};
+
+// The dropout's comparison is std::bernoulli_distribution's outcome: at the threshold's two sides
+// the distribution itself says true just below and false at it, and over a million draws of a
+// real generator both say the same each time and leave it in the same state
+TEST(CameraNoise, TheDropoutDrawIsTheBernoulliDistributions) {
+  for (const double p : {0.5, 0.3, 1e-12, 1.0 - 1e-12, 0.999, 1.0 / 3.0, 0.0, 1.0}) {
+    DropoutDraw draw(p);
+    std::bernoulli_distribution reference(p);
+    ASSERT_TRUE(draw.exact()) << p;
+    if (draw.always()) {
+      EXPECT_EQ(p, 1.0);
+    } else if (draw.threshold() == 0) {
+      FixedDraw lowest{0};
+      EXPECT_FALSE(reference(lowest)) << p;
+    } else {
+      FixedDraw below{draw.threshold() - 1}, at{draw.threshold()};
+      EXPECT_TRUE(reference(below)) << p;
+      EXPECT_FALSE(reference(at)) << p;
+    }
+    std::mt19937_64 rng(static_cast<std::uint64_t>(p * 1e6) + 3), reference_rng = rng;
+    int differ = 0, trues = 0;
+    for (int i = 0; i < 1'000'000; ++i) {
+      const bool a = draw(rng);
+      differ += a != reference(reference_rng);
+      trues += a;
+    }
+    EXPECT_EQ(differ, 0) << p;
+    EXPECT_EQ(rng, reference_rng) << p;
+    EXPECT_NEAR(trues / 1e6, p, 0.002) << p;
   }
 }
 
