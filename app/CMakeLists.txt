@@ -49,6 +49,7 @@ add_library(thorgrasp_app
   track_eval.cpp
   video.cpp
   video_writer.cpp
+  worker.cpp
   view.cpp
   view_replay.cpp
   view_session.cpp

@@ -124,16 +124,23 @@ void Episode::sense(TickOutput& tick) {
   camera_noise_.begin(camera);
   double depth_noise_ms = 0.0;
   SelfFiltered filtered;
-  std::future<void> depth_half = std::async(std::launch::async, [&] {
+  std::future<void> depth_half = depth_worker_.run([&] {
     const auto start = Clock::now();
     camera_noise_.apply_depth(camera, image.depth_m);
     depth_noise_ms = ms_since(start);
     if (tracking) filtered = filter_robot_points(tracker_, image, robots_in_view_, tracked_);
-    camera_noise_.finish(camera);  // the next frame's fields, seeded after this frame's draws
+    camera_noise_.finish(camera, &depth_worker_);  // the next frame's fields, seeded after this frame's draws, drawn next
   });
   const auto depth_ready = [&depth_half] {
     if (depth_half.valid()) depth_half.get();
   };
+  // The half reads and writes this frame's locals: it has ended before they do, whatever happens
+  struct WaitForTheDepthHalf {
+    std::future<void>& half;
+    ~WaitForTheDepthHalf() {
+      if (half.valid()) half.wait();
+    }
+  } wait_on_exit{depth_half};
   const auto colour_start = Clock::now();
   camera_noise_.apply_colour(camera, image.rgb);
   const double colour_noise_ms = ms_since(colour_start);

@@ -17,6 +17,7 @@
 
 #include "app/episode_model.hpp"
 #include "app/stages.hpp"
+#include "app/worker.hpp"
 
 namespace thorgrasp::app {
 
@@ -135,6 +136,7 @@ class Episode {
   std::uint64_t step_ = 0, frame_ = 0, tick_index_ = 0;
   TickOutput tick_;
   std::vector<EpisodeSubscriber*> subscribers_;
+  Worker depth_worker_;  ///< each frame's depth half (sense()); last, so that it ends first
 };
 
 }  // namespace thorgrasp::app

@@ -48,10 +48,15 @@ void CameraNoise::apply_colour(const physics::CameraSpec& camera, cv::Mat& rgb) 
   if (camera.noise.enabled) physics::apply_colour_noise(camera.noise, rgb, current_);
 }
 
-void CameraNoise::finish(const physics::CameraSpec& camera) {
+void CameraNoise::finish(const physics::CameraSpec& camera, Worker* worker) {
   // this frame's fields stay until the next begin(): the colour half may still be reading them
   if (!camera.noise.enabled) return;
-  next_ = std::async(std::launch::async, draw_fields, camera.noise, image_size(camera), rng_());
+  const std::uint64_t seed = rng_();
+  if (worker != nullptr) {
+    next_ = worker->run([noise = camera.noise, size = image_size(camera), seed] { return draw_fields(noise, size, seed); });
+  } else {
+    next_ = std::async(std::launch::async, draw_fields, camera.noise, image_size(camera), seed);
+  }
 }
 
 CameraFrame render_camera(const EpisodeModel& model, const physics::World& world, physics::WorldView& view,

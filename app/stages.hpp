@@ -25,6 +25,7 @@
 
 #include "app/episode_model.hpp"
 #include "app/target_detection.hpp"
+#include "app/worker.hpp"
 #include "grasp/grasp_controller.hpp"
 #include "grasp/observer.hpp"
 #include "perception/tracker.hpp"
@@ -64,7 +65,9 @@ class CameraNoise {
   void begin(const physics::CameraSpec& camera);
   void apply_depth(const physics::CameraSpec& camera, cv::Mat& depth_m);
   void apply_colour(const physics::CameraSpec& camera, cv::Mat& rgb) const;
-  void finish(const physics::CameraSpec& camera);
+  /// With a worker, the next fields are drawn there after what it was handed before; else on a
+  /// thread of their own.
+  void finish(const physics::CameraSpec& camera, Worker* worker = nullptr);
 
  private:
   std::mt19937_64 rng_;

@@ -8,7 +8,8 @@ set(THORGRASP_UNIT_TESTS
     robot_model_test kinematics_test observer_test ik_test backstepping_test carry_plan_test grasp_controller_test
     collision_model_test convex_hull_test world_test robot_description_test camera_model_test mesh_test renderer_test
     camera_noise_test normal_stream_test scene_test scene_regressions_test features_test thor_memory_test siamese_tracker_test
-    registration_test target_mask_test detection_test obstacle_map_test particle_tracker_test thor_gicp_tracker_test)
+    registration_test target_mask_test detection_test obstacle_map_test particle_tracker_test thor_gicp_tracker_test
+    worker_test)
 add_custom_target(unit_tests)
 # Tests that drive a real-time window with xdotool on a virtual display: run alone (RUN_SERIAL). Two
 # such viewers, or one beside a test running episodes on both cores, starve each other, and an X
@@ -50,6 +51,12 @@ thorgrasp_add_test(run_test app/run_test.cpp nlohmann_json::nlohmann_json opencv
 thorgrasp_add_test(stress_test app/stress_test.cpp thorgrasp_app)
 thorgrasp_add_test(slurm_test app/slurm_test.cpp nlohmann_json::nlohmann_json)
 thorgrasp_add_test(episode_test app/episode_test.cpp thorgrasp_app opencv_videoio opencv_core)
+# The worker alone (app/worker.cpp needs only the standard library), so that the unit build does
+# not build the app library for it
+find_package(Threads REQUIRED)
+thorgrasp_add_test(worker_test app/worker_test.cpp Threads::Threads)
+target_sources(worker_test PRIVATE ${PROJECT_SOURCE_DIR}/app/worker.cpp)
+target_include_directories(worker_test PRIVATE ${PROJECT_SOURCE_DIR})
 thorgrasp_add_test(video_writer_test app/video_writer_test.cpp thorgrasp_app opencv_videoio opencv_core)
 thorgrasp_add_test(view_session_test app/view_session_test.cpp thorgrasp_app)
 thorgrasp_add_test(view_window_test app/view_window_test.cpp nlohmann_json::nlohmann_json Eigen3::Eigen opencv_imgcodecs opencv_core)
