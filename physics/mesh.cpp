@@ -8,6 +8,9 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <map>
+#include <memory>
+#include <mutex>
 #include <numbers>
 #include <stdexcept>
 #include <string>
@@ -36,6 +39,49 @@ void push_vertex(TriangleMesh& mesh, const Eigen::Vector3d& position_m, const Ei
 /// A DAE's coordinates as written: assimp would turn a Z_UP file into Y-up, but meshes are in their
 /// link's or object's frame (the meshes of franka_description are Z_UP Collada files).
 void read_as_written(Assimp::Importer& importer) { importer.SetPropertyBool(AI_CONFIG_IMPORT_COLLADA_IGNORE_UP_DIRECTION, true); }
+
+/// The file read by assimp with these post-processing steps, kept for the process: an episode
+/// reads a mesh for the scene's check, the world and the renderer's materials, and each read of a
+/// detailed mesh takes tens of milliseconds. A file is read again when its size or modification
+/// time has changed (and not kept when neither can be looked up). The scene lives as long as the
+/// pointer, whatever the cache does meanwhile. Throws std::runtime_error (naming the file) when
+/// assimp cannot read it.
+std::shared_ptr<const aiScene> imported(const std::filesystem::path& file, unsigned steps) {
+  struct Entry {
+    std::uintmax_t size = 0;
+    std::filesystem::file_time_type written;
+    std::shared_ptr<const aiScene> scene;
+  };
+  static std::mutex mutex;
+  static std::map<std::pair<std::string, unsigned>, Entry> kept;
+
+  std::error_code error;
+  const std::filesystem::path absolute = std::filesystem::absolute(file, error);
+  const std::uintmax_t size = error ? 0 : std::filesystem::file_size(file, error);
+  const auto written = error ? std::filesystem::file_time_type{} : std::filesystem::last_write_time(file, error);
+  const std::pair<std::string, unsigned> key{absolute.string(), steps};
+  if (!error) {
+    const std::lock_guard lock(mutex);
+    const auto found = kept.find(key);
+    if (found != kept.end() && found->second.size == size && found->second.written == written) return found->second.scene;
+  }
+  auto importer = std::make_shared<Assimp::Importer>();
+  read_as_written(*importer);
+  const aiScene* scene = importer->ReadFile(file.string(), steps);
+  if (scene == nullptr || scene->mRootNode == nullptr) {
+    throw std::runtime_error("cannot read mesh " + file.string() + ": " + importer->GetErrorString());
+  }
+  std::shared_ptr<const aiScene> shared(importer, scene);  // owns the importer, which owns the scene
+  if (!error) {
+    const std::lock_guard lock(mutex);
+    kept[key] = Entry{size, written, shared};
+  }
+  return shared;
+}
+
+/// What load_mesh and load_mesh_materials read a file with.
+constexpr unsigned kRenderSteps =
+    aiProcess_Triangulate | aiProcess_JoinIdenticalVertices | aiProcess_GenSmoothNormals | aiProcess_PreTransformVertices;
 
 /// Appends one triangle given by three vertex indices.
 void push_triangle(TriangleMesh& mesh, std::uint32_t a, std::uint32_t b, std::uint32_t c) {
@@ -200,14 +246,7 @@ TriangleMesh load_mesh(const std::filesystem::path& file, double scale) {
   }
 
   // Read and flatten the node hierarchy into mesh coordinates
-  Assimp::Importer importer;
-  read_as_written(importer);
-  const aiScene* scene = importer.ReadFile(file.string(), aiProcess_Triangulate | aiProcess_JoinIdenticalVertices |
-                                                              aiProcess_GenSmoothNormals |
-                                                              aiProcess_PreTransformVertices);
-  if (scene == nullptr) {
-    throw std::runtime_error("cannot read mesh " + file.string() + ": " + importer.GetErrorString());
-  }
+  const std::shared_ptr<const aiScene> scene = imported(file, kRenderSteps);
 
   // Merge every mesh's triangles; points and lines are skipped
   TriangleMesh out;
@@ -247,11 +286,7 @@ TriangleMesh load_mesh(const std::filesystem::path& file, double scale) {
 std::vector<MeshMaterialPart> load_mesh_materials(const std::filesystem::path& file, double scale) {
   // The whole mesh as load_mesh reads it, then its triangles grouped by the material of the
   // assimp mesh they came from (aiProcess_PreTransformVertices keeps one material per mesh).
-  Assimp::Importer importer;
-  read_as_written(importer);
-  const aiScene* scene = importer.ReadFile(file.string(), aiProcess_Triangulate | aiProcess_JoinIdenticalVertices |
-                                                              aiProcess_GenSmoothNormals | aiProcess_PreTransformVertices);
-  if (scene == nullptr) throw std::runtime_error("cannot read mesh " + file.string() + ": " + importer.GetErrorString());
+  const std::shared_ptr<const aiScene> scene = imported(file, kRenderSteps);
   const TriangleMesh whole = load_mesh(file, scale);
   std::vector<MeshMaterialPart> parts;
   std::vector<int> part_of_material(scene->mNumMaterials, -1);
@@ -292,12 +327,7 @@ std::vector<MeshMaterialPart> load_mesh_materials(const std::filesystem::path& f
 }
 
 std::vector<std::vector<Eigen::Vector3d>> load_mesh_parts(const std::filesystem::path& file, const Eigen::Vector3d& scale) {
-  Assimp::Importer importer;
-  read_as_written(importer);
-  const aiScene* scene = importer.ReadFile(file.string(), aiProcess_JoinIdenticalVertices);
-  if (scene == nullptr || scene->mRootNode == nullptr) {
-    throw std::runtime_error("cannot read mesh " + file.string() + ": " + importer.GetErrorString());
-  }
+  const std::shared_ptr<const aiScene> scene = imported(file, aiProcess_JoinIdenticalVertices);
   std::vector<std::vector<Eigen::Vector3d>> parts;
   std::vector<std::pair<const aiNode*, aiMatrix4x4>> stack{{scene->mRootNode, scene->mRootNode->mTransformation}};
   while (!stack.empty()) {

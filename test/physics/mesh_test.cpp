@@ -227,6 +227,26 @@ TEST(Mesh, LoadMeshRoundTripsAnObjFile) {
   EXPECT_LT((bounds(doubled).second - size_m).norm(), 1e-7);
 }
 
+// A file is read once for the process (kept), and again when it changes: the same mesh from the
+// same file each time, another once the file was rewritten, and a removed file is not a kept one
+TEST(Mesh, AMeshIsReadAgainWhenItsFileChanged) {
+  const TempDir dir;
+  const std::filesystem::path file = dir.path() / "box.obj";
+  write_obj(make_box({0.04, 0.06, 0.1}), file);
+  const TriangleMesh first = load_mesh(file), again = load_mesh(file);
+  EXPECT_EQ(first.positions, again.positions);
+  EXPECT_EQ(first.indices, again.indices);
+  EXPECT_EQ(load_mesh_materials(file).front().mesh.positions, first.positions);
+
+  write_obj(make_box({0.2, 0.06, 0.1}), file);  // wider
+  const TriangleMesh rewritten = load_mesh(file);
+  EXPECT_NEAR(bounds(rewritten).second.x(), 0.1, 1e-7);
+  EXPECT_EQ(load_mesh_materials(file).front().mesh.positions, rewritten.positions);
+
+  std::filesystem::remove(file);
+  EXPECT_THROW(load_mesh(file), std::runtime_error);
+}
+
 // Missing and unreadable files throw with the file name in the message
 TEST(Mesh, LoadMeshNamesTheFileItCannotRead) {
   const TempDir dir;
