@@ -501,7 +501,12 @@ TEST(StressCommand, KilledWithSigkillAndResumedEveryEpisodeIsThereOnce) {
   pid_t parent = start_stress(resume, dir / "killed.err");
   ASSERT_GT(parent, 0);
   wait_for_summaries(episodes, 2);
-  const std::vector<pid_t> running = children_of(parent);
+  // The next episodes start once the parent has reaped the finished ones: wait for one (5 s at most)
+  std::vector<pid_t> running = children_of(parent);
+  for (int i = 0; i < 500 && running.empty(); ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    running = children_of(parent);
+  }
   ASSERT_FALSE(running.empty()) << "no episode running after two finished";
   kill(running.front(), SIGKILL);
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
