@@ -14,6 +14,7 @@
 #include <limits>
 #include <numbers>
 #include <utility>
+#include <unordered_map>
 #include <vector>
 
 #include "perception/registration.hpp"
@@ -288,7 +289,11 @@ Eigen::Vector3d plane_normal(int count, const Eigen::Matrix3d& covariance) {
 // nearest one for some query inside the cell. Point p is listed for cell B when
 //   dist(p, B) <= min(max_distance, min over q of maxdist(q, B)):
 // a query x in B has its nearest point within maxdist(q, B) of itself for any q. The lists are
-// built coarse to fine: a child cell's list is a subset of its parent's.
+// made coarse to fine: a block of cells is halved along every axis longer than one cell, and a
+// child block's list is a subset of its parent's. A cell's list is made when a query first falls
+// into it (its blocks' lists kept for the cells beside it): an episode's queries fall into a few
+// per cent of the cells, those near the object's surface. Not to be queried from two threads at
+// once (the first query of a cell writes its list).
 class NearestLookup {
  public:
   void build(const PointCloud& points, double cell_m, double max_distance_m) {
@@ -296,25 +301,12 @@ class NearestLookup {
     max_distance2_m2_ = max_distance_m * max_distance_m;
     const auto [lo, hi] = bounds_of(points_);
     frame_ = GridFrame::covering(lo.array() - max_distance_m, hi.array() + max_distance_m, cell_m, kMaxCells);
-    spans_.assign(frame_.cells(), Span{});
-    candidates_.clear();
-    // Refine from the whole grid, starting with every point as a candidate
-    std::vector<int> all(points_.size());
-    for (std::size_t i = 0; i < points_.size(); ++i) all[i] = static_cast<int>(i);
-    lists_.assign(128, {});
-    refine(Eigen::Vector3i::Zero(), frame_.dims, all, 0);
-    lists_.clear();
-
-    // Store the lists in cell order (neighbouring cells' lists side by side): cell c's list is
-    // cell_candidates_[cell_begin_[c], cell_begin_[c + 1])
-    cell_begin_.assign(frame_.cells() + 1, 0);
-    for (int c = 0; c < frame_.cells(); ++c) cell_begin_[c + 1] = cell_begin_[c] + spans_[c].count;
-    cell_candidates_.resize(candidates_.size());
-    for (int c = 0; c < frame_.cells(); ++c) {
-      std::copy_n(candidates_.begin() + spans_[c].first, spans_[c].count, cell_candidates_.begin() + cell_begin_[c]);
-    }
-    spans_ = {};
-    candidates_ = {};
+    cell_first_.assign(frame_.cells(), kNotMade);
+    cell_count_.assign(frame_.cells(), 0);
+    cell_candidates_.clear();
+    blocks_.clear();
+    all_.resize(points_.size());
+    for (std::size_t i = 0; i < points_.size(); ++i) all_[i] = static_cast<int>(i);
   }
 
   /// Index of the point nearest to `query` if it lies within the maximum distance, else -1.
@@ -322,14 +314,15 @@ class NearestLookup {
     Eigen::Vector3i c;
     if (!frame_.coords(query, c)) return -1;
     const int cell = frame_.index(c);
+    if (cell_first_[cell] == kNotMade) make_cell(c, cell);
     int best = -1;
     double best2 = max_distance2_m2_;
-    for (int i = cell_begin_[cell]; i < cell_begin_[cell + 1]; ++i) {
-      const int candidate = cell_candidates_[i];
-      const double d2 = (points_[candidate] - query).squaredNorm();
+    const int* candidate = cell_candidates_.data() + cell_first_[cell];
+    for (const int* end = candidate + cell_count_[cell]; candidate != end; ++candidate) {
+      const double d2 = (points_[*candidate] - query).squaredNorm();
       if (d2 <= best2) {
         best2 = d2;
-        best = candidate;
+        best = *candidate;
       }
     }
     distance2_m2 = best2;
@@ -339,26 +332,55 @@ class NearestLookup {
   const PointCloud& points() const { return points_; }
 
  private:
-  struct Span {
-    int first = 0;
-    int count = 0;
-  };
   static constexpr double kMaxCells = 1 << 22;       ///< bound on the grid's cells (16 MB of offsets)
   static constexpr std::size_t kCompetitors = 8;  ///< points a candidate is tested against per cell
+  static constexpr int kNotMade = -1;
 
-  // Lists the candidates of the block of cells [from, to) from its parent's list, then splits it
-  void refine(const Eigen::Vector3i& from, const Eigen::Vector3i& to, const std::vector<int>& parent, int depth) {
+  // The list of cell c: down from the whole grid through the blocks that hold it, each block's list
+  // made from its parent's (and kept) unless it was made before
+  void make_cell(const Eigen::Vector3i& c, int cell) const {
+    Eigen::Vector3i from = Eigen::Vector3i::Zero(), to = frame_.dims;
+    const std::vector<int>* parent = &all_;
+    for (std::uint64_t level = 0;; ++level) {
+      const Eigen::Vector3i size = to - from;
+      if (size.maxCoeff() == 1) {
+        const std::vector<int> list = block_list(from, to, *parent);
+        cell_first_[cell] = static_cast<int>(cell_candidates_.size());
+        cell_count_[cell] = static_cast<int>(list.size());
+        cell_candidates_.insert(cell_candidates_.end(), list.begin(), list.end());
+        return;
+      }
+      const std::uint64_t key = level * static_cast<std::uint64_t>(frame_.cells()) + static_cast<std::uint64_t>(frame_.index(from));
+      auto found = blocks_.find(key);
+      if (found == blocks_.end()) found = blocks_.emplace(key, block_list(from, to, *parent)).first;
+      parent = &found->second;
+      // The half along each axis longer than one cell that holds c
+      const Eigen::Vector3i mid = from + size / 2;
+      for (int axis = 0; axis < 3; ++axis) {
+        if (size[axis] <= 1) continue;
+        if (c[axis] < mid[axis]) {
+          to[axis] = mid[axis];
+        } else {
+          from[axis] = mid[axis];
+        }
+      }
+    }
+  }
+
+  // The candidates of the block of cells [from, to) among its parent's
+  std::vector<int> block_list(const Eigen::Vector3i& from, const Eigen::Vector3i& to, const std::vector<int>& parent) const {
     const Eigen::Vector3d lo = frame_.corner_m(from);
     const Eigen::Vector3d hi = frame_.corner_m(to);
     // Bound the distance from any query in the block to its nearest point; keep the points within it
     double bound2 = max_distance2_m2_;
     for (const int i : parent) bound2 = std::min(bound2, max_distance2_to_box(points_[i], lo, hi));
-    std::vector<int>& within = lists_[depth];
+    std::vector<int>& within = within_;
     within.clear();
     for (const int i : parent) {
       if (min_distance2_to_box(points_[i], lo, hi) <= bound2) within.push_back(i);
     }
-    if (within.empty()) return;
+    std::vector<int> list;
+    if (within.empty()) return list;
 
     // Of those, keep the points that can beat the ones nearest to the block's centre somewhere in it
     const Eigen::Vector3d centre = 0.5 * (lo + hi);
@@ -368,30 +390,10 @@ class NearestLookup {
       std::nth_element(competitors_.begin(), competitors_.begin() + kCompetitors, competitors_.end(), nearer);
       competitors_.resize(kCompetitors);
     }
-    std::vector<int>& list = lists_[depth + 1];
-    list.clear();
     for (const int i : within) {
       if (may_be_nearest_in_box(i, competitors_, lo, hi)) list.push_back(i);
     }
-
-    // One cell: store its list; else halve every axis longer than one cell
-    const Eigen::Vector3i size = to - from;
-    if (size.maxCoeff() == 1) {
-      spans_[frame_.index(from)] = {static_cast<int>(candidates_.size()), static_cast<int>(list.size())};
-      candidates_.insert(candidates_.end(), list.begin(), list.end());
-      return;
-    }
-    const Eigen::Vector3i mid = from + size / 2;
-    for (int cz = 0; cz < (size.z() > 1 ? 2 : 1); ++cz) {
-      for (int cy = 0; cy < (size.y() > 1 ? 2 : 1); ++cy) {
-        for (int cx = 0; cx < (size.x() > 1 ? 2 : 1); ++cx) {
-          const Eigen::Vector3i child_from(cx ? mid.x() : from.x(), cy ? mid.y() : from.y(), cz ? mid.z() : from.z());
-          const Eigen::Vector3i child_to(size.x() > 1 && !cx ? mid.x() : to.x(), size.y() > 1 && !cy ? mid.y() : to.y(),
-                                         size.z() > 1 && !cz ? mid.z() : to.z());
-          refine(child_from, child_to, list, depth + 2);
-        }
-      }
-    }
+    return list;
   }
 
   // Whether point i can be nearer than each competitor q somewhere in the box: the box must reach
@@ -412,13 +414,12 @@ class NearestLookup {
   PointCloud points_;
   double max_distance2_m2_ = 0.0;
   GridFrame frame_;
-  std::vector<int> cell_begin_;
-  std::vector<int> cell_candidates_;
-  // While building: each cell's list as a span of the lists in the order the refinement made them
-  std::vector<Span> spans_;
-  std::vector<int> candidates_;
-  std::vector<std::vector<int>> lists_;  ///< two candidate lists per recursion depth, while building
-  std::vector<int> competitors_;         ///< scratch of the pruning
+  std::vector<int> all_;  ///< every point: the whole grid's parent list
+  // Made as queries come: each cell's list as a span of cell_candidates_, the blocks' lists
+  mutable std::vector<int> cell_first_, cell_count_;
+  mutable std::vector<int> cell_candidates_;
+  mutable std::unordered_map<std::uint64_t, std::vector<int>> blocks_;  ///< by (level, first cell)
+  mutable std::vector<int> within_, competitors_;                        ///< scratch
 };
 
 // exp of a twist (rotation w, translation v) on SE(3)
