@@ -3,6 +3,7 @@
 #include <fcntl.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <cerrno>
 #include <cstring>
 #include <fstream>
@@ -15,7 +16,12 @@ void write_atomically(const std::filesystem::path& file, const std::string& cont
   };
   const std::filesystem::path folder = file.has_parent_path() ? file.parent_path() : std::filesystem::path(".");
   std::filesystem::create_directories(folder);
-  const std::filesystem::path partial = file.string() + ".partial";
+  // A name of its own for each writer: two processes may write the same record at once (an episode
+  // left running by a killed campaign and its rerun by the resumed one), and a shared name would
+  // let one truncate the other's file or rename it away
+  static std::atomic<unsigned> writes{0};
+  const std::filesystem::path partial =
+      file.string() + ".partial." + std::to_string(::getpid()) + "." + std::to_string(writes.fetch_add(1));
   const int fd = ::open(partial.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
   if (fd < 0) fail("open");
   for (std::size_t written = 0; written < content.size();) {

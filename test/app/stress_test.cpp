@@ -543,7 +543,7 @@ TEST(StressCommand, KilledWithSigkillAndResumedEveryEpisodeIsThereOnce) {
   }
   std::error_code ignored;
   for (const auto& entry : fs::directory_iterator(episodes, ignored)) {
-    EXPECT_FALSE(entry.path().string().ends_with(".partial")) << entry.path();
+    EXPECT_EQ(entry.path().filename().string().find(".partial"), std::string::npos) << entry.path();
   }
 }
 
