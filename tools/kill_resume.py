@@ -68,7 +68,7 @@ def main():
     same_episodes = all(strip(json.loads((out / "reference" / "episodes" / n).read_text())) ==
                         strip(json.loads((killed / "episodes" / n).read_text())) for n in names)
     print(f"records {len(names)} of {episodes}, lost {len(lost)}, duplicated 0 (one file per seed), "
-          f"partial files left {len(list((killed / 'episodes').glob('*.partial')))}")
+          f"partial files left {len(list((killed / 'episodes').glob('*.partial*')))}")
     print(f"summary identical apart from wall clock: {same_summary}; every episode's summary identical: {same_episodes}")
     print(f"successes {summary_b['successes']}/{summary_b['episodes']}, wilson95 {summary_b['wilson95']}")
     return 0 if same_summary and same_episodes and not lost else 1
