@@ -59,7 +59,8 @@ int run_bench(const std::filesystem::path& scene_file, const std::vector<std::st
   // Its two halves as the episode runs them (the fields drawn ahead): the depth's (noise, edge
   // dropout) on one thread, the colour's on another.
   for (const bool depth_half : {true, false}) {
-    benchmark::RegisterBenchmark(depth_half ? "camera/noise_depth_half" : "camera/noise_colour_half", [&, depth_half](benchmark::State& state) {
+    const char* name = depth_half ? "camera/noise_depth_half" : "camera/noise_colour_half";
+    benchmark::RegisterBenchmark(name, [&, depth_half](benchmark::State& state) {
       physics::World world(scene);
       physics::Renderer renderer;
       physics::WorldView view(renderer, world);

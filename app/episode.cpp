@@ -118,7 +118,7 @@ void Episode::sense(TickOutput& tick) {
   }
 
   // The noise in two halves: the depth's (with the stream's draws) and the robots' points out of
-  // it on another thread, the colour's here and then the tracker's search of the colour image,
+  // it on the worker, the colour's here and then the tracker's search of the colour image,
   // which waits for the depth before it reads it. Each half writes its own image, so the frame is
   // that of doing them in turn.
   camera_noise_.begin(camera);
@@ -129,7 +129,7 @@ void Episode::sense(TickOutput& tick) {
     camera_noise_.apply_depth(camera, image.depth_m);
     depth_noise_ms = ms_since(start);
     if (tracking) filtered = filter_robot_points(tracker_, image, robots_in_view_, tracked_);
-    camera_noise_.finish(camera, &depth_worker_);  // the next frame's fields, seeded after this frame's draws, drawn next
+    camera_noise_.finish(camera, &depth_worker_);  // the next fields: seeded after this frame's draws
   });
   const auto depth_ready = [&depth_half] {
     if (depth_half.valid()) depth_half.get();

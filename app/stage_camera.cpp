@@ -53,7 +53,9 @@ void CameraNoise::finish(const physics::CameraSpec& camera, Worker* worker) {
   if (!camera.noise.enabled) return;
   const std::uint64_t seed = rng_();
   if (worker != nullptr) {
-    next_ = worker->run([noise = camera.noise, size = image_size(camera), seed] { return draw_fields(noise, size, seed); });
+    next_ = worker->run([noise = camera.noise, size = image_size(camera), seed] {
+      return draw_fields(noise, size, seed);
+    });
   } else {
     next_ = std::async(std::launch::async, draw_fields, camera.noise, image_size(camera), seed);
   }
