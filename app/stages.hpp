@@ -72,7 +72,7 @@ class CameraNoise {
  private:
   std::mt19937_64 rng_;
   std::future<physics::NoiseFields> next_;  ///< the next frame's fields, when drawn ahead
-  physics::NoiseFields current_;            ///< this frame's, between begin() and finish()
+  physics::NoiseFields current_;            ///< this frame's, from begin() to the next begin()
 };
 
 // ---- obstacles ----
@@ -164,15 +164,16 @@ std::vector<grasp::SelfFilter> make_tracker_self_filters(const EpisodeModel& mod
 perception::RgbdFrame without_robot_points(const perception::RgbdFrame& frame,
                                            const std::vector<grasp::SelfFilter>& filters,
                                            const std::optional<grasp::TrackedCuboid>& last, int* removed);
+/// What filter_robot_points took out of a frame's depth.
+struct SelfFiltered {
+  int robot_points = 0;  ///< depth points taken out as the robots' own
+  double ms = 0.0;       ///< wall time of taking them out (0 with no self-filter)
+};
 /// The track stage's depth half: the tracker's input depth (state.input.depth_m) is the frame's
 /// without the robots' points (state.self_filters moved to `robots`' measured configurations,
 /// around `last`, the cuboid tracked in the frame before), or the frame's own with no self-filter.
 /// It writes state.input.depth_m and the self-filters alone, so it may run on another thread
 /// beside track()'s search of the colour image, until track() calls its depth_ready().
-struct SelfFiltered {
-  int robot_points = 0;  ///< depth points taken out as the robots' own
-  double ms = 0.0;       ///< wall time of taking them out (0 with no self-filter)
-};
 SelfFiltered filter_robot_points(TrackerState& state, const perception::RgbdFrame& frame, const RobotsInView& robots,
                                  const std::optional<grasp::TrackedCuboid>& last);
 /// Frame 0 initializes the tracker from the detection; later frames track from the guess. The
