@@ -160,9 +160,15 @@ cv::Mat SiameseTracker::crop(const cv::Mat& bgr, const cv::Point2d& centre_px, d
     const int x0 = needed.x - f, y0 = needed.y - f;
     const int w = ((needed.width + 2 * f + f - 1) / f) * f, h = ((needed.height + 2 * f + f - 1) / f) * f;
     const cv::Rect roi(x0, y0, w, h);
-    cv::Mat region(h, w, CV_8UC3, fill);
     const cv::Rect inside = roi & image_rect;
-    if (inside.area() > 0) bgr(inside).copyTo(region(inside - roi.tl()));
+    cv::Mat region;
+    if (inside == roi) {
+      region = bgr(roi);  // all in the image: the averaging reads the image itself
+    } else {
+      region.create(h, w, CV_8UC3);
+      region.setTo(fill);
+      if (inside.area() > 0) bgr(inside).copyTo(region(inside - roi.tl()));
+    }
     cv::resize(region, source, cv::Size(w / f, h / f), 0.0, 0.0, cv::INTER_AREA);
     offset_x = x0 + 0.5 * (f - 1);
     offset_y = y0 + 0.5 * (f - 1);

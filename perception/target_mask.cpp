@@ -9,9 +9,14 @@ namespace thorgrasp::perception {
 
 cv::Mat predict_depth(const PointCloud& template_object, const Pose& T_world_object, const CameraModel& camera,
                       const cv::Rect& roi, const MaskConfig& config) {
-  // Splat the template's points (nearest wins) into the region.
+  // Splat the template's points (nearest wins) into the region: each pixel the least depth of the
+  // squares over it, 0 where none is. The depths are compared as floats, which decides as comparing
+  // the double with the float already there (rounding keeps the order), and the empty pixels start
+  // at +inf so that the inner loop is a plain minimum.
+  constexpr float kEmpty = std::numeric_limits<float>::infinity();
   cv::Mat depth(roi.size(), CV_32FC1, cv::Scalar(0));
   if (roi.area() <= 0) return depth;  // nothing of the image to predict (the box left the view)
+  depth.setTo(kEmpty);
   const Pose T_cam_object = camera.T_world_cam.inverse() * T_world_object;
   const int r = config.splat_radius_px;
   for (const Eigen::Vector3d& p_object : template_object) {
@@ -20,13 +25,14 @@ cv::Mat predict_depth(const PointCloud& template_object, const Pose& T_world_obj
     const Eigen::Vector2d uv = camera.project(p);
     const int u = static_cast<int>(std::lround(uv.x())) - roi.x;
     const int v = static_cast<int>(std::lround(uv.y())) - roi.y;
+    const float z = static_cast<float>(p.z());
+    const int x0 = std::max(0, u - r), x1 = std::min(roi.width - 1, u + r);
     for (int y = std::max(0, v - r); y <= std::min(roi.height - 1, v + r); ++y) {
       float* row = depth.ptr<float>(y);
-      for (int x = std::max(0, u - r); x <= std::min(roi.width - 1, u + r); ++x) {
-        if (row[x] == 0.0f || row[x] > p.z()) row[x] = static_cast<float>(p.z());
-      }
+      for (int x = x0; x <= x1; ++x) row[x] = std::min(row[x], z);
     }
   }
+  depth.setTo(0.0f, depth == kEmpty);  // a point beyond the float range counts as none
   // Close the gaps between splats: a max filter of the "nearness" fills holes without eroding edges much.
   if (config.hole_fill_px > 0) {
     cv::Mat filled;

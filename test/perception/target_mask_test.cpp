@@ -6,6 +6,10 @@
 
 #include <opencv2/core.hpp>
 
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+
 namespace thorgrasp::perception {
 namespace {
 
@@ -32,6 +36,71 @@ Pose at_depth(double z_m) {
   Pose T = Pose::Identity();
   T.translation() = Eigen::Vector3d(0.0, 0.0, z_m);
   return T;
+}
+
+// The splat as a plain pixel loop: a pixel takes a point's depth (in double) when it has none yet
+// or a farther one.
+cv::Mat splat_by_pixel(const PointCloud& points, const Pose& T_world_object, const CameraModel& camera,
+                       const cv::Rect& roi, int r) {
+  cv::Mat depth(roi.size(), CV_32FC1, cv::Scalar(0));
+  const Pose T_cam_object = camera.T_world_cam.inverse() * T_world_object;
+  for (const Eigen::Vector3d& p_object : points) {
+    const Eigen::Vector3d p = T_cam_object * p_object;
+    if (p.z() <= 1e-3) continue;
+    const Eigen::Vector2d uv = camera.project(p);
+    const int u = static_cast<int>(std::lround(uv.x())) - roi.x, v = static_cast<int>(std::lround(uv.y())) - roi.y;
+    for (int y = std::max(0, v - r); y <= std::min(roi.height - 1, v + r); ++y) {
+      for (int x = std::max(0, u - r); x <= std::min(roi.width - 1, u + r); ++x) {
+        float& d = depth.at<float>(y, x);
+        if (d == 0.0f || d > p.z()) d = static_cast<float>(p.z());
+      }
+    }
+  }
+  return depth;
+}
+
+TEST(PredictDepth, EachPixelHoldsTheNearestSplatOverItBitForBit) {
+  // Random points in front of, across and behind the camera's plane; pairs whose depths differ by
+  // less than a float's step (the comparison in float must decide as the one in double); regions
+  // inside, across the border and beyond the image.
+  const RgbdFrame frame = wall_frame();
+  cv::RNG rng(7);
+  PointCloud points;
+  for (int i = 0; i < 3000; ++i) {
+    const Eigen::Vector3d p(rng.uniform(-0.2, 0.2), rng.uniform(-0.15, 0.15), rng.uniform(-0.1, 0.3));
+    points.push_back(p);
+    if (i % 5 == 0) points.emplace_back(p.x() + 1e-4, p.y(), p.z() + 1e-9 * rng.uniform(-1.0, 1.0));
+  }
+  int differing = 0, compared = 0, empty = 0;
+  for (const cv::Rect roi : {cv::Rect(0, 0, 160, 120), cv::Rect(40, 30, 70, 50), cv::Rect(-20, 100, 60, 40),
+                             cv::Rect(150, -5, 30, 30)}) {
+    for (const int radius : {0, 1, 3}) {
+      MaskConfig config;
+      config.splat_radius_px = radius;
+      config.hole_fill_px = 0;
+      const cv::Mat predicted = predict_depth(points, at_depth(0.5), frame.camera, roi, config);
+      const cv::Mat expected = splat_by_pixel(points, at_depth(0.5), frame.camera, roi, radius);
+      ASSERT_EQ(predicted.size(), roi.size());
+      for (int y = 0; y < roi.height; ++y) {
+        for (int x = 0; x < roi.width; ++x) {
+          ++compared;
+          empty += expected.at<float>(y, x) == 0.0f;
+          differing += std::memcmp(&predicted.at<float>(y, x), &expected.at<float>(y, x), sizeof(float)) != 0;
+        }
+      }
+      // The gaps closed by the hole fill leave every splatted pixel as it was.
+      config.hole_fill_px = 7;
+      const cv::Mat filled = predict_depth(points, at_depth(0.5), frame.camera, roi, config);
+      for (int y = 0; y < roi.height; ++y) {
+        for (int x = 0; x < roi.width; ++x) {
+          if (expected.at<float>(y, x) > 0.0f) differing += filled.at<float>(y, x) != expected.at<float>(y, x);
+        }
+      }
+    }
+  }
+  EXPECT_EQ(differing, 0);
+  EXPECT_GT(empty, 0);            // some pixels see no point ...
+  EXPECT_GT(compared - empty, 0);  // ... and most see some
 }
 
 TEST(SeeThroughFraction, CountsPointsWithFreeSpaceInFrontOfTheMeasuredSurface) {
