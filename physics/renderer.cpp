@@ -18,6 +18,7 @@
 #include <cstring>
 #include <deque>
 #include <optional>
+#include <limits>
 #include <map>
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
@@ -232,7 +233,27 @@ struct GpuMesh {
   GLuint vbo = 0;
   GLuint ebo = 0;
   GLsizei index_count = 0;
+  Eigen::Vector3d centre_item = Eigen::Vector3d::Zero();  ///< of a sphere around every vertex
+  double radius = std::numeric_limits<double>::infinity();  ///< infinite: never culled
 };
+
+/// Whether an item can put no fragment into the image: the sphere around its mesh lies wholly beyond
+/// one of the six planes of the clip volume (|x|, |y|, |z| <= w with `P`, which the GPU clips
+/// against), with a margin of a millimetre and a hundredth of the radius for the GPU's float
+/// arithmetic. Such an item is not drawn; every image stays what drawing it gives.
+bool outside_view(const Eigen::Matrix4d& P, const Eigen::Isometry3d& T_cam_item, const Eigen::Vector3d& scale,
+                  const GpuMesh& mesh) {
+  if (!std::isfinite(mesh.radius) || !scale.allFinite()) return false;
+  const Eigen::Vector3d centre = T_cam_item * scale.cwiseProduct(mesh.centre_item);
+  const double reach = mesh.radius * scale.cwiseAbs().maxCoeff() * 1.01 + 1e-3;
+  for (int axis = 0; axis < 3; ++axis) {
+    for (const double side : {-1.0, 1.0}) {
+      const Eigen::Vector4d plane = P.row(3) + side * P.row(axis);  // inside: plane . (p, 1) >= 0
+      if (plane.head<3>().dot(centre) + plane[3] < -reach * plane.head<3>().norm()) return true;
+    }
+  }
+  return false;
+}
 
 /// Offscreen targets for one resolution: colour, linear depth, segment id, depth test buffer.
 struct Framebuffer {
@@ -644,7 +665,17 @@ int Renderer::add_mesh(const TriangleMesh& mesh) {
   glEnableVertexAttribArray(2);
   glVertexAttribPointer(2, 2, GL_FLOAT, GL_FALSE, kStride, reinterpret_cast<const void*>(6 * sizeof(float)));
   glBindVertexArray(0);
-  impl_->meshes.back().index_count = static_cast<GLsizei>(mesh.indices.size());
+  GpuMesh& kept = impl_->meshes.back();
+  kept.index_count = static_cast<GLsizei>(mesh.indices.size());
+  Eigen::Vector3d low = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity()), high = -low;
+  for (const Eigen::Vector3f& p : mesh.positions) {
+    low = low.cwiseMin(p.cast<double>());
+    high = high.cwiseMax(p.cast<double>());
+  }
+  kept.centre_item = 0.5 * (low + high);
+  double radius = 0.0;
+  for (const Eigen::Vector3f& p : mesh.positions) radius = std::max(radius, (p.cast<double>() - kept.centre_item).norm());
+  kept.radius = kept.centre_item.allFinite() && std::isfinite(radius) ? radius : std::numeric_limits<double>::infinity();
   check_gl("add_mesh");
   return static_cast<int>(impl_->meshes.size()) - 1;
 }
@@ -706,7 +737,8 @@ RenderOutput Renderer::render(const perception::CameraModel& camera, std::span<c
   const double near_m = std::min(kNearPlaneMax_m, 0.5 * camera.min_range_m);
   const double far_m = std::max(kFarPlaneMin_m, 2.0 * camera.max_range_m);
   const Eigen::Isometry3d T_cam_world = camera.T_world_cam.inverse();
-  const Eigen::Matrix4f P = clip_from_cam(K, near_m, far_m).cast<float>();
+  const Eigen::Matrix4d P_double = clip_from_cam(K, near_m, far_m);
+  const Eigen::Matrix4f P = P_double.cast<float>();
   const Eigen::Vector3f to_light_cam = (-(T_cam_world.linear() * light.direction_world)).normalized().cast<float>();
   const Eigen::Vector3f up_cam = (T_cam_world.linear() * Eigen::Vector3d::UnitZ()).cast<float>();
   for (const Program& program : impl_->programs) {
@@ -729,12 +761,14 @@ RenderOutput Renderer::render(const perception::CameraModel& camera, std::span<c
   // is the inverse transpose of rotation * scale
   int current_variant = -1;
   const auto draw = [&](const DrawItem& item) {
+    const GpuMesh& mesh = impl_->meshes[item.mesh];
+    const Eigen::Isometry3d T_cam_item = T_cam_world * item.T_world_item;
+    if (outside_view(P_double, T_cam_item, item.scale, mesh)) return;
     const bool textured = item.material.texture >= 0;
     const int variant = 2 * (item.material.surface == Surface::Reflective ? 1 : 0) + (textured ? 1 : 0);
     if (variant != current_variant) glUseProgram(impl_->programs[variant].id);
     current_variant = variant;
     const Uniforms& u = impl_->programs[variant].uniforms;
-    const Eigen::Isometry3d T_cam_item = T_cam_world * item.T_world_item;
     Eigen::Matrix4d cam_from_item = T_cam_item.matrix();
     cam_from_item.topLeftCorner<3, 3>() = T_cam_item.linear() * item.scale.asDiagonal();
     const Eigen::Matrix3f normal_matrix =
@@ -745,7 +779,6 @@ RenderOutput Renderer::render(const perception::CameraModel& camera, std::span<c
     glUniform3fv(u.color, 1, item.material.color_rgb.data());
     if (textured) glBindTexture(GL_TEXTURE_2D, impl_->textures[item.material.texture]);
     glUniform1i(u.segment_id, item.segment_id);
-    const GpuMesh& mesh = impl_->meshes[item.mesh];
     glBindVertexArray(mesh.vao);
     glDrawElements(GL_TRIANGLES, mesh.index_count, GL_UNSIGNED_INT, nullptr);
   };

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cstdio>
 #include <cstdlib>
 #include <stdexcept>
 
@@ -10,6 +11,7 @@
 #include <cmath>
 #include <numbers>
 #include <opencv2/core.hpp>
+#include <span>
 #include <vector>
 
 namespace thorgrasp::physics {
@@ -515,6 +517,55 @@ TEST_F(RendererTest, OnAnExactDepthTieTheKeptFixedItemShows) {
   EXPECT_EQ(cv::countNonZero(renderer_.render(camera, items, light_).segmentation == 5), pixels);
   EXPECT_EQ(cv::countNonZero(renderer_.render(camera, items, light_).segmentation == 6), pixels);
   EXPECT_EQ(cv::countNonZero(renderer_.render(camera, items, light_).segmentation == 6), pixels);
+}
+
+// Items beyond the view are not drawn (Renderer::render culls them by a sphere around their mesh).
+// A box swept across every edge of the view and through the near and far planes gives the images
+// of the same box with one more vertex, a kilometre away and in no triangle, whose sphere holds the
+// whole view so that it is always drawn.
+TEST_F(RendererTest, ItemsCulledBeyondTheViewChangeNoImage) {
+  TriangleMesh box = make_box({0.1, 0.06, 0.04});
+  for (Eigen::Vector3f& p : box.positions) p += Eigen::Vector3f(0.08f, -0.03f, 0.0f);  // off its frame's origin
+  TriangleMesh never_culled = box;
+  never_culled.positions.emplace_back(1000.0f, 0.0f, 0.0f);
+  never_culled.normals.emplace_back(0.0f, 0.0f, 1.0f);
+  if (!never_culled.uvs.empty()) never_culled.uvs.emplace_back(0.0f, 0.0f);
+  const int culled_mesh = renderer_.add_mesh(box);
+  const int drawn_mesh = renderer_.add_mesh(never_culled);
+
+  CameraModel camera = test_camera({0.0, 0.0, 1.0}, {0.0, 0.0, 0.0});
+  camera.min_range_m = 0.4;  // near plane at 0.2 m, far plane at 20 m
+  camera.max_range_m = 10.0;
+  int empty = 0, partial = 0;
+  cv::RNG rng(11);
+  for (int i = 0; i < 180; ++i) {
+    // Along one of the image's edges or the optical axis, from well inside to well beyond
+    const int edge = i % 6;
+    const double along = rng.uniform(-0.2, 1.2);
+    const double depth = edge < 4 ? rng.uniform(0.3, 2.0) : (edge == 4 ? rng.uniform(0.1, 0.35) : rng.uniform(19.0, 21.5));
+    const double half_x = depth * 330.0 / 600.0, half_y = depth * 240.0 / 580.0;
+    Eigen::Vector3d p_cam(rng.uniform(-0.5, 0.5) * half_x, rng.uniform(-0.5, 0.5) * half_y, depth);
+    if (edge == 0) p_cam.x() = half_x * (1.0 + 0.3 * (along - 0.5));
+    if (edge == 1) p_cam.x() = -half_x * (1.0 + 0.3 * (along - 0.5));
+    if (edge == 2) p_cam.y() = half_y * (1.0 + 0.3 * (along - 0.5));
+    if (edge == 3) p_cam.y() = -half_y * (1.0 + 0.3 * (along - 0.5));
+    DrawItem item;
+    item.T_world_item = camera.T_world_cam * Eigen::Translation3d(p_cam) *
+                        Eigen::AngleAxisd(rng.uniform(0.0, 6.28), Eigen::Vector3d(rng.uniform(-1.0, 1.0), 1.0, 0.3).normalized());
+    item.scale = Eigen::Vector3d(rng.uniform(0.5, 2.0), 1.0, rng.uniform(0.5, 2.0));
+    item.segment_id = 3;
+    item.mesh = culled_mesh;
+    const RenderOutput culled = renderer_.render(camera, std::span<const DrawItem>(&item, 1), light_);
+    item.mesh = drawn_mesh;
+    const RenderOutput drawn = renderer_.render(camera, std::span<const DrawItem>(&item, 1), light_);
+    ASSERT_EQ(differing_pixels(culled, drawn), 0) << "box " << i << " at " << p_cam.transpose();
+    const int seen = cv::countNonZero(drawn.segmentation == 3);
+    empty += seen == 0;
+    partial += seen > 0 && seen < 2000;
+  }
+  EXPECT_GT(empty, 15);    // many wholly beyond the view ...
+  EXPECT_GT(partial, 30);  // ... and many across its edges
+  std::printf("%d of 180 boxes beyond the view, %d across its edges\n", empty, partial);
 }
 
 // A device is named in the summary with its kind; a named device that does not exist is refused
