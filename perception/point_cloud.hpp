@@ -20,4 +20,10 @@ PointCloud back_project(const cv::Mat& depth_m, const cv::Mat& mask, const Camer
 /// deterministic order. Points with non-finite coordinates are dropped.
 PointCloud voxel_filter(const PointCloud& points, double leaf_m);
 
+/// The indices of the `k` nearest points of each point (itself among them, at distance 0), nearest
+/// first, equal distances by index: the first k of all points sorted by (squared distance, index),
+/// found in a grid around each point. Every point when the cloud has fewer than `k`. Throws
+/// std::invalid_argument for a non-finite point.
+std::vector<std::vector<int>> nearest_neighbours(const PointCloud& points, int k);
+
 }  // namespace thorgrasp::perception

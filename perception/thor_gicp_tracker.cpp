@@ -108,21 +108,20 @@ Eigen::Vector3d visible_centroid(const PointCloud& template_object, const Pose& 
   return visible.empty() ? sum : Eigen::Vector3d(sum / static_cast<double>(visible.size()));
 }
 
-// Unit surface normals of a small cloud from the covariance of each point's k nearest neighbours
-// (brute force: the template is collected once).
+// Unit surface normals of a small cloud from the covariance of each point's k nearest neighbours,
+// summed nearest first.
 std::vector<Eigen::Vector3d> estimate_normals(const PointCloud& points, int k) {
   std::vector<Eigen::Vector3d> normals(points.size(), Eigen::Vector3d::Zero());
-  std::vector<std::pair<double, int>> by_distance(points.size());
+  if (points.empty()) return normals;
   const std::size_t neighbours = std::min(points.size(), static_cast<std::size_t>(std::max(3, k)));
+  const std::vector<std::vector<int>> nearest = nearest_neighbours(points, static_cast<int>(neighbours));
   for (std::size_t i = 0; i < points.size(); ++i) {
-    for (std::size_t j = 0; j < points.size(); ++j) by_distance[j] = {(points[j] - points[i]).squaredNorm(), static_cast<int>(j)};
-    std::partial_sort(by_distance.begin(), by_distance.begin() + static_cast<std::ptrdiff_t>(neighbours), by_distance.end());
     Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-    for (std::size_t n = 0; n < neighbours; ++n) mean += points[static_cast<std::size_t>(by_distance[n].second)];
+    for (const int j : nearest[i]) mean += points[static_cast<std::size_t>(j)];
     mean /= static_cast<double>(neighbours);
     Eigen::Matrix3d covariance = Eigen::Matrix3d::Zero();
-    for (std::size_t n = 0; n < neighbours; ++n) {
-      const Eigen::Vector3d d = points[static_cast<std::size_t>(by_distance[n].second)] - mean;
+    for (const int j : nearest[i]) {
+      const Eigen::Vector3d d = points[static_cast<std::size_t>(j)] - mean;
       covariance += d * d.transpose();
     }
     normals[i] = Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(covariance).eigenvectors().col(0);

@@ -15,6 +15,7 @@
 #include <random>
 #include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "perception/point_cloud.hpp"
@@ -283,6 +284,49 @@ TEST(VoxelFilter, HandlesExtentsBeyondPclsVoxelIndexRange) {
   }
   points.emplace_back(0.0, 30.0, 30.0);
   EXPECT_EQ(voxel_filter(points, 1e-4).size(), 51u);
+}
+
+// The k nearest of every point as sorting all points by (squared distance, index) gives them
+std::vector<std::vector<int>> nearest_by_sorting(const PointCloud& points, int k) {
+  std::vector<std::vector<int>> nearest(points.size());
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    std::vector<std::pair<double, int>> all;
+    for (std::size_t j = 0; j < points.size(); ++j) all.emplace_back((points[j] - points[i]).squaredNorm(), static_cast<int>(j));
+    std::sort(all.begin(), all.end());
+    for (std::size_t n = 0; n < std::min(all.size(), static_cast<std::size_t>(k)); ++n) nearest[i].push_back(all[n].second);
+  }
+  return nearest;
+}
+
+TEST(NearestNeighbours, AreThoseOfSortingEveryPointNearestFirstTiesByIndex) {
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> unit(-1.0, 1.0);
+  std::vector<PointCloud> clouds;
+  PointCloud random;  // a noisy surface patch
+  for (int i = 0; i < 600; ++i) random.emplace_back(0.05 * unit(rng), 0.05 * unit(rng), 0.001 * unit(rng));
+  clouds.push_back(random);
+  PointCloud lattice;  // equal distances everywhere: the ties decide
+  for (int x = 0; x < 9; ++x) {
+    for (int y = 0; y < 9; ++y) {
+      for (int z = 0; z < 3; ++z) lattice.emplace_back(0.005 * x, 0.005 * y, 0.005 * z);
+    }
+  }
+  clouds.push_back(lattice);
+  PointCloud spread = random;  // one point far off: a coarse grid, most cells empty
+  spread.emplace_back(3.0, -2.0, 1.0);
+  spread.push_back(random[7]);  // and a point twice
+  clouds.push_back(spread);
+  clouds.push_back(PointCloud(random.begin(), random.begin() + 4));  // fewer points than k
+  clouds.push_back(PointCloud(5, Eigen::Vector3d(0.1, 0.2, 0.3)));   // all in one place
+  for (const PointCloud& cloud : clouds) {
+    for (const int k : {1, 3, 10, 27}) {
+      EXPECT_EQ(nearest_neighbours(cloud, k), nearest_by_sorting(cloud, k)) << cloud.size() << " points, k " << k;
+    }
+  }
+  EXPECT_TRUE(nearest_neighbours({}, 10).empty());
+  PointCloud bad = random;
+  bad[3].y() = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_THROW(nearest_neighbours(bad, 10), std::invalid_argument);
 }
 
 // ---- registration ----
