@@ -1,8 +1,5 @@
 find_package(benchmark REQUIRED)
 find_package(glfw3 3.3 REQUIRED)
-# The MP4 writer (app/video_writer.cpp) uses FFmpeg's libraries directly, for the encoder's options.
-find_package(PkgConfig REQUIRED)
-pkg_check_modules(FFMPEG REQUIRED IMPORTED_TARGET libavformat libavcodec libswscale libavutil)
 
 # The scene loader (JSON -> Scene, every error a SceneError at its pointer): its own library, so
 # that the fuzz target (test/fuzz) links it without the episode, the renderer's users and CLI11.
@@ -57,8 +54,8 @@ add_library(thorgrasp_app
 target_include_directories(thorgrasp_app PUBLIC "${PROJECT_SOURCE_DIR}")
 target_link_libraries(thorgrasp_app
   PUBLIC thorgrasp_scene thorgrasp_physics thorgrasp_perception thorgrasp_grasp nlohmann_json::nlohmann_json
-         opencv_core opencv_imgproc opencv_imgcodecs
-  PRIVATE benchmark::benchmark glfw OpenGL::OpenGL PkgConfig::FFMPEG thorgrasp_warnings)
+         opencv_core opencv_imgproc
+  PRIVATE benchmark::benchmark glfw OpenGL::OpenGL thorgrasp_warnings)
 
 add_executable(thorgrasp main.cpp)
 target_compile_definitions(thorgrasp PRIVATE THORGRASP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

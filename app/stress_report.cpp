@@ -5,13 +5,13 @@
 #include <cstdio>
 #include <fstream>
 #include <map>
-#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <sstream>
 
 #include "app/output.hpp"
 #include "app/plot.hpp"
 #include "app/stress.hpp"
+#include "physics/media.hpp"
 
 namespace thorgrasp::app {
 
@@ -27,7 +27,7 @@ std::string format(const char* pattern, double value) {
 
 void write_png(const fs::path& file, const cv::Mat& image) {
   fs::create_directories(file.parent_path());
-  if (!cv::imwrite(file.string(), image)) throw std::runtime_error(file.string() + ": cannot write the report's plot");
+  physics::write_image(file, image);
 }
 
 const auto kFont = cv::FONT_HERSHEY_SIMPLEX;

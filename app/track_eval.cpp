@@ -3,7 +3,6 @@
 #include <chrono>
 #include <cstdio>
 #include <fstream>
-#include <opencv2/imgcodecs.hpp>
 #include <stdexcept>
 
 #include "app/episode.hpp"
@@ -13,6 +12,7 @@
 #include "app/plot.hpp"
 #include "app/target_detection.hpp"
 #include "physics/world.hpp"
+#include "physics/media.hpp"
 #include "physics/world_view.hpp"
 
 namespace thorgrasp::app {
@@ -178,7 +178,7 @@ json run_track_eval(const Scene& scene, const TrackEvalOptions& options) {
                                           "), occlusion shaded",
                                       "time (s)", {position, rotation});
     if (options.plot->has_parent_path()) std::filesystem::create_directories(options.plot->parent_path());
-    if (!cv::imwrite(options.plot->string(), image)) throw std::runtime_error(options.plot->string() + ": cannot write the plot");
+    physics::write_image(*options.plot, image);
   }
   if (options.summary) {
     open_output(*options.summary, "summary") << summary.dump(2) << '\n';

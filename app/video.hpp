@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "perception/camera_model.hpp"
+#include "physics/media.hpp"
 #include "perception/tracker.hpp"
 
 namespace thorgrasp::app {
@@ -21,8 +22,8 @@ struct VideoSettings {
   int encoder_threads = 1;  ///< the encoder's own threads (0: the encoder's choice); 1 encodes on the caller's thread
 };
 
-/// Writes frames to an MP4 with libavformat / libavcodec: H.264 through libx264 ('avc1'), else
-/// MPEG-4 part 2 ('mp4v').
+/// Writes frames to an MP4 with libavformat / libavcodec (through the media plugin,
+/// physics/media.hpp): H.264 through libx264 ('avc1'), else MPEG-4 part 2 ('mp4v').
 class VideoWriter {
  public:
   /// Opens the file. Throws std::runtime_error naming the file when it cannot be written (no
@@ -39,11 +40,11 @@ class VideoWriter {
   cv::Size size() const { return size_; }
 
  private:
-  struct Encoder;
   cv::Size size_;
-  std::unique_ptr<Encoder> encoder_;
+  std::unique_ptr<physics::VideoEncoder> encoder_;
   std::string codec_;
   int frames_ = 0;
+  bool closed_ = false;
 };
 
 /// The HUD's text lines, drawn top-left over the panel.

@@ -17,7 +17,6 @@
 #include <fstream>
 #include <iostream>
 #include <numbers>
-#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "app/metrics.hpp"
@@ -26,6 +25,7 @@
 #include "app/view_replay.hpp"
 #include "app/view_session.hpp"
 #include "app/video.hpp"
+#include "physics/media.hpp"
 #include "physics/world_view.hpp"
 
 namespace thorgrasp::app {
@@ -501,10 +501,11 @@ class Viewer {
       cv::flip(shown, shown, 0);
       std::filesystem::create_directories(options_.save_dir);
       const std::filesystem::path file = options_.save_dir / ("screenshot_" + std::to_string(++screenshots_) + ".png");
-      if (cv::imwrite(file.string(), shown)) {
+      try {
+        physics::write_image(file, shown);
         message("screenshot " + file.string());
-      } else {
-        message("cannot write " + file.string());
+      } catch (const std::runtime_error& e) {
+        message(e.what());
       }
     }
     glfwSwapBuffers(window_);

@@ -1,8 +1,9 @@
 #include "physics/world_view.hpp"
 
-#include <opencv2/imgcodecs.hpp>
 #include <sstream>
 #include <stdexcept>
+
+#include "physics/media.hpp"
 
 namespace thorgrasp::physics {
 
@@ -35,7 +36,7 @@ WorldView::WorldView(Renderer& renderer, const World& world) : renderer_(rendere
     material.color_rgb = object.color_rgb;
     material.surface = object.surface;
     if (!object.texture_file.empty()) {
-      const cv::Mat image = cv::imread(object.texture_file.string(), cv::IMREAD_COLOR);
+      const cv::Mat image = read_image(object.texture_file);
       if (image.empty()) throw std::runtime_error(object.texture_file.string() + ": cannot read the texture image");
       material.texture = renderer_.add_texture(image);
     }
@@ -60,7 +61,7 @@ WorldView::WorldView(Renderer& renderer, const World& world) : renderer_(rendere
           v.material = Material{};
           v.material.color_rgb = part.color_rgb;
           if (!part.texture_file.empty()) {
-            const cv::Mat image = cv::imread(part.texture_file.string(), cv::IMREAD_COLOR);
+            const cv::Mat image = read_image(part.texture_file);
             if (image.empty()) {
               throw std::runtime_error(visual.shape.mesh_file.string() + ": cannot read its texture image " + part.texture_file.string());
             }

@@ -9,7 +9,7 @@ set(THORGRASP_UNIT_TESTS
     collision_model_test convex_hull_test world_test robot_description_test camera_model_test mesh_test renderer_test
     camera_noise_test normal_stream_test scene_test scene_regressions_test features_test thor_memory_test siamese_tracker_test
     registration_test target_mask_test detection_test obstacle_map_test particle_tracker_test thor_gicp_tracker_test
-    worker_test)
+    worker_test media_test)
 add_custom_target(unit_tests)
 # Tests that drive a real-time window with xdotool on a virtual display: run alone (RUN_SERIAL). Two
 # such viewers, or one beside a test running episodes on both cores, starve each other, and an X
@@ -45,6 +45,7 @@ thorgrasp_add_test(carry_plan_test grasp/carry_plan_test.cpp thorgrasp_grasp)
 thorgrasp_add_test(grasp_controller_test grasp/grasp_controller_test.cpp thorgrasp_grasp)
 thorgrasp_add_test(collision_model_test grasp/collision_model_test.cpp thorgrasp_grasp thorgrasp_bullet)
 thorgrasp_add_test(convex_hull_test grasp/convex_hull_test.cpp thorgrasp_grasp)
+thorgrasp_add_test(media_test physics/media_test.cpp thorgrasp_physics opencv_core)
 thorgrasp_add_test(world_test physics/world_test.cpp thorgrasp_physics thorgrasp_scene thorgrasp_bullet opencv_imgcodecs)
 thorgrasp_add_test(robot_description_test physics/robot_description_test.cpp thorgrasp_physics thorgrasp_grasp)
 thorgrasp_add_test(run_test app/run_test.cpp nlohmann_json::nlohmann_json opencv_videoio opencv_core)

@@ -69,6 +69,23 @@ fs::path without_way_check(const std::string& name, const fs::path& dir) {
   return file;
 }
 
+// The image and video codecs are the media plugin's, loaded by the process that reads or writes a
+// file: the executable itself does not need them (the dynamic loader's list of what it loads at
+// the start) and finds the plugin beside it.
+TEST(Run, TheExecutableStartsWithoutTheImageAndVideoCodecs) {
+  const fs::path dir = fresh_dir("startup_libraries");
+  const std::string command = "LD_TRACE_LOADED_OBJECTS=1 " + std::string(THORGRASP_BINARY) + " > " + (dir / "libraries.txt").string();
+  ASSERT_EQ(std::system(command.c_str()), 0);
+  std::ifstream in(dir / "libraries.txt");
+  std::stringstream text;
+  text << in.rdbuf();
+  EXPECT_NE(text.str().find("libopencv_core"), std::string::npos) << text.str();  // the list is there ...
+  for (const char* codec : {"libopencv_imgcodecs", "libavcodec", "libavformat", "libswscale", "libthorgrasp_media"}) {
+    EXPECT_EQ(text.str().find(codec), std::string::npos) << codec << " loaded at the start";  // ... without these
+  }
+  EXPECT_TRUE(fs::exists(fs::path(THORGRASP_BINARY).parent_path() / "libthorgrasp_media.so"));
+}
+
 TEST(Run, WritesVideoLogAndSummaryMatchingDurationAndRate) {
   const fs::path dir = fresh_dir("video");
   const std::string scene = std::string(THORGRASP_SOURCE_DIR) + "/scenes/pringles_push.json";
