@@ -21,7 +21,8 @@ cv::Mat read_image(const std::filesystem::path& file);
 /// the file when it cannot be written, or when the plugin cannot be loaded.
 void write_image(const std::filesystem::path& file, const cv::Mat& image);
 
-/// How an MP4 is encoded (see app::VideoSettings).
+/// How an MP4 is encoded: libx264's preset and constant rate factor, and the encoder's own threads
+/// (0: its choice; 1 encodes on the caller's thread).
 struct VideoEncoding {
   std::string x264_preset = "veryfast";
   int x264_crf = 23;

@@ -17,9 +17,9 @@
 #include <cstdlib>
 #include <cstring>
 #include <deque>
-#include <optional>
 #include <limits>
 #include <map>
+#include <optional>
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
 #include <stdexcept>
