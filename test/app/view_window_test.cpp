@@ -160,6 +160,11 @@ class ViewWindow : public ::testing::Test {
       setenv("DISPLAY", display_.c_str(), 1);
     }
   }
+  // The display's server goes with the suite (before, every run left its Xvfb behind).
+  static void TearDownTestSuite() {
+    delete xvfb_;
+    xvfb_ = nullptr;
+  }
   void SetUp() override {
     ASSERT_TRUE(on_path("Xvfb") && on_path("xdotool")) << "this test needs Xvfb and xdotool (Debian: xvfb, xdotool; setup.sh installs them)";
     ASSERT_TRUE(xvfb_ && xvfb_->started() && !display_.empty()) << "Xvfb did not start";
