@@ -8,19 +8,13 @@
 #include <vector>
 
 #include "perception/camera_model.hpp"
-#include "physics/media.hpp"
 #include "perception/tracker.hpp"
+#include "physics/media.hpp"
 
 namespace thorgrasp::app {
 
-/// How the MP4 is encoded. The preset trades encoder time for file size at the same quality (the
-/// constant rate factor): x264's "veryfast" takes about 60 % of the CPU time of its default
-/// "medium", for a file about a quarter larger (docs/performance.md).
-struct VideoSettings {
-  std::string x264_preset = "veryfast";
-  int x264_crf = 23;        ///< x264's constant rate factor (its default; lower: better and larger)
-  int encoder_threads = 1;  ///< the encoder's own threads (0: the encoder's choice); 1 encodes on the caller's thread
-};
+/// How the MP4 is encoded (x264's preset and rate factor, the encoder's threads).
+using VideoSettings = physics::VideoEncoding;
 
 /// Writes frames to an MP4 with libavformat / libavcodec (through the media plugin,
 /// physics/media.hpp): H.264 through libx264 ('avc1'), else MPEG-4 part 2 ('mp4v').
@@ -44,7 +38,6 @@ class VideoWriter {
   std::unique_ptr<physics::VideoEncoder> encoder_;
   std::string codec_;
   int frames_ = 0;
-  bool closed_ = false;
 };
 
 /// The HUD's text lines, drawn top-left over the panel.

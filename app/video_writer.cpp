@@ -10,7 +10,7 @@ namespace thorgrasp::app {
 
 VideoWriter::VideoWriter(const std::filesystem::path& file, double fps, cv::Size size, const VideoSettings& settings)
     : size_(size),
-      encoder_(physics::open_video(file, fps, size, {settings.x264_preset, settings.x264_crf, settings.encoder_threads})),
+      encoder_(physics::open_video(file, fps, size, settings)),
       codec_(encoder_->codec()) {}
 
 VideoWriter::VideoWriter(VideoWriter&&) noexcept = default;
@@ -25,15 +25,12 @@ VideoWriter::~VideoWriter() {
 }
 
 void VideoWriter::close() {
-  if (!encoder_ || closed_) return;
-  closed_ = true;
-  encoder_->close();
+  if (encoder_) encoder_->close();
 }
 
 void VideoWriter::write(const cv::Mat& bgr) {
-  if (!encoder_ || closed_) throw std::logic_error("VideoWriter::write: the file is closed");
-  if (bgr.size() != size_ || bgr.type() != CV_8UC3) throw std::invalid_argument("VideoWriter::write: wrong frame size or type");
-  encoder_->write(bgr);
+  if (!encoder_) throw std::logic_error("VideoWriter::write: moved from");
+  encoder_->write(bgr);  // refuses a closed file and a frame of another size or type
   ++frames_;
 }
 

@@ -21,21 +21,24 @@ cv::Mat read_image(const std::filesystem::path& file);
 /// the file when it cannot be written, or when the plugin cannot be loaded.
 void write_image(const std::filesystem::path& file, const cv::Mat& image);
 
-/// How an MP4 is encoded: libx264's preset and constant rate factor, and the encoder's own threads
-/// (0: its choice; 1 encodes on the caller's thread).
+/// How an MP4 is encoded. The preset trades encoder time for file size at the same quality (the
+/// constant rate factor): x264's "veryfast" takes about 60 % of the CPU time of its default
+/// "medium", for a file about a quarter larger (docs/performance.md).
 struct VideoEncoding {
   std::string x264_preset = "veryfast";
-  int x264_crf = 23;
-  int encoder_threads = 1;
+  int x264_crf = 23;        ///< x264's constant rate factor (its default; lower: better and larger)
+  int encoder_threads = 1;  ///< the encoder's own threads (0: the encoder's choice); 1 encodes on the caller's thread
 };
 
 /// An open MP4 file that takes BGR frames of its size.
 class VideoEncoder {
  public:
   virtual ~VideoEncoder() = default;
-  /// Encodes one CV_8UC3 frame of the size the file was opened with.
+  /// Encodes one CV_8UC3 frame of the size the file was opened with; std::invalid_argument for
+  /// another, std::logic_error once closed.
   virtual void write(const cv::Mat& bgr) = 0;
-  /// Flushes the encoder and writes the trailer; throws std::runtime_error naming the file.
+  /// Flushes the encoder and writes the trailer (once; later calls do nothing); throws
+  /// std::runtime_error naming the file.
   virtual void close() = 0;
   /// "avc1" (H.264 through libx264) or "mp4v" (MPEG-4 part 2).
   virtual std::string codec() const = 0;

@@ -667,11 +667,7 @@ int Renderer::add_mesh(const TriangleMesh& mesh) {
   glBindVertexArray(0);
   GpuMesh& kept = impl_->meshes.back();
   kept.index_count = static_cast<GLsizei>(mesh.indices.size());
-  Eigen::Vector3d low = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity()), high = -low;
-  for (const Eigen::Vector3f& p : mesh.positions) {
-    low = low.cwiseMin(p.cast<double>());
-    high = high.cwiseMax(p.cast<double>());
-  }
+  const auto [low, high] = bounds(mesh);
   kept.centre_item = 0.5 * (low + high);
   double radius = 0.0;
   for (const Eigen::Vector3f& p : mesh.positions) radius = std::max(radius, (p.cast<double>() - kept.centre_item).norm());
