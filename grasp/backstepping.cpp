@@ -62,6 +62,8 @@ Eigen::VectorXd BacksteppingController::limited_step(const Eigen::VectorXd& q_t,
 }
 
 bool BacksteppingController::collides(const Eigen::VectorXd& q, const TrackedCuboid* object, const Environment& env) {
+  // Only distances below a margin count here and in clearance_gradient: each query leaves out the
+  // shapes farther than its largest margin
   kin_.update(q);
   const auto block = [&](const Distance& d, const char* what) {
     blocking_ = model_->links[static_cast<std::size_t>(d.link)].name + " - " + what;
@@ -69,22 +71,22 @@ bool BacksteppingController::collides(const Eigen::VectorXd& q, const TrackedCub
   };
   if (object) {
     const Cuboid box{object->T_world_box, 0.5 * object->size_m};
-    for (const Distance& d : collision_.distances(kin_, box)) {
+    for (const Distance& d : collision_.distances(kin_, box, {}, largest_object_margin_m())) {
       if (d.distance_m < object_margin(d.link)) return block(d, "object");
     }
   }
   if (env.table) {
-    for (const Distance& d : collision_.distances(kin_, *env.table, {0})) {
+    for (const Distance& d : collision_.distances(kin_, *env.table, {0}, config_.margin_table_m)) {
       if (d.distance_m < config_.margin_table_m) return block(d, "table");
     }
   }
   for (const OtherRobot& other : env.robots) {
-    for (const Distance& d : collision_.distances(kin_, *other.collision, *other.kinematics)) {
+    for (const Distance& d : collision_.distances(kin_, *other.collision, *other.kinematics, config_.margin_robot_m)) {
       if (d.distance_m < config_.margin_robot_m) return block(d, "robot");
     }
   }
   for (const Cuboid& obstacle : env.obstacles) {
-    collision_.distances(kin_, obstacle, {0}, scratch_);
+    collision_.distances(kin_, obstacle, {0}, scratch_, largest_obstacle_margin_m());
     for (const Distance& d : scratch_) {
       if (d.distance_m < obstacle_margin(d.link)) return block(d, "obstacle");
     }
@@ -102,16 +104,16 @@ Eigen::VectorXd BacksteppingController::clearance_gradient(const Eigen::VectorXd
     }
   };
   if (object) {
-    add(collision_.distances(kin_, Cuboid{object->T_world_box, 0.5 * object->size_m}),
+    add(collision_.distances(kin_, Cuboid{object->T_world_box, 0.5 * object->size_m}, {}, largest_object_margin_m()),
         [&](const Distance& d) { return object_margin(d.link); });
   }
-  if (env.table) add(collision_.distances(kin_, *env.table, {0}), [&](const Distance&) { return config_.margin_table_m; });
+  if (env.table) add(collision_.distances(kin_, *env.table, {0}, config_.margin_table_m), [&](const Distance&) { return config_.margin_table_m; });
   for (const OtherRobot& other : env.robots) {
-    add(collision_.distances(kin_, *other.collision, *other.kinematics),
+    add(collision_.distances(kin_, *other.collision, *other.kinematics, config_.margin_robot_m),
         [&](const Distance&) { return config_.margin_robot_m; });
   }
   for (const Cuboid& obstacle : env.obstacles) {
-    add(collision_.distances(kin_, obstacle, {0}), [&](const Distance& d) { return obstacle_margin(d.link); });
+    add(collision_.distances(kin_, obstacle, {0}, largest_obstacle_margin_m()), [&](const Distance& d) { return obstacle_margin(d.link); });
   }
   return g;
 }

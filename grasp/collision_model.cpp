@@ -495,6 +495,20 @@ Distance shape_distance(const Shape& a, const Eigen::Isometry3d& T_world_a, cons
   return out;
 }
 
+double bounding_radius(const Shape& shape) {
+  switch (shape.kind) {
+    case Shape::Kind::Sphere: return shape.radius_m;
+    case Shape::Kind::Capsule: return shape.half_length_m + shape.radius_m;
+    case Shape::Kind::Box: return shape.half_extents_m.norm();
+    case Shape::Kind::Hull: {
+      double r = 0.0;
+      for (const Eigen::Vector3d& v : shape.hull->vertices) r = std::max(r, v.norm());
+      return r + shape.radius_m;
+    }
+  }
+  return std::numeric_limits<double>::infinity();
+}
+
 Shape box_shape(const Eigen::Vector3d& half_extents_m) {
   Shape s;
   s.kind = Shape::Kind::Box;
@@ -536,6 +550,7 @@ CollisionModel::CollisionModel(const RobotModel& model, double inflate_m) {
       shapes_.push_back(s);
     }
   }
+  for (const Shape& s : shapes_) bound_m_.push_back(bounding_radius(s));
 }
 
 Eigen::Isometry3d CollisionModel::shape_pose(const Kinematics& kin, int shape) const {
@@ -543,27 +558,43 @@ Eigen::Isometry3d CollisionModel::shape_pose(const Kinematics& kin, int shape) c
   return kin.link_pose(s.link) * s.T_link_shape;
 }
 
+namespace {
+
+// A bounding sphere's lower bound on a distance, rounded down by this much so that rounding never
+// leaves out a shape whose distance equals the bound
+constexpr double kBoundSlackM = 1e-9;
+
+}  // namespace
+
 std::vector<Distance> CollisionModel::distances(const Kinematics& kin, const Cuboid& obstacle,
-                                                const std::vector<int>& skip_links) const {
+                                                const std::vector<int>& skip_links, double within_m) const {
   std::vector<Distance> out;
-  distances(kin, obstacle, skip_links, out);
+  distances(kin, obstacle, skip_links, out, within_m);
   return out;
 }
 
 void CollisionModel::distances(const Kinematics& kin, const Cuboid& obstacle, const std::vector<int>& skip_links,
-                               std::vector<Distance>& out) const {
+                               std::vector<Distance>& out, double within_m) const {
   out.clear();
   const Shape box = box_shape(obstacle.half_extents_m);
+  const Eigen::Isometry3d T_box_world = obstacle.T_world_box.inverse();
   for (std::size_t i = 0; i < shapes_.size(); ++i) {
     if (contains(skip_links, shapes_[i].link)) continue;
-    Distance d = shape_distance(shapes_[i], shape_pose(kin, static_cast<int>(i)), box, obstacle.T_world_box);
+    const Eigen::Isometry3d T_world_shape = shape_pose(kin, static_cast<int>(i));
+    if (within_m < kEverything) {
+      // The shape lies within its sphere: it is at least the sphere's distance from the box
+      const Eigen::Vector3d c_box = T_box_world * T_world_shape.translation();
+      const double beyond_m = (c_box.cwiseAbs() - obstacle.half_extents_m).cwiseMax(0.0).norm() - bound_m_[i];
+      if (beyond_m - kBoundSlackM > within_m) continue;
+    }
+    Distance d = shape_distance(shapes_[i], T_world_shape, box, obstacle.T_world_box);
     d.shape = static_cast<int>(i);
     out.push_back(d);
   }
 }
 
-std::vector<Distance> CollisionModel::distances(const Kinematics& a, const CollisionModel& other,
-                                                const Kinematics& b) const {
+std::vector<Distance> CollisionModel::distances(const Kinematics& a, const CollisionModel& other, const Kinematics& b,
+                                                double within_m) const {
   // The other robot's shape poses once, then every pair.
   std::vector<Eigen::Isometry3d> poses_b(other.shapes_.size());
   for (std::size_t j = 0; j < poses_b.size(); ++j) poses_b[j] = other.shape_pose(b, static_cast<int>(j));
@@ -572,6 +603,10 @@ std::vector<Distance> CollisionModel::distances(const Kinematics& a, const Colli
   for (std::size_t i = 0; i < shapes_.size(); ++i) {
     const Eigen::Isometry3d T_world_a = shape_pose(a, static_cast<int>(i));
     for (std::size_t j = 0; j < other.shapes_.size(); ++j) {
+      if (within_m < kEverything) {
+        const double beyond_m = (T_world_a.translation() - poses_b[j].translation()).norm() - bound_m_[i] - other.bound_m_[j];
+        if (beyond_m - kBoundSlackM > within_m) continue;
+      }
       Distance d = shape_distance(shapes_[i], T_world_a, other.shapes_[j], poses_b[j]);
       d.shape = static_cast<int>(i);
       d.other_shape = static_cast<int>(j);
@@ -623,19 +658,7 @@ bool near_shape(const Shape& shape, const Eigen::Isometry3d& T_world_shape, cons
 
 SelfFilter::SelfFilter(const CollisionModel& model, double padding_m) : model_(&model), padding_m_(padding_m) {
   // A sphere about each shape's origin that holds the padded shape.
-  for (const Shape& s : model.shapes()) {
-    double r = 0.0;
-    switch (s.kind) {
-      case Shape::Kind::Sphere: r = s.radius_m; break;
-      case Shape::Kind::Capsule: r = s.half_length_m + s.radius_m; break;
-      case Shape::Kind::Box: r = s.half_extents_m.norm(); break;
-      case Shape::Kind::Hull:
-        for (const Eigen::Vector3d& v : s.hull->vertices) r = std::max(r, v.norm());
-        r += s.radius_m;
-        break;
-    }
-    bound_m_.push_back(r + padding_m);
-  }
+  for (const Shape& s : model.shapes()) bound_m_.push_back(bounding_radius(s) + padding_m);
   poses_.resize(bound_m_.size());
   inverses_.resize(bound_m_.size());
 }

@@ -4,6 +4,7 @@
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
+#include <limits>
 #include <memory>
 #include <vector>
 
@@ -25,6 +26,9 @@ struct Shape {
   Eigen::Vector3d half_extents_m = Eigen::Vector3d::Zero();  ///< box
   std::shared_ptr<const ConvexHull> hull;                    ///< hull, in the shape's frame
 };
+
+/// Radius of a sphere about the shape's origin that holds the shape (a hull's growth included).
+double bounding_radius(const Shape& shape);
 
 /// An obstacle box in the world (the tracked object's cuboid, the table).
 struct Cuboid {
@@ -62,21 +66,30 @@ class CollisionModel {
   const std::vector<Shape>& shapes() const { return shapes_; }
   Eigen::Isometry3d shape_pose(const Kinematics& kin, int shape) const;  ///< world
 
-  /// Distances of every robot shape whose link is not in `skip_links` to a cuboid.
+  static constexpr double kEverything = std::numeric_limits<double>::infinity();
+
+  /// Distances of every robot shape whose link is not in `skip_links` to a cuboid, in shape order.
+  /// A finite `within_m` leaves out the shapes whose bounding sphere lies farther than it from the
+  /// box (their distance is larger): a caller that reads only the distances below a margin passes
+  /// the margin and gets those same distances, bit for bit, without querying the far shapes.
   std::vector<Distance> distances(const Kinematics& kin, const Cuboid& obstacle,
-                                  const std::vector<int>& skip_links = {}) const;
+                                  const std::vector<int>& skip_links = {}, double within_m = kEverything) const;
   /// The same, written into `out` (cleared first) so that a caller can reuse its storage.
   void distances(const Kinematics& kin, const Cuboid& obstacle, const std::vector<int>& skip_links,
-                 std::vector<Distance>& out) const;
+                 std::vector<Distance>& out, double within_m = kEverything) const;
 
-  /// All shape pairs between two robots (this model on `a`, `other` on `b`), in no particular order.
-  std::vector<Distance> distances(const Kinematics& a, const CollisionModel& other, const Kinematics& b) const;
+  /// The shape pairs between two robots (this model on `a`, `other` on `b`), in this model's shape
+  /// order and then the other's; a finite `within_m` leaves out the pairs whose bounding spheres
+  /// lie farther apart than it.
+  std::vector<Distance> distances(const Kinematics& a, const CollisionModel& other, const Kinematics& b,
+                                  double within_m = kEverything) const;
 
   /// d distance / d q (1 x dof) = normal^T * J_linear(point_robot_world) of the shape's link.
   Eigen::RowVectorXd gradient(const Kinematics& kin, const Distance& d) const;
 
  private:
   std::vector<Shape> shapes_;
+  std::vector<double> bound_m_;  ///< bounding_radius() of each shape
 };
 
 /// Shape of a cuboid as a Box Shape (link -1).

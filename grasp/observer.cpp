@@ -234,30 +234,36 @@ double GraspObserver::objective(const Eigen::VectorXd& q, int age, const Eigen::
     }
   };
   const auto constant = [](double m) { return [m](const Distance&) { return m; }; };
+  // Without the nearest distance and the clearance, only the distances below a hinge's margin
+  // count: the shapes farther than the largest margin of a query are left out of it
+  const bool every_distance = clear || min_distance_m;
+  const auto within = [&](double largest_margin_m) { return every_distance ? CollisionModel::kEverything : largest_margin_m; };
   const Cuboid object_box{object.T_world_box, 0.5 * object.size_m};
-  hinges(collision_.distances(kin_, object_box, finger_links_), w_inc,
+  hinges(collision_.distances(kin_, object_box, finger_links_, within(std::max(config_.margin_arm_m, config_.margin_hand_m))), w_inc,
          [&](const Distance& d) { return config_.object_margin(kind_of(d.link)); },
          [&](const Distance& d) { return motion_.object_margin(kind_of(d.link)); });
   // The fingers have no hinge (a TCP inside the cuboid with a closing extent that fits puts them
   // beside it, and the box of a round object is wider than the object), but they must clear the
   // motion's margin: an off-centre hand runs one into the object. Not part of the cost, so only
   // queried when the caller asks for the distances (evaluate), not in the Gauss-Newton steps.
-  if (clear || min_distance_m) {
+  if (every_distance) {
     for (const Distance& d : collision_.distances(kin_, object_box, non_finger_links_)) {
       nearest_m = std::min(nearest_m, d.distance_m);
       all_clear = all_clear && d.distance_m >= motion_.object_margin(kind_of(d.link)) + slack_m;
     }
   }
   if (env.table) {
-    hinges(collision_.distances(kin_, *env.table, {0}), 1.0, constant(config_.margin_table_m),
+    hinges(collision_.distances(kin_, *env.table, {0}, within(config_.margin_table_m)), 1.0, constant(config_.margin_table_m),
            constant(motion_.margin_table_m));
   }
   for (const OtherRobot& other : env.robots) {
-    hinges(collision_.distances(kin_, *other.collision, *other.kinematics), 1.0, constant(config_.margin_robot_m),
+    hinges(collision_.distances(kin_, *other.collision, *other.kinematics, within(config_.margin_robot_m)), 1.0,
+           constant(config_.margin_robot_m),
            constant(motion_.margin_robot_m));
   }
   for (const Cuboid& obstacle : env.obstacles) {
-    collision_.distances(kin_, obstacle, {0}, obstacle_distances_);
+    collision_.distances(kin_, obstacle, {0}, obstacle_distances_,
+                         within(std::max(config_.margin_obstacle_m, config_.margin_obstacle_hand_m)));
     hinges(obstacle_distances_, 1.0,
            [&](const Distance& d) { return config_.obstacle_margin(kind_of(d.link)); },
            [&](const Distance& d) { return motion_.obstacle_margin(kind_of(d.link)); });

@@ -12,6 +12,7 @@
 #include <gtest/gtest.h>
 
 #include <filesystem>
+#include <functional>
 
 #include <algorithm>
 #include <cmath>
@@ -454,6 +455,54 @@ class PandaCollision : public ::testing::Test {
   }
 };
 
+// distances(..., within_m) is the full list less some shapes (pairs) farther than within_m: every
+// shape within it is there, in the same order, with bit-identical fields; the far ones are mostly
+// left out. Over random configurations, cuboids and second robots, with margins from a
+// penetration's to 0.1 m.
+void expect_within_leaves_out_only_far_shapes(const RobotModel& model, const CollisionModel& collision,
+                                              const std::function<Cuboid(std::mt19937_64&)>& random_cuboid) {
+  const auto same = [](const Distance& a, const Distance& b) {
+    return a.shape == b.shape && a.other_shape == b.other_shape && a.link == b.link && a.distance_m == b.distance_m &&
+           a.point_robot_world == b.point_robot_world && a.point_other_world == b.point_other_world &&
+           a.normal_world == b.normal_world;
+  };
+  // Checks `some` against `all`; counts the kept and the left-out far entries
+  int kept = 0, left_out = 0, far = 0;
+  const auto check = [&](const std::vector<Distance>& all, const std::vector<Distance>& some, double within_m) {
+    std::size_t next = 0;
+    for (const Distance& d : all) {
+      far += d.distance_m > within_m;
+      if (next < some.size() && same(some[next], d)) {
+        ++next;
+        ++kept;
+        continue;
+      }
+      ++left_out;
+      EXPECT_GT(d.distance_m, within_m) << "shape " << d.shape << " (other " << d.other_shape << ") left out";
+    }
+    EXPECT_EQ(next, some.size()) << "an entry of the short list is not one of the full list, in order";
+  };
+  std::mt19937_64 rng(31);
+  Kinematics kin(model), other(model, Eigen::Translation3d(1.0, 0.1, 0) * Eigen::AngleAxisd(M_PI, Vector3d::UnitZ()));
+  const double margins_m[] = {-0.006, 0.0, 0.003, 0.02, 0.1};
+  for (int trial = 0; trial < 60; ++trial) {
+    kin.update(random_q(model, rng));
+    other.update(random_q(model, rng));
+    const Cuboid cuboid = random_cuboid(rng);
+    const std::vector<Distance> to_cuboid = collision.distances(kin, cuboid);
+    const std::vector<Distance> to_robot = collision.distances(kin, collision, other);
+    for (const double within_m : margins_m) {
+      check(to_cuboid, collision.distances(kin, cuboid, {}, within_m), within_m);
+      std::vector<Distance> into;
+      collision.distances(kin, cuboid, {}, into, within_m);
+      check(to_cuboid, into, within_m);
+      check(to_robot, collision.distances(kin, collision, other, within_m), within_m);
+    }
+  }
+  EXPECT_GT(kept, 200);
+  EXPECT_GT(left_out, far / 2) << "most far shapes are left out unqueried";
+}
+
 // Cylinders became capsules of the same radius and length, spheres and boxes stayed.
 TEST_F(PandaCollision, ShapesFollowTheUrdfCollisionGeometry) {
   int cylinders = 0, spheres = 0, boxes = 0;
@@ -528,6 +577,14 @@ TEST_F(MeshPandaCollision, EveryMeshPartIsAHullThatHoldsItsVertices) {
 }
 
 TEST_F(MeshPandaCollision, DistancesToACuboidEqualBullet) { expect_cuboid_distances_equal_bullet(5, 300); }
+
+TEST_F(PandaCollision, DistancesWithinAMarginAreTheFullListsNearOnes) {
+  expect_within_leaves_out_only_far_shapes(model, collision, [&](std::mt19937_64& rng) { return random_cuboid(rng); });
+}
+
+TEST_F(MeshPandaCollision, DistancesWithinAMarginAreTheFullListsNearOnes) {
+  expect_within_leaves_out_only_far_shapes(model, collision, [&](std::mt19937_64& rng) { return random_cuboid(rng); });
+}
 
 // Skipped links give no distances; the rest are unchanged.
 TEST_F(PandaCollision, SkippedLinksAreLeftOut) {
