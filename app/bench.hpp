@@ -19,10 +19,10 @@ void register_siamese_benchmarks();
 /// Registers the grasp benchmarks (observer tick, whole control tick) for the scene's first robot.
 void register_grasp_benchmarks(const Scene& scene);
 
-/// Both G-ICP backends on the same `pairs` box view pairs (the registration benchmarks' problem,
-/// seeds 1..pairs: each its own 5 degree turn, 1 cm move and noise), each pair aligned `repetitions`
-/// times: per backend the median ms of every alignment, the median and p95 of the pose error each
-/// reaches, and the speed ratio (bench --json's `registration`).
+/// Both G-ICP backends (and the fast one pairing both ways) on the same `pairs` box view pairs (the
+/// registration benchmarks' problem, seeds 1..pairs: each its own 5 degree turn, 1 cm move and
+/// noise), each pair aligned `repetitions` times: per backend the median ms of every alignment, the
+/// median and p95 of the pose error each reaches, and the speed ratios (bench --json's `registration`).
 nlohmann::json registration_comparison(int pairs, int repetitions);
 
 /// `bench --json`: the demo scene as a user runs it (real-time factors of `run` with and without

@@ -113,7 +113,7 @@ nlohmann::json registration_comparison(int pairs, int repetitions) {
   struct Figures {
     std::vector<double> ms, iterations, error_mm, error_deg;
   };
-  Figures fast, pcl;
+  Figures fast, both_ways, pcl;
   std::size_t points = 0, template_points = 0;
   const auto measure = [&](Figures& f, perception::Registration& registration, const BoxPair& pair) {
     registration.set_template(pair.template_object);
@@ -128,12 +128,16 @@ nlohmann::json registration_comparison(int pairs, int repetitions) {
     f.error_deg.push_back(perception::rotation_angle_rad(result.T_world_template.linear(), pair.T_world_true.linear()) / kDeg);
   };
   const std::unique_ptr<perception::Registration> ours = perception::make_fast_gicp();
+  perception::RegistrationSetting both_ways_setting;
+  both_ways_setting.pair_both_ways = true;
+  const std::unique_ptr<perception::Registration> ours_both_ways = perception::make_fast_gicp(both_ways_setting);
   const std::unique_ptr<perception::Registration> reference = perception::make_pcl_gicp();
   for (int i = 0; i < pairs; ++i) {
     const BoxPair pair = box_pair(static_cast<std::uint64_t>(i) + 1);
     points += pair.observed_world.size();
     template_points += pair.template_object.size();
     measure(fast, *ours, pair);
+    measure(both_ways, *ours_both_ways, pair);
     measure(pcl, *reference, pair);
   }
   const auto figures = [](const Figures& f) {
@@ -146,11 +150,13 @@ nlohmann::json registration_comparison(int pairs, int repetitions) {
   };
   nlohmann::json out;
   out["fast_gicp"] = figures(fast);
+  out["fast_gicp_both_ways"] = figures(both_ways);  // the fast backend with pair_both_ways
   out["pcl_gicp"] = figures(pcl);
   out["pairs"] = pairs;
   out["points_mean"] = static_cast<double>(points) / std::max(pairs, 1);
   out["template_points_mean"] = static_cast<double>(template_points) / std::max(pairs, 1);
   out["speedup"] = out["pcl_gicp"]["ms_median"].get<double>() / out["fast_gicp"]["ms_median"].get<double>();
+  out["speedup_both_ways"] = out["pcl_gicp"]["ms_median"].get<double>() / out["fast_gicp_both_ways"]["ms_median"].get<double>();
   return out;
 }
 

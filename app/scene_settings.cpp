@@ -295,7 +295,7 @@ void read_registration_settings(const Node& node, perception::RegistrationSettin
                                {"plane_epsilon", &C::plane_epsilon, Range::interval(0.0, true, 1.0, false)}},
                      .wholes = {{"max_iterations", &C::max_iterations, 1, 1000},
                                 {"covariance_neighbors", &C::covariance_neighbors, 3, 100}},
-                     .flags = {},
+                     .flags = {{"pair_both_ways", &C::pair_both_ways}},
                      .other_keys = {}}
       .read(node, config);
 }

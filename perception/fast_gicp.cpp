@@ -159,22 +159,11 @@ class NeighborGrid {
     const double face_m = std::min(in_cell_m.minCoeff(), frame_.cell_m - in_cell_m.maxCoeff());
     for (int ring = 0;; ++ring) {
       // Collect the points of the cells at Chebyshev distance `ring` (a shell of the cube)
+      visit_shell(centre, ring, [&](int first, int last) {
+        for (int i = first; i < last; ++i) found.push_back({(binned_[i] - query).squaredNorm(), i});
+      });
       const Eigen::Vector3i from = (centre.array() - ring).max(0);
       const Eigen::Vector3i to = (centre.array() + ring).min(frame_.dims.array() - 1);
-      const auto collect = [&](int x, int y, int z) {
-        const int cell = frame_.index({x, y, z});
-        for (int i = cell_begin_[cell]; i < cell_begin_[cell + 1]; ++i) found.push_back({(binned_[i] - query).squaredNorm(), i});
-      };
-      for (int z = from.z(); z <= to.z(); ++z) {
-        for (int y = from.y(); y <= to.y(); ++y) {
-          if (std::abs(z - centre.z()) == ring || std::abs(y - centre.y()) == ring) {
-            for (int x = from.x(); x <= to.x(); ++x) collect(x, y, z);
-          } else {
-            if (centre.x() - ring >= 0) collect(centre.x() - ring, y, z);
-            if (centre.x() + ring < frame_.dims.x()) collect(centre.x() + ring, y, z);
-          }
-        }
-      }
       // Keep the k nearest; stop once the k-th lies inside the ball the rings have covered
       if (static_cast<int>(found.size()) >= k) {
         std::nth_element(found.begin(), found.begin() + (k - 1), found.end());
@@ -236,7 +225,35 @@ class NeighborGrid {
     }
   }
 
+  /// The binned index of the point nearest to `query` within `radius_m` (of equally near ones the
+  /// first found), or -1: rings of cells around the query's cell (which may lie off the grid) until
+  /// the nearest so far lies within the ball they cover, or that ball holds the radius.
+  int nearest_within(const Eigen::Vector3d& query, double radius_m) const {
+    const Eigen::Vector3d f = (query - frame_.origin_m) * frame_.inverse_cell;
+    const double reach = radius_m * frame_.inverse_cell + 1.0;  // in cells
+    if (!f.allFinite() || (f.array() < -reach).any() || (f.array() >= frame_.dims.cast<double>().array() + reach).any()) return -1;
+    const Eigen::Vector3i centre = f.array().floor().cast<int>();
+    const Eigen::Vector3d in_cell = f - centre.cast<double>();
+    const double face_m = frame_.cell_m * std::min(in_cell.minCoeff(), 1.0 - in_cell.maxCoeff());
+    int best = -1;
+    double best2 = radius_m * radius_m;
+    for (int ring = 0;; ++ring) {
+      visit_shell(centre, ring, [&](int first, int last) {
+        for (int i = first; i < last; ++i) {
+          const double d2 = (binned_[i] - query).squaredNorm();
+          if (d2 < best2 || (d2 == best2 && best < 0)) {
+            best2 = d2;
+            best = i;
+          }
+        }
+      });
+      const double covered_m = face_m + ring * frame_.cell_m;
+      if ((best >= 0 && best2 <= covered_m * covered_m) || covered_m >= radius_m) return best;
+    }
+  }
+
   const Eigen::Vector3d& binned_point(int i) const { return binned_[i]; }
+  int input_index(int binned) const { return input_index_[binned]; }
 
  private:
   static constexpr double kMaxCells = 1 << 20;  ///< bound on the grid's cells (memory and clearing time)
@@ -266,6 +283,29 @@ class NeighborGrid {
       block_x_.push_back(std::numeric_limits<float>::max());
       block_y_.push_back(0.0f);
       block_z_.push_back(0.0f);
+    }
+  }
+
+  // Calls visit(first, last) with the binned range of each run of cells at Chebyshev distance
+  // `ring` from cell `centre` (which may lie off the grid) that lies on the grid: the shell of the
+  // cube, row by row (a row of cells is contiguous in the binned order), in z, y, x order
+  template <typename Visit>
+  void visit_shell(const Eigen::Vector3i& centre, int ring, Visit&& visit) const {
+    const auto row = [&](int x0, int x1, int y, int z) {
+      x0 = std::max(x0, 0);
+      x1 = std::min(x1, frame_.dims.x() - 1);
+      if (x0 > x1 || y < 0 || z < 0 || y >= frame_.dims.y() || z >= frame_.dims.z()) return;
+      visit(cell_begin_[frame_.index({x0, y, z})], cell_begin_[frame_.index({x1, y, z}) + 1]);
+    };
+    for (int z = centre.z() - ring; z <= centre.z() + ring; ++z) {
+      for (int y = centre.y() - ring; y <= centre.y() + ring; ++y) {
+        if (std::abs(z - centre.z()) == ring || std::abs(y - centre.y()) == ring) {
+          row(centre.x() - ring, centre.x() + ring, y, z);
+        } else {
+          row(centre.x() - ring, centre.x() - ring, y, z);
+          row(centre.x() + ring, centre.x() + ring, y, z);
+        }
+      }
     }
   }
 
@@ -493,7 +533,9 @@ class FastGicp final : public Registration {
     observation_radius_m_ = std::max(median(kth_m), 1e-4);
 
     // The nearest-template-point lookup, with cells of about the point spacing
-    lookup_.build(points, kLookupCellPerSpacing * std::max(median(nearest_m), 1e-4), setting_.max_correspondence_distance_m);
+    const double spacing_m = std::max(median(nearest_m), 1e-4);
+    lookup_.build(points, kLookupCellPerSpacing * spacing_m, setting_.max_correspondence_distance_m);
+    pairing_cell_m_ = kLookupCellPerSpacing * spacing_m;
   }
 
   RegistrationResult align(const PointCloud& observed_world, const Pose& guess) override {
@@ -507,6 +549,9 @@ class FastGicp final : public Registration {
     observed_grid_.for_each_radius_covariance(observation_radius_m_, [&](int i, int count, const Eigen::Matrix3d& covariance) {
       observed_normals_[i] = plane_normal(count, covariance);
     });
+    // With pairs both ways, the template points' nearest observed points, from cells of about the
+    // point spacing
+    if (setting_.pair_both_ways) observed_pairing_grid_.build(observed_world, pairing_cell_m_);
 
     // Levenberg-Marquardt on T_template_world with left-multiplied updates exp(delta) * T. Each pass
     // pairs the points at the current pose and linearizes there. A pose whose cost rose is dropped
@@ -561,14 +606,18 @@ class FastGicp final : public Registration {
     std::size_t pairs = 0;
   };
 
-  // The system at T_template_world. Each observed point y = T q is paired with its nearest template
-  // point p: residual d = p - y, Jacobian J = [[y]x, -I] for exp(delta) * T, weight
+  // The system at T_template_world, from the pairs of each observed point y = T q with its nearest
+  // template point p (within the maximum correspondence distance) and, with `pair_both_ways`, of
+  // each template point with its nearest observed point (within the observation's covariance
+  // radius, so that template points far from everything seen stay unpaired). One way only, the
+  // pose keeps that direction's sampling bias, which the other direction's offsets mostly cancel
+  // (docs/tracking.md, "Registration backends"). Every pair has residual d = p - y, Jacobian J = [[y]x, -I] for exp(delta) * T, weight
   // W = (C_t + R C_s R^T)^-1, so that H = sum J^T W J = [[Y^T W Y, Y W], [(Y W)^T, W]] with
   // Y = [y]x, and g = sum J^T W d = [(W d) x y; -W d]. With plane-like covariances
   // C = I - b n n^T (b = 1 - eps), C_t + R C_s R^T = 2 I - b (n n^T + m m^T), m = R n_s, whose
   // inverse follows from Woodbury's identity on the span of n and m:
   //   W = I/2 + (b/4) [n m] S^-1 [n m]^T,  S = I - (b/2) [n m]^T [n m]  (2 x 2).
-  // A zero normal stands for an isotropic covariance (C = I).
+  // A zero normal stands for an isotropic covariance (C = I). `pairs` counts the observed points paired.
   System linearize(const PointCloud& observed_world, const Pose& T) const {
     System system;
     system.cost = 0.0;
@@ -577,13 +626,8 @@ class FastGicp final : public Registration {
     const double k = 0.5 * b;
     const PointCloud& template_points = lookup_.points();
     Eigen::Matrix3d sum_W = Eigen::Matrix3d::Zero(), sum_YW = Eigen::Matrix3d::Zero(), sum_YtWY = Eigen::Matrix3d::Zero();
-    for (std::size_t i = 0; i < observed_world.size(); ++i) {
-      // Pair the point
-      const Eigen::Vector3d y = T * observed_world[i];
-      double distance2_m2 = 0.0;
-      const int j = lookup_.nearest(y, distance2_m2);
-      if (j < 0) continue;
-      ++system.pairs;
+    // Adds the pair of observed point i (at y = T q_i) and template point j
+    const auto add_pair = [&](std::size_t i, const Eigen::Vector3d& y, int j) {
       const Eigen::Vector3d d = template_points[j] - y;
       const Eigen::Vector3d& n = template_normals_[j];
       const Eigen::Vector3d m = R * observed_normals_[i];
@@ -608,6 +652,25 @@ class FastGicp final : public Registration {
       system.g.head<3>() += Wd.cross(y);
       system.g.tail<3>() -= Wd;
       system.cost += d.dot(Wd);
+    };
+    for (std::size_t i = 0; i < observed_world.size(); ++i) {
+      const Eigen::Vector3d y = T * observed_world[i];
+      double distance2_m2 = 0.0;
+      const int j = lookup_.nearest(y, distance2_m2);
+      if (j < 0) continue;
+      ++system.pairs;
+      add_pair(i, y, j);
+    }
+    if (!setting_.pair_both_ways) {
+      system.H << sum_YtWY, sum_YW, sum_YW.transpose(), sum_W;
+      return system;
+    }
+    const Pose T_world_template = T.inverse();
+    for (std::size_t j = 0; j < template_points.size(); ++j) {
+      const int binned = observed_pairing_grid_.nearest_within(T_world_template * template_points[j], observation_radius_m_);
+      if (binned < 0) continue;
+      const std::size_t i = static_cast<std::size_t>(observed_pairing_grid_.input_index(binned));
+      add_pair(i, T * observed_world[i], static_cast<int>(j));
     }
     system.H << sum_YtWY, sum_YW, sum_YW.transpose(), sum_W;
     return system;
@@ -632,8 +695,10 @@ class FastGicp final : public Registration {
   NearestLookup lookup_;                           ///< the template (object frame) and its lookup grid
   std::vector<Eigen::Vector3d> template_normals_;  ///< per template point; zero = isotropic
   double observation_radius_m_ = 0.01;
+  double pairing_cell_m_ = 0.005;  ///< cell edge of observed_pairing_grid_ (the template's point spacing)
   // Per-align scratch, kept to avoid reallocation
-  NeighborGrid observed_grid_;
+  NeighborGrid observed_grid_;          ///< cells of the covariance radius
+  NeighborGrid observed_pairing_grid_;  ///< with pairs both ways: cells of about the template's point spacing
   std::vector<Eigen::Vector3d> observed_normals_;
 };
 

@@ -84,6 +84,10 @@ struct RegistrationSetting {
   double rotation_eps_rad = 1e-5;   ///< ... and turns less than this
   int covariance_neighbors = 10;    ///< k for the local covariance of each point
   double plane_epsilon = 1e-3;      ///< GICP's covariance regulariser (eigenvalue ratio of the normal)
+  /// The fast backend only: besides every observed point with its nearest template point, every
+  /// template point with its nearest observed point. About half the pose error on clean views, three
+  /// times the time, and less robust under heavy occlusion (docs/tracking.md).
+  bool pair_both_ways = false;
 };
 
 /// Which G-ICP registers the template cloud.

@@ -52,7 +52,11 @@ TEST(BenchJson, MeasuresRunAndTheBaselinesSideBySide) {
   const json& reg = b.at("registration");
   EXPECT_NEAR(reg.at("speedup").get<double>(),
               reg.at("pcl_gicp").at("ms_median").get<double>() / reg.at("fast_gicp").at("ms_median").get<double>(), 1e-9);
-  for (const char* backend : {"fast_gicp", "pcl_gicp"}) EXPECT_LT(reg.at(backend).at("error_mm").get<double>(), 2.0) << backend;
+  EXPECT_NEAR(reg.at("speedup_both_ways").get<double>(),
+              reg.at("pcl_gicp").at("ms_median").get<double>() / reg.at("fast_gicp_both_ways").at("ms_median").get<double>(), 1e-9);
+  for (const char* backend : {"fast_gicp", "fast_gicp_both_ways", "pcl_gicp"}) {
+    EXPECT_LT(reg.at(backend).at("error_mm").get<double>(), 2.0) << backend;
+  }
   const json& trk = b.at("tracker_vs_particle");
   EXPECT_NEAR(trk.at("speedup").get<double>(),
               trk.at("particle").at("ms_per_frame_median").get<double>() / trk.at("thor_gicp").at("ms_per_frame_median").get<double>(),

@@ -512,6 +512,9 @@ std::vector<BadScene> bad_scenes() {
        R"([{"op": "add", "path": "/tracker",
             "value": {"thor_gicp": {"registration": {"max_correspondence_distance_m": 0}}}}])",
        "/tracker/thor_gicp/registration/max_correspondence_distance_m", "expected a number > 0, got 0"},
+      {"PairBothWaysNotABoolean",
+       R"([{"op": "add", "path": "/tracker", "value": {"thor_gicp": {"registration": {"pair_both_ways": 1}}}}])",
+       "/tracker/thor_gicp/registration/pair_both_ways", "expected a boolean, got a number"},
       {"TooFewCovarianceNeighbours",
        R"([{"op": "add", "path": "/tracker", "value": {"thor_gicp": {"registration": {"covariance_neighbors": 2}}}}])",
        "/tracker/thor_gicp/registration/covariance_neighbors", "expected an integer in [3, 100], got 2"},
@@ -917,7 +920,7 @@ TEST_F(SceneFiles, TrackerSettingsFromJsonReachTheScene) {
       "siamese": {"scales": [0.95, 1.0, 1.05], "search_size_px": 160, "window_influence": 0.3},
       "features": {"cell_size_px": 8},
       "mask": {"depth_band_m": 0.02, "use_colour": false, "colour_bins": 8},
-      "registration": {"max_iterations": 20, "max_correspondence_distance_m": 0.015}
+      "registration": {"max_iterations": 20, "max_correspondence_distance_m": 0.015, "pair_both_ways": true}
     },
     "particle": {"max_particles": 800, "threads": 1},
     "detection": {"plane_source": "known_height", "table_z_m": 0.0, "ransac_seed": 7}
@@ -947,6 +950,8 @@ TEST_F(SceneFiles, TrackerSettingsFromJsonReachTheScene) {
   EXPECT_EQ(thor_gicp.mask.colour_bins, 8);
   EXPECT_EQ(thor_gicp.registration.max_iterations, 20);
   EXPECT_DOUBLE_EQ(thor_gicp.registration.max_correspondence_distance_m, 0.015);
+  EXPECT_TRUE(thor_gicp.registration.pair_both_ways);
+  EXPECT_FALSE(defaults.thor_gicp.registration.pair_both_ways);
   EXPECT_EQ(scene.tracker.particle.max_particles, 800);
   EXPECT_EQ(scene.tracker.particle.threads, 1);
   EXPECT_EQ(scene.tracker.particle.initial_particles, defaults.particle.initial_particles);

@@ -390,6 +390,40 @@ TEST(Registration, PartialOverlapStillConverges) {
   }
 }
 
+// Pairing both ways (each template point with its nearest observed point too) cancels most of the
+// one-way pairing's sampling bias: over 40 box view pairs (5-10 degrees about a random axis, up to
+// 1 cm, 1 mm noise) the median position error of the box centre falls by at least a third, the
+// rotation's is no worse (10 %), and every pair is recovered (2 mm, 2.5 degrees)
+TEST(Registration, PairingBothWaysCutsTheBoxViewsPositionError) {
+  RegistrationSetting both_ways;
+  both_ways.pair_both_ways = true;
+  const std::unique_ptr<Registration> one = make_fast_gicp(), both = make_fast_gicp(both_ways);
+  std::vector<double> one_mm, both_mm, one_deg, both_deg;
+  for (unsigned seed = 1; seed <= 40; ++seed) {
+    const RegistrationCase c = random_case(Shape::Box, 10.0 * kDeg, 0.01, 0.001, 300 + seed);
+    const RegistrationResult r1 = run(*one, c), r2 = run(*both, c);
+    const PoseError e1 = pose_error(r1.T_world_template, c.T_world_true), e2 = pose_error(r2.T_world_template, c.T_world_true);
+    SCOPED_TRACE("seed " + std::to_string(seed));
+    EXPECT_TRUE(r2.converged);
+    EXPECT_LT(e2.translation_mm, 2.0);
+    EXPECT_LT(e2.angle_deg, 2.5);
+    one_mm.push_back(e1.translation_mm);
+    both_mm.push_back(e2.translation_mm);
+    one_deg.push_back(e1.angle_deg);
+    both_deg.push_back(e2.angle_deg);
+  }
+  const auto median = [](std::vector<double> v) {
+    std::sort(v.begin(), v.end());
+    return 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
+  };
+  RecordProperty("one_way_mm", std::to_string(median(one_mm)));
+  RecordProperty("both_ways_mm", std::to_string(median(both_mm)));
+  RecordProperty("one_way_deg", std::to_string(median(one_deg)));
+  RecordProperty("both_ways_deg", std::to_string(median(both_deg)));
+  EXPECT_LT(median(both_mm), (2.0 / 3.0) * median(one_mm));
+  EXPECT_LT(median(both_deg), 1.1 * median(one_deg));
+}
+
 // The cylinder's spin about its own axis is unobservable: its axis and centre are recovered
 TEST(Registration, CylinderAxisAndCentreAreRecovered) {
   for (unsigned seed = 1; seed <= 3; ++seed) {
