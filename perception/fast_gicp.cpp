@@ -5,6 +5,8 @@
 // for the observation's covariances and a few Levenberg-Marquardt passes of O(1) lookups. The
 // result is inverted at the end. This direction is also the right one under occlusion: an observed
 // point always has a partner on the template, whereas template points hidden in the frame have none.
+// `pair_both_ways` adds the template points' nearest observed points (a grid of the observation
+// per align): less sampling bias, three times the time, and weaker under heavy occlusion.
 
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
