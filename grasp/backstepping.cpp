@@ -71,7 +71,7 @@ bool BacksteppingController::collides(const Eigen::VectorXd& q, const TrackedCub
   };
   if (object) {
     const Cuboid box{object->T_world_box, 0.5 * object->size_m};
-    for (const Distance& d : collision_.distances(kin_, box, {}, largest_object_margin_m())) {
+    for (const Distance& d : collision_.distances(kin_, box, {}, config_.largest_object_margin())) {
       if (d.distance_m < object_margin(d.link)) return block(d, "object");
     }
   }
@@ -86,7 +86,7 @@ bool BacksteppingController::collides(const Eigen::VectorXd& q, const TrackedCub
     }
   }
   for (const Cuboid& obstacle : env.obstacles) {
-    collision_.distances(kin_, obstacle, {0}, scratch_, largest_obstacle_margin_m());
+    collision_.distances(kin_, obstacle, {0}, scratch_, config_.largest_obstacle_margin());
     for (const Distance& d : scratch_) {
       if (d.distance_m < obstacle_margin(d.link)) return block(d, "obstacle");
     }
@@ -104,7 +104,7 @@ Eigen::VectorXd BacksteppingController::clearance_gradient(const Eigen::VectorXd
     }
   };
   if (object) {
-    add(collision_.distances(kin_, Cuboid{object->T_world_box, 0.5 * object->size_m}, {}, largest_object_margin_m()),
+    add(collision_.distances(kin_, Cuboid{object->T_world_box, 0.5 * object->size_m}, {}, config_.largest_object_margin()),
         [&](const Distance& d) { return object_margin(d.link); });
   }
   if (env.table) add(collision_.distances(kin_, *env.table, {0}, config_.margin_table_m), [&](const Distance&) { return config_.margin_table_m; });
@@ -113,7 +113,7 @@ Eigen::VectorXd BacksteppingController::clearance_gradient(const Eigen::VectorXd
         [&](const Distance&) { return config_.margin_robot_m; });
   }
   for (const Cuboid& obstacle : env.obstacles) {
-    add(collision_.distances(kin_, obstacle, {0}, largest_obstacle_margin_m()), [&](const Distance& d) { return obstacle_margin(d.link); });
+    add(collision_.distances(kin_, obstacle, {0}, config_.largest_obstacle_margin()), [&](const Distance& d) { return obstacle_margin(d.link); });
   }
   return g;
 }

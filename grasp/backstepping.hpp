@@ -5,7 +5,6 @@
 // it towards q*) would end in collision, step towards q0 instead. T changes whenever q* does.
 
 #include <Eigen/Core>
-#include <algorithm>
 #include <string>
 #include <vector>
 
@@ -55,10 +54,6 @@ class BacksteppingController {
   std::vector<LinkKind> link_kind_;   ///< indexed like RobotModel::links
   double object_margin(int link) const { return config_.object_margin(link_kind_[static_cast<std::size_t>(link)]); }
   double obstacle_margin(int link) const { return config_.obstacle_margin(link_kind_[static_cast<std::size_t>(link)]); }
-  double largest_object_margin_m() const {
-    return std::max({config_.margin_arm_m, config_.margin_hand_m, config_.margin_finger_m});
-  }
-  double largest_obstacle_margin_m() const { return std::max(config_.margin_obstacle_m, config_.margin_obstacle_hand_m); }
   int backsteps_ = 0;
   std::string blocking_;
   std::vector<Distance> scratch_;  ///< the obstacle queries' storage, reused

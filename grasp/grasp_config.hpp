@@ -4,6 +4,7 @@
 // so that the experiment's description (app/scene.hpp) carries it without the algorithms.
 
 #include <Eigen/Core>
+#include <algorithm>
 #include <cstdint>
 #include <limits>
 
@@ -55,6 +56,9 @@ struct ObserverConfig {
   double object_margin(LinkKind kind) const { return kind == LinkKind::Arm ? margin_arm_m : margin_hand_m; }
   /// The same against an obstacle.
   double obstacle_margin(LinkKind kind) const { return kind == LinkKind::Arm ? margin_obstacle_m : margin_obstacle_hand_m; }
+  /// The largest of object_margin() and of obstacle_margin() over the link kinds.
+  double largest_object_margin() const { return std::max(margin_arm_m, margin_hand_m); }
+  double largest_obstacle_margin() const { return std::max(margin_obstacle_m, margin_obstacle_hand_m); }
 };
 
 /// Every setting of the backstepping motion.
@@ -79,6 +83,9 @@ struct BacksteppingConfig {
   }
   /// The same against an obstacle (the hand and the fingers alike).
   double obstacle_margin(LinkKind kind) const { return kind == LinkKind::Arm ? margin_obstacle_m : margin_obstacle_hand_m; }
+  /// The largest of object_margin() and of obstacle_margin() over the link kinds.
+  double largest_object_margin() const { return std::max({margin_arm_m, margin_hand_m, margin_finger_m}); }
+  double largest_obstacle_margin() const { return std::max(margin_obstacle_m, margin_obstacle_hand_m); }
 };
 
 /// Every setting of the pose IK (solve_tcp_pose).

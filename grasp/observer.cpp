@@ -239,7 +239,7 @@ double GraspObserver::objective(const Eigen::VectorXd& q, int age, const Eigen::
   const bool every_distance = clear || min_distance_m;
   const auto within = [&](double largest_margin_m) { return every_distance ? CollisionModel::kEverything : largest_margin_m; };
   const Cuboid object_box{object.T_world_box, 0.5 * object.size_m};
-  hinges(collision_.distances(kin_, object_box, finger_links_, within(std::max(config_.margin_arm_m, config_.margin_hand_m))), w_inc,
+  hinges(collision_.distances(kin_, object_box, finger_links_, within(config_.largest_object_margin())), w_inc,
          [&](const Distance& d) { return config_.object_margin(kind_of(d.link)); },
          [&](const Distance& d) { return motion_.object_margin(kind_of(d.link)); });
   // The fingers have no hinge (a TCP inside the cuboid with a closing extent that fits puts them
@@ -263,7 +263,7 @@ double GraspObserver::objective(const Eigen::VectorXd& q, int age, const Eigen::
   }
   for (const Cuboid& obstacle : env.obstacles) {
     collision_.distances(kin_, obstacle, {0}, obstacle_distances_,
-                         within(std::max(config_.margin_obstacle_m, config_.margin_obstacle_hand_m)));
+                         within(config_.largest_obstacle_margin()));
     hinges(obstacle_distances_, 1.0,
            [&](const Distance& d) { return config_.obstacle_margin(kind_of(d.link)); },
            [&](const Distance& d) { return motion_.obstacle_margin(kind_of(d.link)); });
